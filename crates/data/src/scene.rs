@@ -1,0 +1,224 @@
+//! The one scene type every loader produces.
+//!
+//! A [`Scene`] is first *described* (frames, cameras, poses and the paths of every image
+//! and cue, read from the format's metadata) and then, optionally, *decoded* (pixels read
+//! in parallel into compact 8-bit / 16-bit buffers). Poses are camera-to-world in the
+//! dataset's world frame, OpenCV camera axes; the [`Normalization`] maps that world frame
+//! into the normalised frame used for training, and back.
+
+use crate::image::{DepthMap, Image8, Mask, NormalMap};
+use geom::{Aabb, Convention, Intrinsics, Normalization, Pose};
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+/// The input formats the loaders understand.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Format {
+    /// NeRF-synthetic / instant-ngp `transforms*.json`.
+    TransformsJson,
+    /// IDR / NeuS / MonoSDF `cameras.npz` with `*_rgb.png` and optional cue files.
+    IdrNpz,
+    /// Neural RGB-D: `images/`, `depth/`, `poses.txt`, `focal.txt`.
+    NeuralRgbd,
+    /// COLMAP sparse model (`cameras`, `images`, `points3D`, text or binary).
+    Colmap,
+    /// 7-Scenes style RGB-D frames (`frame-N.color.*`, `frame-N.depth.png`, `frame-N.pose.txt`).
+    RgbdFrames,
+}
+
+impl Format {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Format::TransformsJson => "transforms-json",
+            Format::IdrNpz => "idr-npz",
+            Format::NeuralRgbd => "neural-rgbd",
+            Format::Colmap => "colmap",
+            Format::RgbdFrames => "rgbd-frames",
+        }
+    }
+}
+
+impl std::fmt::Display for Format {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Which split the dataset itself assigns a frame to (before our held-out rule).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Split {
+    Train,
+    Val,
+    Test,
+}
+
+/// How depth values are stored on disk.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum DepthEncoding {
+    /// 16-bit PNG; `world_per_unit` world units per stored integer, 0 = invalid
+    /// (7-Scenes and Neural RGB-D: millimetres, so 0.001 for a world in metres).
+    Png16 { world_per_unit: f64 },
+    /// `.npy` float array of shape (H, W) or (1, H, W), values times `world_per_unit`
+    /// give world units; non-positive or non-finite values are invalid.
+    Npy { world_per_unit: f64 },
+}
+
+/// Whether depth values are metric (RGB-D sensors, renders) or only relative
+/// (monocular estimates, correct up to scale and shift).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DepthKind {
+    Metric,
+    Relative,
+}
+
+/// A depth file of one frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DepthSource {
+    pub path: PathBuf,
+    pub encoding: DepthEncoding,
+    pub kind: DepthKind,
+}
+
+/// One posed image and the paths of its cues.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Frame {
+    /// A short identifier (file stem or index).
+    pub name: String,
+    pub image_path: PathBuf,
+    /// Camera intrinsics at the resolution the frame is used at (after downscaling).
+    pub intrinsics: Intrinsics,
+    /// Camera-to-world, OpenCV axes, dataset world frame.
+    pub pose: Pose,
+    pub split: Split,
+    pub depth: Option<DepthSource>,
+    /// Camera-space normals (OpenCV axes): `.npy` (3, H, W) in [0, 1] as MonoSDF stores them.
+    pub normal_path: Option<PathBuf>,
+    /// Foreground mask: `.npy` (H, W), or an image whose non-zero pixels are foreground.
+    pub mask_path: Option<PathBuf>,
+}
+
+/// What the scene is, as far as the cameras tell: seen from inside (a room) or from
+/// outside (an object). Presets and initialisation follow it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SceneKind {
+    Indoor,
+    Object,
+}
+
+/// Colour used where an RGBA image is transparent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Background {
+    White,
+    Black,
+}
+
+/// Options for loading a scene.
+#[derive(Debug, Clone)]
+pub struct LoadOptions {
+    /// Integer downscale factor for images, cues and intrinsics (1 = full resolution).
+    pub downscale: u32,
+    /// Decode pixels (images and cues); `false` reads metadata only.
+    pub decode: bool,
+    /// Every `holdout_every`-th frame (indices 0, N, 2N, …) is held out for evaluation,
+    /// unless the dataset ships its own test split. 0 disables the hold-out.
+    pub holdout_every: usize,
+    /// Background for RGBA images.
+    pub background: Background,
+}
+
+impl Default for LoadOptions {
+    fn default() -> Self {
+        LoadOptions { downscale: 1, decode: true, holdout_every: 8, background: Background::White }
+    }
+}
+
+/// A loaded scene: frames in the dataset's world frame, their pixels when decoded, and the
+/// normalisation into the training frame.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    pub format: Format,
+    /// The file or folder the scene was loaded from.
+    pub source: PathBuf,
+    /// The convention the poses were stored in (they are OpenCV in memory).
+    pub source_convention: Convention,
+    pub frames: Vec<Frame>,
+    /// Indices into `frames` of the held-out (evaluation) views.
+    pub heldout: Vec<usize>,
+    /// Sparse 3D points in the world frame (COLMAP `points3D`), possibly empty.
+    pub points: Vec<DVec3>,
+    /// instant-ngp's `aabb_scale`, when the dataset gives one.
+    pub aabb_scale: Option<f64>,
+    /// Region of interest in the world frame.
+    pub bounds: Aabb,
+    /// World ↔ normalised training frame.
+    pub normalization: Normalization,
+    /// Where the normalisation came from ("cameras.npz scale_mat_0", "camera positions and depth", …).
+    pub normalization_source: String,
+    pub kind: SceneKind,
+    pub background: Background,
+    /// Decoded images, one per frame (empty when not decoded).
+    pub images: Vec<Image8>,
+    /// Decoded depth maps (empty when not decoded; `None` where a frame has none).
+    pub depths: Vec<Option<DepthMap>>,
+    pub normals: Vec<Option<NormalMap>>,
+    pub masks: Vec<Option<Mask>>,
+    /// Things worth telling the user (odd cameras, duplicates, mixed sizes…).
+    pub warnings: Vec<String>,
+}
+
+impl Scene {
+    /// An empty scene of `format`, to be filled by a loader.
+    pub fn empty(format: Format, source: PathBuf, source_convention: Convention) -> Self {
+        Scene {
+            format,
+            source,
+            source_convention,
+            frames: Vec::new(),
+            heldout: Vec::new(),
+            points: Vec::new(),
+            aabb_scale: None,
+            bounds: Aabb::EMPTY,
+            normalization: Normalization::IDENTITY,
+            normalization_source: String::new(),
+            kind: SceneKind::Object,
+            background: Background::White,
+            images: Vec::new(),
+            depths: Vec::new(),
+            normals: Vec::new(),
+            masks: Vec::new(),
+            warnings: Vec::new(),
+        }
+    }
+
+    pub fn is_decoded(&self) -> bool {
+        !self.images.is_empty() || self.frames.is_empty()
+    }
+
+    pub fn has_depth(&self) -> bool {
+        self.frames.iter().any(|f| f.depth.is_some())
+    }
+
+    pub fn has_normals(&self) -> bool {
+        self.frames.iter().any(|f| f.normal_path.is_some())
+    }
+
+    pub fn has_masks(&self) -> bool {
+        self.frames.iter().any(|f| f.mask_path.is_some()) || self.masks.iter().any(|m| m.is_some())
+    }
+
+    /// Indices of the training frames (everything not held out).
+    pub fn train_indices(&self) -> Vec<usize> {
+        (0..self.frames.len()).filter(|i| !self.heldout.contains(i)).collect()
+    }
+
+    /// Camera centres in the world frame.
+    pub fn camera_centers(&self) -> Vec<DVec3> {
+        self.frames.iter().map(|f| f.pose.center()).collect()
+    }
+}

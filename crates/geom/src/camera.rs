@@ -1,0 +1,236 @@
+//! Pinhole intrinsics with OpenCV radial-tangential distortion.
+//!
+//! Pixel coordinates follow the OpenCV convention: the centre of the top-left pixel is at
+//! (0.5, 0.5), x grows to the right and y grows downwards. Camera coordinates are OpenCV
+//! too: +x right, +y down, +z forward (see [`crate::pose`] for the conversion from
+//! OpenGL/Blender poses, which happens once, at load time).
+
+use glam::{DVec2, DVec3};
+use serde::{Deserialize, Serialize};
+
+/// OpenCV radial-tangential ("plumb bob") distortion with coefficients `k1 k2 p1 p2`
+/// (and `k3`, zero for the formats that do not carry it).
+///
+/// Distortion maps ideal normalised coordinates (x, y) = (X/Z, Y/Z) to distorted ones:
+/// x_d = x·(1 + k1 r² + k2 r⁴ + k3 r⁶) + 2 p1 x y + p2 (r² + 2x²),
+/// y_d = y·(1 + k1 r² + k2 r⁴ + k3 r⁶) + p1 (r² + 2y²) + 2 p2 x y.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Distortion {
+    pub k1: f64,
+    pub k2: f64,
+    pub p1: f64,
+    pub p2: f64,
+    #[serde(default)]
+    pub k3: f64,
+}
+
+impl Distortion {
+    /// No distortion.
+    pub const NONE: Distortion = Distortion { k1: 0.0, k2: 0.0, p1: 0.0, p2: 0.0, k3: 0.0 };
+
+    /// True when all coefficients are zero (undistortion is then the identity).
+    pub fn is_none(&self) -> bool {
+        self.k1 == 0.0 && self.k2 == 0.0 && self.p1 == 0.0 && self.p2 == 0.0 && self.k3 == 0.0
+    }
+
+    /// True when every coefficient is a finite number.
+    pub fn is_finite(&self) -> bool {
+        [self.k1, self.k2, self.p1, self.p2, self.k3].iter().all(|v| v.is_finite())
+    }
+
+    /// Applies the distortion to ideal normalised image coordinates.
+    pub fn distort(&self, p: DVec2) -> DVec2 {
+        if self.is_none() {
+            return p;
+        }
+        let (x, y) = (p.x, p.y);
+        let r2 = x * x + y * y;
+        let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
+        DVec2::new(
+            x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x),
+            y * radial + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y,
+        )
+    }
+
+    /// Inverts [`Distortion::distort`] by Newton's method on the 2×2 Jacobian
+    /// (a few iterations reach 1e-12 for the distortions real lenses have), falling back to
+    /// the fixed-point iteration OpenCV uses when the Jacobian is singular.
+    pub fn undistort(&self, pd: DVec2) -> DVec2 {
+        if self.is_none() {
+            return pd;
+        }
+        let mut p = pd;
+        for _ in 0..20 {
+            let (x, y) = (p.x, p.y);
+            let r2 = x * x + y * y;
+            let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
+            // d(radial)/dx = (2 k1 + 4 k2 r² + 6 k3 r⁴)·x
+            let dr = 2.0 * self.k1 + r2 * (4.0 * self.k2 + 6.0 * self.k3 * r2);
+            let f = self.distort(p) - pd;
+            if f.length_squared() < 1e-26 {
+                break;
+            }
+            let j00 = radial + dr * x * x + 2.0 * self.p1 * y + 6.0 * self.p2 * x;
+            let j01 = dr * x * y + 2.0 * self.p1 * x + 2.0 * self.p2 * y;
+            let j10 = dr * x * y + 2.0 * self.p1 * x + 2.0 * self.p2 * y;
+            let j11 = radial + dr * y * y + 6.0 * self.p1 * y + 2.0 * self.p2 * x;
+            let det = j00 * j11 - j01 * j10;
+            if det.abs() < 1e-12 || !det.is_finite() {
+                // Fixed-point step: x = (x_d - tangential(x)) / radial(x).
+                let t = self.distort(p) - p * radial;
+                p = (pd - t) / radial;
+                continue;
+            }
+            p -= DVec2::new((j11 * f.x - j01 * f.y) / det, (-j10 * f.x + j00 * f.y) / det);
+        }
+        p
+    }
+}
+
+/// Pinhole intrinsics of one image, in pixels, with the image size they belong to.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Intrinsics {
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    pub width: u32,
+    pub height: u32,
+    #[serde(default)]
+    pub distortion: Distortion,
+}
+
+impl Intrinsics {
+    /// Intrinsics without distortion.
+    pub fn pinhole(fx: f64, fy: f64, cx: f64, cy: f64, width: u32, height: u32) -> Self {
+        Intrinsics { fx, fy, cx, cy, width, height, distortion: Distortion::NONE }
+    }
+
+    /// Intrinsics from a horizontal field of view (radians), principal point at the centre,
+    /// square pixels: the NeRF-synthetic `camera_angle_x` convention.
+    pub fn from_fov_x(fov_x: f64, width: u32, height: u32) -> Self {
+        let f = 0.5 * width as f64 / (0.5 * fov_x).tan();
+        Self::pinhole(f, f, 0.5 * width as f64, 0.5 * height as f64, width, height)
+    }
+
+    /// Checks that focal lengths are positive and finite, the size non-zero and every
+    /// number finite; returns a description of the first problem.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.width == 0 || self.height == 0 {
+            return Err(format!("image size is {}×{}", self.width, self.height));
+        }
+        for (name, v) in [("fx", self.fx), ("fy", self.fy), ("cx", self.cx), ("cy", self.cy)] {
+            if !v.is_finite() {
+                return Err(format!("{name} is {v}"));
+            }
+        }
+        if self.fx <= 0.0 || self.fy <= 0.0 {
+            return Err(format!("focal length must be positive (fx = {}, fy = {})", self.fx, self.fy));
+        }
+        if !self.distortion.is_finite() {
+            return Err("distortion coefficients are not finite".to_string());
+        }
+        Ok(())
+    }
+
+    /// The same camera for an image resampled by `1/factor` in each direction
+    /// (e.g. `factor = 2` halves the resolution). The image size is rounded down as
+    /// image resizing does, and the focal lengths and principal point are scaled by the
+    /// exact ratio of the new to the old size, so pixel centres keep their meaning.
+    pub fn downscaled(&self, factor: u32) -> Self {
+        if factor <= 1 {
+            return *self;
+        }
+        let width = (self.width / factor).max(1);
+        let height = (self.height / factor).max(1);
+        let sx = width as f64 / self.width as f64;
+        let sy = height as f64 / self.height as f64;
+        Intrinsics {
+            fx: self.fx * sx,
+            fy: self.fy * sy,
+            cx: self.cx * sx,
+            cy: self.cy * sy,
+            width,
+            height,
+            distortion: self.distortion,
+        }
+    }
+
+    /// Projects a point in camera coordinates (OpenCV) to pixel coordinates, applying the
+    /// distortion. Returns `None` for points at or behind the camera plane.
+    pub fn project(&self, p_cam: DVec3) -> Option<DVec2> {
+        if p_cam.z <= 1e-12 {
+            return None;
+        }
+        let n = self.distortion.distort(DVec2::new(p_cam.x / p_cam.z, p_cam.y / p_cam.z));
+        Some(DVec2::new(self.fx * n.x + self.cx, self.fy * n.y + self.cy))
+    }
+
+    /// True when pixel coordinates `p` lie inside the image.
+    pub fn contains(&self, p: DVec2) -> bool {
+        p.x >= 0.0 && p.y >= 0.0 && p.x < self.width as f64 && p.y < self.height as f64
+    }
+
+    /// The ideal (undistorted) normalised coordinates of a pixel position.
+    pub fn undistort_pixel(&self, pixel: DVec2) -> DVec2 {
+        let pd = DVec2::new((pixel.x - self.cx) / self.fx, (pixel.y - self.cy) / self.fy);
+        self.distortion.undistort(pd)
+    }
+
+    /// Direction in camera coordinates (z = 1, not normalised) through a pixel position.
+    pub fn pixel_to_camera(&self, pixel: DVec2) -> DVec3 {
+        let n = self.undistort_pixel(pixel);
+        DVec3::new(n.x, n.y, 1.0)
+    }
+
+    /// Direction in camera coordinates (z = 1) through the centre of pixel (col, row).
+    pub fn pixel_center_to_camera(&self, col: u32, row: u32) -> DVec3 {
+        self.pixel_to_camera(DVec2::new(col as f64 + 0.5, row as f64 + 0.5))
+    }
+
+    /// 3×3 calibration matrix K, row-major.
+    pub fn k_matrix(&self) -> [[f64; 3]; 3] {
+        [[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn undistort_inverts_distort() {
+        let d = Distortion { k1: -0.28, k2: 0.07, p1: 1e-3, p2: -5e-4, k3: 0.0 };
+        for &(x, y) in &[(0.0, 0.0), (0.3, -0.2), (-0.5, 0.4), (0.6, 0.6)] {
+            let p = DVec2::new(x, y);
+            let back = d.undistort(d.distort(p));
+            assert!((back - p).length() < 1e-10, "{p:?} -> {back:?}");
+        }
+    }
+
+    #[test]
+    fn project_inverts_pixel_ray() {
+        let mut k = Intrinsics::pinhole(500.0, 510.0, 320.5, 240.25, 640, 480);
+        k.distortion = Distortion { k1: 0.05, k2: -0.01, p1: 2e-4, p2: 1e-4, k3: 0.0 };
+        let d = k.pixel_center_to_camera(17, 401);
+        let p = k.project(d * 3.0).unwrap();
+        assert!((p - DVec2::new(17.5, 401.5)).length() < 1e-8);
+    }
+
+    #[test]
+    fn downscale_keeps_pixel_centres() {
+        let k = Intrinsics::pinhole(800.0, 800.0, 400.0, 400.0, 800, 800);
+        let h = k.downscaled(2);
+        assert_eq!((h.width, h.height), (400, 400));
+        // The corner of the image maps to the corner.
+        let a = k.pixel_to_camera(DVec2::new(800.0, 800.0));
+        let b = h.pixel_to_camera(DVec2::new(400.0, 400.0));
+        assert!((a - b).length() < 1e-12);
+    }
+
+    #[test]
+    fn fov_x_gives_the_nerf_focal() {
+        let k = Intrinsics::from_fov_x(0.6911112070083618, 800, 800);
+        assert!((k.fx - 1111.1110311937682).abs() < 1e-6);
+    }
+}

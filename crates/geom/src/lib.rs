@@ -1,0 +1,55 @@
+//! Geometry core of nerfprior: cameras with OpenCV distortion, camera-to-world poses and
+//! their conventions, rays through pixel centres, axis-aligned boxes, the scene
+//! normalisation (world ↔ normalised frame), triangle meshes with PLY/OBJ I/O and a BVH
+//! ray caster.
+//!
+//! Conventions used everywhere in the project:
+//! * poses are camera-to-world, OpenCV camera axes (+x right, +y down, +z forward);
+//! * pixel (col, row) has its centre at (col + 0.5, row + 0.5);
+//! * depth maps hold z-depth (distance along the optical axis), not ray length.
+//!
+//! ```
+//! use geom::{Intrinsics, Pose, pixel_center_ray};
+//! use glam::DVec3;
+//! let k = Intrinsics::pinhole(300.0, 300.0, 160.0, 120.0, 320, 240);
+//! let pose = Pose::look_at(DVec3::ZERO, DVec3::X, DVec3::Z).unwrap();
+//! let ray = pixel_center_ray(&k, &pose, 160, 120);
+//! assert!((ray.direction - DVec3::X).length() < 1e-2);
+//! ```
+
+pub mod aabb;
+pub mod bvh;
+pub mod camera;
+pub mod mesh;
+pub mod normalize;
+pub mod obj;
+pub mod ply;
+pub mod pose;
+pub mod ray;
+
+pub use aabb::Aabb;
+pub use bvh::{Bvh, Hit};
+pub use camera::{Distortion, Intrinsics};
+pub use mesh::{label, TriMesh};
+pub use normalize::Normalization;
+pub use pose::{Convention, Pose, PoseError};
+pub use ray::{image_rays, pixel_center_ray, pixel_ray, Ray};
+
+/// Writes `bytes` to `path` atomically: to a temporary file in the same folder, then
+/// renamed over the target, so a crash never leaves a half-written output.
+pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
