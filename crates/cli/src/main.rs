@@ -1,1 +1,125 @@
-fn main(){}
+//! `nerfprior`: the command-line front end. It parses arguments, calls one library
+//! function per command and maps errors to exit codes (1 for bad input or a failed run,
+//! 2 for bad usage, as clap does). All logic lives in the library crates.
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(name = "nerfprior", version, about = "Surface reconstruction of rooms and objects from posed photographs, with a NeRF prior (NeRFPrior, CVPR 2025).")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SynthKind {
+    /// An indoor room seen from inside, like a hand-held scan.
+    Room,
+    /// An object on a textured ground, seen from cameras on a sphere.
+    Object,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Detect a dataset's format and print its frames, cameras, bounds, normalisation, cues and warnings.
+    Inspect {
+        /// A dataset folder or file (transforms*.json, cameras.npz, COLMAP model, Neural RGB-D, 7-Scenes frames).
+        path: PathBuf,
+        /// Print one JSON object instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// Integer image downscale factor (1 = full resolution).
+        #[arg(long, default_value_t = 1)]
+        downscale: u32,
+        /// Hold out every N-th frame for evaluation (0 = none) unless the dataset has a test split.
+        #[arg(long, default_value_t = 8)]
+        holdout_every: usize,
+    },
+    /// Generate a built-in synthetic scene with exact ground truth (images, depth, normals,
+    /// masks, mesh), written as transforms.json and in the MonoSDF layout (DIR/monosdf).
+    Synth {
+        /// Which scene.
+        #[arg(value_enum)]
+        kind: SynthKind,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Number of views [default: 80 for room, 60 for object].
+        #[arg(long)]
+        views: Option<usize>,
+        /// Image width in pixels.
+        #[arg(long, default_value_t = 320)]
+        width: u32,
+        /// Image height in pixels.
+        #[arg(long, default_value_t = 240)]
+        height: u32,
+        /// Random seed (textures, camera jitter, furniture placement).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+    /// The main job on the built-in room: generate it and reconstruct it (for now: generate
+    /// the scene, load it back and print its summary).
+    Demo {
+        /// Output folder.
+        #[arg(long, default_value = "runs/demo")]
+        out: PathBuf,
+    },
+}
+
+fn synth_config(kind: SynthKind, views: Option<usize>, width: u32, height: u32, seed: u64) -> synth::SynthConfig {
+    let mut cfg = match kind {
+        SynthKind::Room => synth::SynthConfig::room(),
+        SynthKind::Object => synth::SynthConfig::object(),
+    };
+    if let Some(v) = views {
+        cfg.views = v;
+    }
+    cfg.width = width;
+    cfg.height = height;
+    cfg.seed = seed;
+    cfg
+}
+
+fn inspect(path: &std::path::Path, opts: &data::LoadOptions) -> Result<data::inspect::Inspection> {
+    let scene = data::load(path, opts)?;
+    Ok(data::inspect::Inspection::of(&scene))
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Inspect { path, json, downscale, holdout_every } => {
+            let opts = data::LoadOptions { downscale, decode: false, holdout_every, ..Default::default() };
+            let report = inspect(&path, &opts)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{report}");
+            }
+        }
+        Command::Synth { kind, out, views, width, height, seed } => {
+            let cfg = synth_config(kind, views, width, height, seed);
+            let summary = synth::generate_and_write(&cfg, &out).with_context(|| format!("writing the scene to {}", out.display()))?;
+            println!("{summary}");
+        }
+        Command::Demo { out } => {
+            let cfg = synth::SynthConfig::room();
+            let t = std::time::Instant::now();
+            let summary = synth::generate_and_write(&cfg, &out).with_context(|| format!("writing the scene to {}", out.display()))?;
+            println!("{summary}");
+            println!("generated in {:.1} s; loading it back:\n", t.elapsed().as_secs_f64());
+            let report = inspect(&out, &data::LoadOptions { decode: true, ..Default::default() })?;
+            print!("{report}");
+        }
+    }
+    Ok(())
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = run(cli) {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}

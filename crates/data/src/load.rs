@@ -1,9 +1,339 @@
-//! (being written)
-use crate::error::Result;
-use crate::scene::{LoadOptions, Scene};
+//! Loading a scene: detect the format, read its metadata, check it, decode the pixels in
+//! parallel, derive the bounds, the normalisation and the held-out split.
+//!
+//! **Bounds** (the region of interest, world frame), in order of preference:
+//! 1. metric depth: back-projected depth of up to 24 frames (every 4th pixel), the
+//!    0.5–99.5 % range per axis;
+//! 2. sparse points (COLMAP): the 1–99 % range per axis;
+//! 3. cameras alone: if the optical axes converge in front of the cameras (an object
+//!    capture) a cube around the least-squares convergence point whose half-size is the
+//!    median camera distance times the sine of half the narrower field of view (what the
+//!    cameras can all see); otherwise the camera positions' box grown by its own size
+//!    (a rough guess for rooms without depth, reported as such).
+//!
+//! The **kind** is indoor when most cameras lie inside the bounds (seen from inside), and
+//! then the camera positions are added to the bounds. The **normalisation** maps the
+//! bounds into [-1, 1]³ with a 10 % margin, unless the dataset brings its own (IDR's
+//! `scale_mat`). The **held-out split** is the dataset's own test split when it has one,
+//! else every `holdout_every`-th frame starting with frame 0 (the LLFF/NeRF convention).
+
+use crate::error::{DataError, Result};
+use crate::image::{load_depth, load_mask, load_normals, load_rgb};
+use crate::scene::{DepthKind, Frame, LoadOptions, Scene, SceneKind, Split};
+use geom::{Aabb, Normalization};
+use glam::{DMat3, DVec3};
+use rayon::prelude::*;
 use std::path::Path;
 
-pub fn load(path: &Path, _opts: &LoadOptions) -> Result<Scene> {
+/// Loads a scene from a file or folder in any supported format.
+pub fn load(path: &Path, opts: &LoadOptions) -> Result<Scene> {
     let format = crate::formats::detect(path)?;
-    crate::formats::read(format, path)
+    let mut scene = crate::formats::read(format, path)?;
+    finish(&mut scene, opts)?;
+    Ok(scene)
+}
+
+/// Checks a described scene and completes it: downscaled intrinsics, decoded pixels (when
+/// asked), bounds, normalisation, kind, held-out split and warnings.
+pub fn finish(scene: &mut Scene, opts: &LoadOptions) -> Result<()> {
+    if scene.frames.is_empty() {
+        return Err(DataError::invalid(&scene.source, "the scene has no frames (empty scene)"));
+    }
+    for f in &scene.frames {
+        if !f.image_path.is_file() {
+            return Err(DataError::io(
+                &f.image_path,
+                std::io::Error::new(std::io::ErrorKind::NotFound, format!("image of frame {} not found", f.name)),
+            ));
+        }
+    }
+    check_image_sizes(scene)?;
+    let factor = opts.downscale.max(1);
+    for f in &mut scene.frames {
+        f.intrinsics = f.intrinsics.downscaled(factor);
+    }
+    scene.background = opts.background;
+    if opts.decode {
+        decode(scene, factor)?;
+    }
+    if scene.normalization_source.is_empty() {
+        let (bounds, kind, how) = estimate_bounds(scene, factor)?;
+        scene.bounds = bounds;
+        scene.kind = kind;
+        scene.normalization = Normalization::fit_box(&bounds, 0.1);
+        scene.normalization_source = how;
+    } else {
+        // The dataset's own normalisation maps the region of interest into the unit sphere.
+        let n = scene.normalization;
+        scene.bounds = n.box_to_world(&Aabb::new(DVec3::splat(-1.0), DVec3::splat(1.0)));
+        scene.kind = kind_from_cameras(scene, &scene.bounds);
+    }
+    scene.heldout = if scene.frames.iter().any(|f| f.split == Split::Test) {
+        (0..scene.frames.len()).filter(|&i| scene.frames[i].split == Split::Test).collect()
+    } else if opts.holdout_every > 0 && scene.frames.len() >= 2 {
+        (0..scene.frames.len()).step_by(opts.holdout_every).collect()
+    } else {
+        Vec::new()
+    };
+    warn_about_cameras(scene);
+    Ok(())
+}
+
+/// Compares each image's header with its camera's size; warns when the sizes differ
+/// between frames.
+fn check_image_sizes(scene: &mut Scene) -> Result<()> {
+    let sizes: Vec<Result<(u32, u32)>> = scene.frames.par_iter().map(|f| crate::image::image_size(&f.image_path)).collect();
+    let mut distinct = std::collections::BTreeSet::new();
+    for (f, s) in scene.frames.iter().zip(sizes) {
+        let (w, h) = s?;
+        let k = &f.intrinsics;
+        if (w, h) != (k.width, k.height) {
+            return Err(DataError::invalid(
+                &f.image_path,
+                format!("image is {w}×{h} but its camera (frame {}) says {}×{}", f.name, k.width, k.height),
+            ));
+        }
+        distinct.insert((w, h));
+    }
+    if distinct.len() > 1 {
+        let list: Vec<String> = distinct.iter().map(|(w, h)| format!("{w}×{h}")).collect();
+        scene.warnings.push(format!("images have different sizes: {}", list.join(", ")));
+    }
+    Ok(())
+}
+
+/// Decodes every image and cue in parallel.
+fn decode(scene: &mut Scene, factor: u32) -> Result<()> {
+    let background = scene.background;
+    type Decoded = (crate::image::Image8, Option<crate::image::Mask>, Option<crate::image::DepthMap>, Option<crate::image::NormalMap>);
+    let decoded: Vec<Result<Decoded>> = scene
+        .frames
+        .par_iter()
+        .map(|f: &Frame| {
+            let (img, alpha) = load_rgb(&f.image_path, factor, background)?;
+            let k = &f.intrinsics;
+            if (img.width, img.height) != (k.width, k.height) {
+                return Err(DataError::invalid(
+                    &f.image_path,
+                    format!("decoded image is {}×{}, expected {}×{}", img.width, img.height, k.width, k.height),
+                ));
+            }
+            let same_size = |w: u32, h: u32, p: &Path, what: &str| {
+                if (w, h) == (img.width, img.height) {
+                    Ok(())
+                } else {
+                    Err(DataError::invalid(p, format!("{what} is {w}×{h} but the image of frame {} is {}×{}", f.name, img.width, img.height)))
+                }
+            };
+            let depth = match &f.depth {
+                Some(src) => {
+                    let d = load_depth(src, factor)?;
+                    same_size(d.width, d.height, &src.path, "depth map")?;
+                    Some(d)
+                }
+                None => None,
+            };
+            let normals = match &f.normal_path {
+                Some(p) => {
+                    let n = load_normals(p, factor)?;
+                    same_size(n.width, n.height, p, "normal map")?;
+                    Some(n)
+                }
+                None => None,
+            };
+            let mask = match &f.mask_path {
+                Some(p) => {
+                    let m = load_mask(p, factor)?;
+                    same_size(m.width, m.height, p, "mask")?;
+                    Some(m)
+                }
+                None => alpha,
+            };
+            Ok((img, mask, depth, normals))
+        })
+        .collect();
+    let n = scene.frames.len();
+    let (mut images, mut masks, mut depths, mut normals) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+    for d in decoded {
+        let (img, m, dep, nrm) = d?;
+        images.push(img);
+        masks.push(m);
+        depths.push(dep);
+        normals.push(nrm);
+    }
+    scene.images = images;
+    scene.masks = masks;
+    scene.depths = depths;
+    scene.normals = normals;
+    Ok(())
+}
+
+/// Per-axis `lo`–`hi` quantile box of points.
+pub fn quantile_box(points: &[DVec3], lo: f64, hi: f64) -> Aabb {
+    if points.is_empty() {
+        return Aabb::EMPTY;
+    }
+    let axis = |get: fn(&DVec3) -> f64| {
+        let mut v: Vec<f64> = points.iter().map(get).collect();
+        v.sort_by(|a, b| a.total_cmp(b));
+        let at = |q: f64| v[((q * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
+        (at(lo), at(hi))
+    };
+    let (x0, x1) = axis(|p| p.x);
+    let (y0, y1) = axis(|p| p.y);
+    let (z0, z1) = axis(|p| p.z);
+    Aabb::new(DVec3::new(x0, y0, z0), DVec3::new(x1, y1, z1))
+}
+
+/// World points from the metric depth of up to 24 frames, every 4th pixel.
+fn depth_points(scene: &Scene, factor: u32) -> Result<Vec<DVec3>> {
+    let with_depth: Vec<usize> = (0..scene.frames.len())
+        .filter(|&i| scene.frames[i].depth.as_ref().is_some_and(|d| d.kind == DepthKind::Metric))
+        .collect();
+    let step = with_depth.len().div_ceil(24).max(1);
+    let chosen: Vec<usize> = with_depth.into_iter().step_by(step).collect();
+    let per_frame: Vec<Result<Vec<DVec3>>> = chosen
+        .par_iter()
+        .map(|&i| {
+            let f = &scene.frames[i];
+            let owned;
+            let d = match scene.depths.get(i).and_then(|d| d.as_ref()) {
+                Some(d) => d,
+                None => {
+                    owned = load_depth(f.depth.as_ref().expect("chosen frames have depth"), factor)?;
+                    &owned
+                }
+            };
+            let k = &f.intrinsics;
+            let mut pts = Vec::new();
+            for row in (0..d.height.min(k.height)).step_by(4) {
+                for col in (0..d.width.min(k.width)).step_by(4) {
+                    if let Some(z) = d.get(col, row) {
+                        let ray = geom::pixel_center_ray(k, &f.pose, col, row);
+                        pts.push(ray.at_depth(z));
+                    }
+                }
+            }
+            Ok(pts)
+        })
+        .collect();
+    let mut all = Vec::new();
+    for p in per_frame {
+        all.extend(p?);
+    }
+    Ok(all)
+}
+
+/// Least-squares point closest to every camera's optical axis, and whether it lies in front
+/// of most cameras (the axes converge on an object).
+pub fn axes_convergence(frames: &[Frame]) -> Option<(DVec3, bool)> {
+    let mut a = DMat3::ZERO;
+    let mut b = DVec3::ZERO;
+    for f in frames {
+        let d = f.pose.forward();
+        let m = DMat3::IDENTITY - DMat3::from_cols(d * d.x, d * d.y, d * d.z);
+        a += m;
+        b += m * f.pose.center();
+    }
+    if a.determinant().abs() < 1e-9 * (frames.len() as f64).powi(3) {
+        return None;
+    }
+    let c = a.inverse() * b;
+    let in_front = frames.iter().filter(|f| f.pose.forward().dot(c - f.pose.center()) > 0.0).count();
+    Some((c, in_front * 10 >= frames.len() * 9))
+}
+
+fn kind_from_cameras(scene: &Scene, bounds: &Aabb) -> SceneKind {
+    let inside = scene.frames.iter().filter(|f| bounds.contains(f.pose.center())).count();
+    if inside * 2 > scene.frames.len() {
+        SceneKind::Indoor
+    } else {
+        SceneKind::Object
+    }
+}
+
+fn estimate_bounds(scene: &Scene, factor: u32) -> Result<(Aabb, SceneKind, String)> {
+    let centers = scene.camera_centers();
+    let dp = depth_points(scene, factor)?;
+    let (mut bounds, how) = if dp.len() >= 100 {
+        (quantile_box(&dp, 0.005, 0.995), "back-projected depth".to_string())
+    } else if scene.points.len() >= 20 {
+        (quantile_box(&scene.points, 0.01, 0.99), "sparse points (1–99 %)".to_string())
+    } else {
+        match axes_convergence(&scene.frames) {
+            Some((c, true)) => {
+                let mut dist: Vec<f64> = centers.iter().map(|p| (*p - c).length()).collect();
+                dist.sort_by(|a, b| a.total_cmp(b));
+                let median = dist[dist.len() / 2];
+                let half_fov = scene
+                    .frames
+                    .iter()
+                    .map(|f| {
+                        let k = &f.intrinsics;
+                        (0.5 * k.width as f64 / k.fx).atan().min((0.5 * k.height as f64 / k.fy).atan())
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                let r = median * half_fov.sin();
+                (Aabb::from_center_half(c, DVec3::splat(r)), "convergence of the camera axes".to_string())
+            }
+            _ => {
+                let b = Aabb::from_points(&centers);
+                let grow = b.extent().max_element().max(1e-3);
+                (b.padded(grow), "camera positions only (rough guess: no depth or points)".to_string())
+            }
+        }
+    };
+    if bounds.is_empty() || !bounds.diagonal().is_finite() || bounds.diagonal() <= 0.0 {
+        return Err(DataError::invalid(&scene.source, "cannot derive scene bounds (degenerate cameras and no depth)"));
+    }
+    let kind = kind_from_cameras(scene, &bounds);
+    if kind == SceneKind::Indoor {
+        for c in &centers {
+            bounds = bounds.grow(*c);
+        }
+    }
+    Ok((bounds, kind, how))
+}
+
+/// Warns about cameras far from the others and about duplicate frames.
+fn warn_about_cameras(scene: &mut Scene) {
+    let centers = scene.camera_centers();
+    if centers.len() >= 4 {
+        let median = |mut v: Vec<f64>| {
+            v.sort_by(|a, b| a.total_cmp(b));
+            v[v.len() / 2]
+        };
+        let mid = DVec3::new(
+            median(centers.iter().map(|c| c.x).collect()),
+            median(centers.iter().map(|c| c.y).collect()),
+            median(centers.iter().map(|c| c.z).collect()),
+        );
+        let dist: Vec<f64> = centers.iter().map(|c| (*c - mid).length()).collect();
+        let typical = median(dist.clone()).max(1e-9);
+        for (f, d) in scene.frames.iter().zip(&dist) {
+            if *d > 5.0 * typical {
+                scene.warnings.push(format!(
+                    "camera of frame {} is far outside the others ({:.3} from their median centre, typical {:.3})",
+                    f.name, d, typical
+                ));
+            }
+        }
+    }
+    let mut seen_paths = std::collections::HashMap::new();
+    let mut dupes = Vec::new();
+    for (i, f) in scene.frames.iter().enumerate() {
+        if let Some(j) = seen_paths.insert(f.image_path.clone(), i) {
+            dupes.push(format!("frames {} and {} use the same image {}", scene.frames[j].name, f.name, f.image_path.display()));
+        }
+    }
+    for i in 1..scene.frames.len() {
+        let (a, b) = (&scene.frames[i - 1], &scene.frames[i]);
+        if a.image_path != b.image_path
+            && (a.pose.center() - b.pose.center()).length() < 1e-9
+            && (a.pose.rotation - b.pose.rotation).abs().to_cols_array().iter().all(|v| *v < 1e-9)
+        {
+            dupes.push(format!("frames {} and {} have identical poses", a.name, b.name));
+        }
+    }
+    scene.warnings.extend(dupes);
 }

@@ -1,16 +1,235 @@
-//! (being written)
-use crate::error::{DataError, Result};
-use crate::scene::Scene;
-use std::path::Path;
+//! NeRF-synthetic / instant-ngp `transforms*.json`.
+//!
+//! Camera parameters may be global or per frame: `fl_x fl_y cx cy w h`, or
+//! `camera_angle_x` (and optionally `camera_angle_y`) with the principal point at the image
+//! centre; OpenCV distortion `k1 k2 p1 p2` (`k3` too); `aabb_scale`. Poses
+//! (`transform_matrix`) are camera-to-world in the OpenGL/Blender convention and are
+//! converted to OpenCV here. `file_path` is relative to the JSON file, with or without an
+//! extension (NeRF-synthetic writes `./train/r_0`). A folder holding `transforms_train.json`,
+//! `transforms_val.json` and `transforms_test.json` is read as one scene with those splits;
+//! a single `transforms.json` is all training frames (the loader then holds out every
+//! N-th view). instant-ngp's optional `depth_path` with `integer_depth_scale` (world units
+//! per stored integer) is read as metric depth; RGBA images are composited on the
+//! background when decoded.
 
-pub fn detect(_path: &Path) -> bool {
-    false
+use crate::error::{read_text, DataError, Result};
+use crate::formats::{check_intrinsics, pose_from_c2w, resolve_image_path};
+use crate::scene::{DepthEncoding, DepthKind, DepthSource, Format, Frame, Scene, Split};
+use geom::{Convention, Distortion, Intrinsics};
+use serde_json::{Map, Value};
+use std::path::{Path, PathBuf};
+
+/// The split files of a folder, in the order they are read.
+const SPLIT_FILES: [(&str, Split); 4] = [
+    ("transforms.json", Split::Train),
+    ("transforms_train.json", Split::Train),
+    ("transforms_val.json", Split::Val),
+    ("transforms_test.json", Split::Test),
+];
+
+fn is_transforms_name(p: &Path) -> bool {
+    p.file_name()
+        .and_then(|n| n.to_str())
+        .map(|n| n.starts_with("transforms") && n.ends_with(".json"))
+        .unwrap_or(false)
+}
+
+pub fn detect(path: &Path) -> bool {
+    if path.is_file() {
+        return is_transforms_name(path);
+    }
+    SPLIT_FILES.iter().any(|(name, _)| path.join(name).is_file())
+}
+
+/// The JSON files to read with their splits.
+fn files(path: &Path) -> Vec<(PathBuf, Split)> {
+    if path.is_file() {
+        let split = match path.file_name().and_then(|n| n.to_str()) {
+            Some("transforms_val.json") => Split::Val,
+            Some("transforms_test.json") => Split::Test,
+            _ => Split::Train,
+        };
+        return vec![(path.to_path_buf(), split)];
+    }
+    if path.join("transforms.json").is_file() {
+        return vec![(path.join("transforms.json"), Split::Train)];
+    }
+    SPLIT_FILES[1..].iter().map(|(n, s)| (path.join(n), *s)).filter(|(p, _)| p.is_file()).collect()
+}
+
+/// A number from the frame's object, falling back to the file's top level.
+fn number(frame: &Map<String, Value>, top: &Map<String, Value>, key: &str, path: &Path, name: &str) -> Result<Option<f64>> {
+    match frame.get(key).or_else(|| top.get(key)) {
+        None | Some(Value::Null) => Ok(None),
+        Some(v) => v
+            .as_f64()
+            .map(Some)
+            .ok_or_else(|| DataError::invalid(path, format!("frame {name}: '{key}' must be a number, found {v}"))),
+    }
+}
+
+fn matrix(v: &Value, path: &Path, name: &str) -> Result<glam::DMat4> {
+    let bad = || DataError::invalid(path, format!("frame {name}: 'transform_matrix' must be a 4×4 (or 3×4) array of numbers"));
+    let rows = v.as_array().ok_or_else(bad)?;
+    if rows.len() != 4 && rows.len() != 3 {
+        return Err(bad());
+    }
+    let mut m = [[0.0, 0.0, 0.0, 1.0]; 4];
+    for (r, row) in rows.iter().enumerate() {
+        let row = row.as_array().filter(|r| r.len() == 4).ok_or_else(bad)?;
+        for (c, x) in row.iter().enumerate() {
+            // JSON has no NaN; null stands in for it in files written by some tools.
+            m[r][c] = match x {
+                Value::Null => f64::NAN,
+                x => x.as_f64().ok_or_else(bad)?,
+            };
+        }
+    }
+    Ok(glam::DMat4::from_cols_array_2d(&m).transpose())
+}
+
+fn read_file(json_path: &Path, split: Split, scene: &mut Scene) -> Result<()> {
+    let text = read_text(json_path)?;
+    let root: Value = serde_json::from_str(&text)
+        .map_err(|e| DataError::invalid(json_path, format!("invalid JSON (line {}, column {}): {e}", e.line(), e.column())))?;
+    let top = root.as_object().ok_or_else(|| DataError::invalid(json_path, "the top level must be a JSON object"))?;
+    let frames = top
+        .get("frames")
+        .and_then(Value::as_array)
+        .ok_or_else(|| DataError::invalid(json_path, "missing the 'frames' array"))?;
+    let base = json_path.parent().unwrap_or(Path::new("."));
+    if let Some(s) = top.get("aabb_scale").and_then(Value::as_f64) {
+        scene.aabb_scale = Some(s);
+    }
+    let depth_scale = top.get("integer_depth_scale").and_then(Value::as_f64);
+    for (i, fv) in frames.iter().enumerate() {
+        let f = fv.as_object().ok_or_else(|| DataError::invalid(json_path, format!("frame {i} is not a JSON object")))?;
+        let file_path = f
+            .get("file_path")
+            .and_then(Value::as_str)
+            .ok_or_else(|| DataError::invalid(json_path, format!("frame {i} has no 'file_path'")))?;
+        let name = Path::new(file_path).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| i.to_string());
+        let image_path = resolve_image_path(&base.join(file_path));
+        let num = |k: &str| number(f, top, k, json_path, &name);
+        let (w, h) = match (num("w")?, num("h")?) {
+            (Some(w), Some(h)) => (w as u32, h as u32),
+            _ => crate::image::image_size(&image_path)?,
+        };
+        let fx = match (num("fl_x")?, num("camera_angle_x")?) {
+            (Some(fx), _) => fx,
+            (None, Some(a)) => 0.5 * w as f64 / (0.5 * a).tan(),
+            (None, None) => {
+                return Err(DataError::invalid(json_path, format!("frame {name}: no focal length ('fl_x' or 'camera_angle_x')")))
+            }
+        };
+        let fy = match (num("fl_y")?, num("camera_angle_y")?) {
+            (Some(fy), _) => fy,
+            (None, Some(a)) => 0.5 * h as f64 / (0.5 * a).tan(),
+            (None, None) => fx,
+        };
+        let distortion = Distortion {
+            k1: num("k1")?.unwrap_or(0.0),
+            k2: num("k2")?.unwrap_or(0.0),
+            p1: num("p1")?.unwrap_or(0.0),
+            p2: num("p2")?.unwrap_or(0.0),
+            k3: num("k3")?.unwrap_or(0.0),
+        };
+        let intrinsics = Intrinsics {
+            fx,
+            fy,
+            cx: num("cx")?.unwrap_or(0.5 * w as f64),
+            cy: num("cy")?.unwrap_or(0.5 * h as f64),
+            width: w,
+            height: h,
+            distortion,
+        };
+        check_intrinsics(&intrinsics, json_path, &name)?;
+        let m = f
+            .get("transform_matrix")
+            .ok_or_else(|| DataError::invalid(json_path, format!("frame {name} has no 'transform_matrix'")))?;
+        let pose = pose_from_c2w(matrix(m, json_path, &name)?, Convention::OpenGl, json_path, &name)?;
+        let depth = match f.get("depth_path").and_then(Value::as_str) {
+            Some(dp) => Some(DepthSource {
+                path: resolve_image_path(&base.join(dp)),
+                encoding: DepthEncoding::Png16 {
+                    world_per_unit: number(f, top, "integer_depth_scale", json_path, &name)?.or(depth_scale).unwrap_or(0.001),
+                },
+                kind: DepthKind::Metric,
+            }),
+            None => None,
+        };
+        let mask_path = f.get("mask_path").and_then(Value::as_str).map(|m| resolve_image_path(&base.join(m)));
+        scene.frames.push(Frame { name, image_path, intrinsics, pose, split, depth, normal_path: None, mask_path });
+    }
+    Ok(())
 }
 
 pub fn read(path: &Path) -> Result<Scene> {
-    Err(DataError::invalid(path, "not yet supported"))
+    let files = files(path);
+    if files.is_empty() {
+        return Err(DataError::invalid(path, "no transforms*.json found"));
+    }
+    let mut scene = Scene::empty(Format::TransformsJson, path.to_path_buf(), Convention::OpenGl);
+    for (p, split) in &files {
+        read_file(p, *split, &mut scene)?;
+    }
+    Ok(scene)
 }
 
-pub fn write(_scene: &Scene, dir: &Path) -> Result<()> {
-    Err(DataError::invalid(dir, "not yet supported"))
+/// Stored depth resolution of the writer: 0.1 mm per integer (a 16-bit PNG then reaches 6.5 m).
+pub const WRITE_DEPTH_SCALE: f64 = 1e-4;
+
+/// Writes a decoded scene as `transforms.json` with `rgb/NAME.png` and, when the scene
+/// has depth, `depth/NAME.png` (16-bit, `integer_depth_scale` world units per integer).
+/// Camera parameters are written per frame.
+pub fn write(scene: &Scene, dir: &Path) -> Result<()> {
+    if !scene.is_decoded() {
+        return Err(DataError::invalid(dir, "the scene must be decoded before it is written"));
+    }
+    crate::error::create_dir(&dir.join("rgb"))?;
+    let has_depth = scene.depths.iter().any(|d| d.is_some());
+    if has_depth {
+        crate::error::create_dir(&dir.join("depth"))?;
+    }
+    let mut frames = Vec::with_capacity(scene.frames.len());
+    for (i, f) in scene.frames.iter().enumerate() {
+        let k = &f.intrinsics;
+        let img = &scene.images[i];
+        let rgb_rel = format!("rgb/{}.png", f.name);
+        crate::error::write_file(&dir.join(&rgb_rel), &img.to_png())?;
+        let c2w = f.pose.to_c2w(Convention::OpenGl);
+        let rows: Vec<Vec<f64>> = (0..4).map(|r| c2w.row(r).to_array().to_vec()).collect();
+        let mut o = serde_json::json!({
+            "file_path": rgb_rel,
+            "fl_x": k.fx, "fl_y": k.fy, "cx": k.cx, "cy": k.cy, "w": k.width, "h": k.height,
+            "k1": k.distortion.k1, "k2": k.distortion.k2, "p1": k.distortion.p1, "p2": k.distortion.p2,
+            "transform_matrix": rows,
+        });
+        if let Some(Some(d)) = scene.depths.get(i) {
+            let rel = format!("depth/{}.png", f.name);
+            let data: Vec<u16> = d
+                .data
+                .iter()
+                .map(|&v| {
+                    if v == 0 {
+                        0
+                    } else {
+                        ((v as f64 * d.world_per_unit / WRITE_DEPTH_SCALE).round() as u32).clamp(1, 65535) as u16
+                    }
+                })
+                .collect();
+            crate::error::write_file(&dir.join(&rel), &crate::image::depth_to_png(d.width, d.height, &data))?;
+            o["depth_path"] = Value::from(rel);
+        }
+        frames.push(o);
+    }
+    let mut top = serde_json::json!({ "frames": frames });
+    if has_depth {
+        top["integer_depth_scale"] = Value::from(WRITE_DEPTH_SCALE);
+    }
+    if let Some(s) = scene.aabb_scale {
+        top["aabb_scale"] = Value::from(s);
+    }
+    let text = serde_json::to_string_pretty(&top).map_err(|e| DataError::invalid(dir, e.to_string()))?;
+    crate::error::write_file(&dir.join("transforms.json"), text.as_bytes())
 }
