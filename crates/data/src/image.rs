@@ -118,7 +118,8 @@ pub(crate) fn encode_png(data: &[u8], width: u32, height: u32, color: image::Ext
 
 /// Encodes 16-bit depth as a grayscale PNG.
 pub fn depth_to_png(width: u32, height: u32, data: &[u16]) -> Vec<u8> {
-    let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_be_bytes()).collect();
+    // The encoder takes 16-bit samples in native byte order and writes them big-endian.
+    let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_ne_bytes()).collect();
     encode_png(&bytes, width, height, image::ExtendedColorType::L16)
 }
 
@@ -137,6 +138,9 @@ fn open_image(path: &Path) -> Result<image::DynamicImage> {
 /// Size of an image from its header, without decoding the pixels.
 pub fn image_size(path: &Path) -> Result<(u32, u32)> {
     let (w, h) = image::image_dimensions(path).map_err(|e| match e {
+        image::ImageError::IoError(io) if io.kind() == std::io::ErrorKind::UnexpectedEof => {
+            DataError::invalid(path, "cannot read image header: the file is empty or truncated")
+        }
         image::ImageError::IoError(io) => DataError::io(path, io),
         e => DataError::invalid(path, format!("cannot read image header: {e}")),
     })?;

@@ -11,8 +11,9 @@
 //!    cameras can all see); otherwise the camera positions' box grown by its own size
 //!    (a rough guess for rooms without depth, reported as such).
 //!
-//! The **kind** is indoor when most cameras lie inside the bounds (seen from inside), and
-//! then the camera positions are added to the bounds. The **normalisation** maps the
+//! The **kind** is indoor when most cameras lie inside the bounds (seen from inside) or all
+//! look roughly the same way (mean viewing direction longer than 0.9: a stretch of a room
+//! scan), and then the camera positions are added to the bounds. The **normalisation** maps the
 //! bounds into [-1, 1]³ with a 10 % margin, unless the dataset brings its own (IDR's
 //! `scale_mat`). The **held-out split** is the dataset's own test split when it has one,
 //! else every `holdout_every`-th frame starting with frame 0 (the LLFF/NeRF convention).
@@ -243,9 +244,14 @@ pub fn axes_convergence(frames: &[Frame]) -> Option<(DVec3, bool)> {
     Some((c, in_front * 10 >= frames.len() * 9))
 }
 
+/// Indoor when most cameras are inside the bounds, or when they all look roughly the same
+/// way (a forward-facing stretch of a room scan, as a short RGB-D sequence is): an object
+/// capture looks at its subject from directions spread over a wide arc.
 fn kind_from_cameras(scene: &Scene, bounds: &Aabb) -> SceneKind {
+    let n = scene.frames.len();
     let inside = scene.frames.iter().filter(|f| bounds.contains(f.pose.center())).count();
-    if inside * 2 > scene.frames.len() {
+    let mean_forward = scene.frames.iter().map(|f| f.pose.forward()).sum::<DVec3>() / n.max(1) as f64;
+    if inside * 2 > n || mean_forward.length() > 0.9 {
         SceneKind::Indoor
     } else {
         SceneKind::Object

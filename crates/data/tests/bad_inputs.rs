@@ -1,0 +1,141 @@
+//! The catalogue of bad inputs: each kind gives an error that names the offending file
+//! and says what is wrong, never a panic.
+
+mod common;
+use common::small_scene;
+use data::LoadOptions;
+use std::path::Path;
+
+/// A valid transforms.json dataset of 3 frames in a fresh temporary folder.
+fn valid_dataset() -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    data::formats::transforms_json::write(&small_scene(3, 24, 16), dir.path()).unwrap();
+    dir
+}
+
+fn load_err(p: &Path) -> String {
+    match data::load(p, &LoadOptions::default()) {
+        Ok(_) => panic!("loading {} should fail", p.display()),
+        Err(e) => e.to_string(),
+    }
+}
+
+fn edit_json(dir: &Path, f: impl FnOnce(&mut serde_json::Value)) {
+    let p = dir.join("transforms.json");
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    f(&mut v);
+    std::fs::write(&p, serde_json::to_string(&v).unwrap()).unwrap();
+}
+
+fn assert_names(msg: &str, file: &str, what: &str) {
+    assert!(msg.contains(file), "error should name {file}: {msg}");
+    assert!(msg.contains(what), "error should say '{what}': {msg}");
+}
+
+#[test]
+fn missing_image() {
+    let d = valid_dataset();
+    std::fs::remove_file(d.path().join("rgb/0001.png")).unwrap();
+    assert_names(&load_err(d.path()), "0001.png", "not found");
+}
+
+#[test]
+fn unreadable_image() {
+    let d = valid_dataset();
+    std::fs::write(d.path().join("rgb/0002.png"), b"this is not a png").unwrap();
+    assert_names(&load_err(d.path()), "0002.png", "cannot read image");
+}
+
+#[test]
+fn empty_image_file() {
+    let d = valid_dataset();
+    std::fs::write(d.path().join("rgb/0000.png"), b"").unwrap();
+    assert_names(&load_err(d.path()), "0000.png", "image");
+}
+
+#[test]
+fn truncated_json() {
+    let d = valid_dataset();
+    let p = d.path().join("transforms.json");
+    let text = std::fs::read_to_string(&p).unwrap();
+    std::fs::write(&p, &text[..text.len() / 2]).unwrap();
+    assert_names(&load_err(d.path()), "transforms.json", "invalid JSON");
+}
+
+#[test]
+fn nan_pose() {
+    let d = valid_dataset();
+    edit_json(d.path(), |v| v["frames"][1]["transform_matrix"][0][3] = serde_json::Value::Null);
+    assert_names(&load_err(d.path()), "transforms.json", "non-finite");
+}
+
+#[test]
+fn singular_pose() {
+    let d = valid_dataset();
+    edit_json(d.path(), |v| v["frames"][0]["transform_matrix"][2] = serde_json::json!([0.0, 0.0, 0.0, 1.0]));
+    assert_names(&load_err(d.path()), "transforms.json", "singular");
+}
+
+#[test]
+fn zero_size_camera() {
+    let d = valid_dataset();
+    edit_json(d.path(), |v| {
+        v["frames"][0]["w"] = 0.into();
+        v["frames"][0]["h"] = 0.into();
+    });
+    assert_names(&load_err(d.path()), "transforms.json", "0×0");
+}
+
+#[test]
+fn image_size_disagrees_with_camera() {
+    let d = valid_dataset();
+    edit_json(d.path(), |v| v["frames"][2]["w"] = 100.into());
+    assert_names(&load_err(d.path()), "0002.png", "its camera");
+}
+
+#[test]
+fn empty_scene() {
+    let d = valid_dataset();
+    edit_json(d.path(), |v| v["frames"] = serde_json::json!([]));
+    assert_names(&load_err(d.path()), d.path().to_str().unwrap(), "no frames");
+}
+
+#[test]
+fn unknown_format() {
+    let d = tempfile::tempdir().unwrap();
+    std::fs::write(d.path().join("notes.txt"), "hello").unwrap();
+    assert_names(&load_err(d.path()), d.path().to_str().unwrap(), "unknown scene format");
+    assert_names(&load_err(&d.path().join("nope")), "nope", "no such file");
+}
+
+/// A MonoSDF dataset of 3 frames.
+fn valid_monosdf() -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    data::formats::idr_npz::write(&small_scene(3, 24, 16), dir.path()).unwrap();
+    dir
+}
+
+#[test]
+fn truncated_npz() {
+    let d = valid_monosdf();
+    let p = d.path().join("cameras.npz");
+    let bytes = std::fs::read(&p).unwrap();
+    std::fs::write(&p, &bytes[..bytes.len() / 3]).unwrap();
+    assert_names(&load_err(d.path()), "cameras.npz", "npz");
+}
+
+#[test]
+fn camera_and_image_counts_differ() {
+    let d = valid_monosdf();
+    std::fs::remove_file(d.path().join("000002_rgb.png")).unwrap();
+    assert_names(&load_err(d.path()), "cameras.npz", "3 cameras");
+}
+
+#[test]
+fn truncated_npy_cue() {
+    let d = valid_monosdf();
+    let p = d.path().join("000001_depth.npy");
+    let bytes = std::fs::read(&p).unwrap();
+    std::fs::write(&p, &bytes[..bytes.len() - 10]).unwrap();
+    assert_names(&load_err(d.path()), "000001_depth.npy", "truncated");
+}
