@@ -1,16 +1,660 @@
-//! (being written)
-use crate::error::{DataError, Result};
-use crate::scene::Scene;
-use std::path::Path;
+//! 7-Scenes style RGB-D frames: `frame-NNNNNN.color.{png,jpg}`, `frame-NNNNNN.depth.png`
+//! (16-bit millimetres, 0 = invalid) and `frame-NNNNNN.pose.txt` (4×4 camera-to-world,
+//! OpenCV axes), with one `camera-intrinsics.txt` (3×3 K, row-major).
+//!
+//! Frames are read from the given folder, else from its `rgbd-frames/` subfolder (the
+//! 3DMatch packaging), else from all its `seq-XX/` folders in order (the original 7-Scenes
+//! layout). `camera-intrinsics.txt` is looked for in the given folder, then its parent.
+//!
+//! The original 7-Scenes depth comes from the Kinect's depth camera and is not registered
+//! to the colour images; it is used as given, aligned pixel for pixel.
+//!
+//! ```no_run
+//! let scene = data::formats::rgbd_frames::read(std::path::Path::new("7scenes/chess"))?;
+//! println!("{} frames", scene.frames.len());
+//! # Ok::<(), data::DataError>(())
+//! ```
 
-pub fn detect(_path: &Path) -> bool {
-    false
+use super::{natural_key, parse_mat4_rows, parse_numbers, pose_from_c2w};
+use crate::error::{self, DataError, Result};
+use crate::image::{depth_to_png, DepthMap};
+use crate::scene::{DepthEncoding, DepthKind, DepthSource, Format, Frame, Scene, Split};
+use geom::{Convention, Intrinsics};
+use glam::DMat4;
+use std::path::{Path, PathBuf};
+
+const INTRINSICS_FILE: &str = "camera-intrinsics.txt";
+const POSE_SUFFIX: &str = ".pose.txt";
+
+/// True for a folder with `frame-N.pose.txt` files in it, in `rgbd-frames/` or in `seq-XX/`
+/// folders. `camera-intrinsics.txt` is not required here, so that a missing one is reported
+/// by [`read`] rather than as an unknown format.
+pub fn detect(path: &Path) -> bool {
+    path.is_dir() && !frame_dirs(path).0.is_empty()
 }
 
+/// Reads the described scene: every frame with a pose file, sorted naturally within each
+/// folder, folders in order.
 pub fn read(path: &Path) -> Result<Scene> {
-    Err(DataError::invalid(path, "not yet supported"))
+    let (dirs, in_sequences) = frame_dirs(path);
+    if dirs.is_empty() {
+        return Err(DataError::invalid(path, "no frame-N.pose.txt files here, in rgbd-frames/ or in seq-XX/ folders"));
+    }
+    let mut scene = Scene::empty(Format::RgbdFrames, path.to_path_buf(), Convention::OpenCv);
+    let k_file = find_intrinsics(path)?;
+    let k_matrix = read_k(&k_file, &mut scene.warnings)?;
+
+    // Frame names carry the sequence when there are sequences, since numbers restart in each.
+    let mut without_depth = Vec::new();
+    let mut intrinsics: Option<Intrinsics> = None;
+    for dir in &dirs {
+        for stem in frame_stems(dir)? {
+            let name = match (in_sequences, dir.file_name()) {
+                (true, Some(seq)) => format!("{}_{stem}", seq.to_string_lossy()),
+                _ => stem.clone(),
+            };
+            let image_path = color_path(dir, &stem);
+            let k = match intrinsics {
+                Some(k) => k,
+                None => {
+                    let (width, height) = crate::image::image_size(&image_path)?;
+                    let [[fx, _, cx], [_, fy, cy], _] = k_matrix;
+                    let k = Intrinsics::pinhole(fx, fy, cx, cy, width, height);
+                    super::check_intrinsics(&k, &k_file, &name)?;
+                    *intrinsics.insert(k)
+                }
+            };
+            let pose_file = dir.join(format!("{stem}{POSE_SUFFIX}"));
+            let pose = read_pose(&pose_file, &name)?;
+            let depth_path = dir.join(format!("{stem}.depth.png"));
+            let depth = if depth_path.is_file() {
+                Some(mm_png_depth(depth_path))
+            } else {
+                without_depth.push(name.clone());
+                None
+            };
+            scene.frames.push(Frame {
+                name,
+                image_path,
+                intrinsics: k,
+                pose,
+                split: Split::Train,
+                depth,
+                normal_path: None,
+                mask_path: None,
+            });
+        }
+    }
+    if !without_depth.is_empty() && without_depth.len() < scene.frames.len() {
+        scene.warnings.push(format!(
+            "{} of {} frames have no depth file (frame-N.depth.png): {}",
+            without_depth.len(),
+            scene.frames.len(),
+            name_list(&without_depth)
+        ));
+    }
+    Ok(scene)
 }
 
-pub fn write(_scene: &Scene, dir: &Path) -> Result<()> {
-    Err(DataError::invalid(dir, "not yet supported"))
+/// Writes a decoded scene as `dir/camera-intrinsics.txt` and `dir/rgbd-frames/`. All frames
+/// must share one undistorted camera. Frame names of the form `frame-N` are kept; otherwise
+/// frames are numbered in order.
+pub fn write(scene: &Scene, dir: &Path) -> Result<()> {
+    check_decoded(scene, dir, "RGB-D frames")?;
+    let k = single_camera(scene, dir, "RGB-D frames")?;
+    let depths = depths_in_mm(scene, dir)?;
+    let keep_names = {
+        let mut seen = std::collections::HashSet::new();
+        scene.frames.iter().all(|f| is_frame_name(&f.name) && seen.insert(f.name.as_str()))
+    };
+    let frames_dir = dir.join("rgbd-frames");
+    error::create_dir(&frames_dir)?;
+    for (i, f) in scene.frames.iter().enumerate() {
+        let stem = if keep_names { f.name.clone() } else { format!("frame-{i:06}") };
+        error::write_file(&frames_dir.join(format!("{stem}.color.png")), &scene.images[i].to_png())?;
+        if let Some(mm) = &depths[i] {
+            error::write_file(&frames_dir.join(format!("{stem}.depth.png")), &depth_to_png(k.width, k.height, mm))?;
+        }
+        error::write_file(
+            &frames_dir.join(format!("{stem}{POSE_SUFFIX}")),
+            mat4_text(f.pose.to_c2w(Convention::OpenCv)).as_bytes(),
+        )?;
+    }
+    let k_text = format!("{} 0 {}\n0 {} {}\n0 0 1\n", k.fx, k.cx, k.fy, k.cy);
+    error::write_file(&dir.join(INTRINSICS_FILE), k_text.as_bytes())
+}
+
+/// `frame-` followed by digits.
+fn is_frame_name(name: &str) -> bool {
+    name.strip_prefix("frame-").is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+}
+
+fn has_frames(dir: &Path) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|mut entries| {
+        entries.any(|e| {
+            e.ok().is_some_and(|e| {
+                e.file_name().to_str().is_some_and(|n| n.starts_with("frame-") && n.ends_with(POSE_SUFFIX))
+            })
+        })
+    })
+}
+
+/// The folders holding frames, in reading order, and whether they are `seq-XX` folders.
+fn frame_dirs(path: &Path) -> (Vec<PathBuf>, bool) {
+    if has_frames(path) {
+        return (vec![path.to_path_buf()], false);
+    }
+    let packaged = path.join("rgbd-frames");
+    if has_frames(&packaged) {
+        return (vec![packaged], false);
+    }
+    let Ok(entries) = std::fs::read_dir(path) else {
+        return (Vec::new(), false);
+    };
+    let mut seqs: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("seq")) && has_frames(p))
+        .collect();
+    seqs.sort_by_cached_key(|p| {
+        natural_key(&p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default())
+    });
+    (seqs, true)
+}
+
+/// Stems (`frame-000150`) of the frames of one folder, sorted naturally.
+fn frame_stems(dir: &Path) -> Result<Vec<String>> {
+    let mut stems: Vec<String> = super::list_dir(dir)?
+        .iter()
+        .filter_map(|p| p.file_name()?.to_str()?.strip_suffix(POSE_SUFFIX).map(str::to_string))
+        .filter(|s| s.starts_with("frame-"))
+        .collect();
+    stems.sort_by_cached_key(|s| natural_key(s));
+    Ok(stems)
+}
+
+/// The colour image of a frame: PNG, else JPEG; the PNG path when neither exists, so the
+/// loader's error names it.
+fn color_path(dir: &Path, stem: &str) -> PathBuf {
+    let png = dir.join(format!("{stem}.color.png"));
+    if png.is_file() {
+        return png;
+    }
+    let jpg = dir.join(format!("{stem}.color.jpg"));
+    if jpg.is_file() {
+        return jpg;
+    }
+    png
+}
+
+fn find_intrinsics(path: &Path) -> Result<PathBuf> {
+    let here = path.join(INTRINSICS_FILE);
+    if here.is_file() {
+        return Ok(here);
+    }
+    let parent = path.parent().map(|p| p.join(INTRINSICS_FILE));
+    if let Some(p) = parent.as_ref().filter(|p| p.is_file()) {
+        return Ok(p.clone());
+    }
+    let also = parent.map(|p| format!(" (nor {})", p.display())).unwrap_or_default();
+    Err(DataError::invalid(
+        &here,
+        format!(
+            "not found{also}; RGB-D frames need the 3×3 camera matrix K, row-major, in {INTRINSICS_FILE} \
+             (for the original 7-Scenes Kinect data: 585 0 320 / 0 585 240 / 0 0 1)"
+        ),
+    ))
+}
+
+/// Reads K (3×3, row-major). Skew is not modelled: a non-zero one is dropped with a warning.
+fn read_k(path: &Path, warnings: &mut Vec<String>) -> Result<[[f64; 3]; 3]> {
+    let text = error::read_text(path)?;
+    let mut v = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        v.extend(parse_numbers(line, path, i + 1)?);
+    }
+    if v.len() != 9 {
+        return Err(DataError::invalid(
+            path,
+            format!("expected the 9 numbers of a 3×3 camera matrix, found {}", v.len()),
+        ));
+    }
+    let k = [[v[0], v[1], v[2]], [v[3], v[4], v[5]], [v[6], v[7], v[8]]];
+    let lower = [k[1][0], k[2][0], k[2][1], k[2][2] - 1.0];
+    if lower.iter().any(|x| x.is_nan() || x.abs() > 1e-9) {
+        return Err(DataError::invalid(
+            path,
+            format!("not a camera matrix: expected [fx s cx; 0 fy cy; 0 0 1], found {k:?}"),
+        ));
+    }
+    if k[0][1] != 0.0 {
+        warnings.push(format!("{}: skew {} ignored; pixels are taken as rectangular", path.display(), k[0][1]));
+    }
+    Ok(k)
+}
+
+fn read_pose(path: &Path, frame: &str) -> Result<geom::Pose> {
+    let text = error::read_text(path)?;
+    let mut v = Vec::with_capacity(16);
+    for (i, line) in text.lines().enumerate() {
+        v.extend(parse_numbers(line, path, i + 1)?);
+    }
+    let m = parse_mat4_rows(&v, path, "camera-to-world pose")?;
+    pose_from_c2w(m, Convention::OpenCv, path, frame)
+}
+
+/// A 16-bit millimetre depth PNG. In 7-Scenes 65535 also marks invalid pixels; it is left
+/// as a value (65.5 m) here, for the loader's depth-range masking to drop.
+pub(crate) fn mm_png_depth(path: PathBuf) -> DepthSource {
+    DepthSource { path, encoding: DepthEncoding::Png16 { world_per_unit: 0.001 }, kind: DepthKind::Metric }
+}
+
+/// Up to ten names, then a count of the rest.
+pub(crate) fn name_list(names: &[String]) -> String {
+    let shown: Vec<&str> = names.iter().take(10).map(String::as_str).collect();
+    match names.len().saturating_sub(10) {
+        0 => shown.join(", "),
+        more => format!("{} and {more} more", shown.join(", ")),
+    }
+}
+
+/// A 4×4 matrix as four lines of four numbers, as Neural RGB-D's `poses.txt` and 7-Scenes's
+/// pose files hold them. Shortest round-trip formatting keeps every digit.
+pub(crate) fn mat4_text(m: DMat4) -> String {
+    (0..4)
+        .map(|r| {
+            let row = m.row(r);
+            format!("{} {} {} {}\n", row.x, row.y, row.z, row.w)
+        })
+        .collect()
+}
+
+/// Checks, before a writer creates anything, that the scene is decoded and its images and
+/// depths have their cameras' sizes.
+pub(crate) fn check_decoded(scene: &Scene, dir: &Path, format: &str) -> Result<()> {
+    if scene.images.len() != scene.frames.len() {
+        return Err(DataError::invalid(
+            dir,
+            format!(
+                "cannot write {format}: the scene has {} frames but {} decoded images; load it with decoding on",
+                scene.frames.len(),
+                scene.images.len()
+            ),
+        ));
+    }
+    if !scene.depths.is_empty() && scene.depths.len() != scene.frames.len() {
+        return Err(DataError::invalid(
+            dir,
+            format!(
+                "cannot write {format}: the scene has {} frames but {} depth entries",
+                scene.frames.len(),
+                scene.depths.len()
+            ),
+        ));
+    }
+    for (i, (f, img)) in scene.frames.iter().zip(&scene.images).enumerate() {
+        let k = &f.intrinsics;
+        if (img.width, img.height) != (k.width, k.height) {
+            return Err(DataError::invalid(
+                dir,
+                format!(
+                    "frame {}: the image is {}×{} but its camera is {}×{}",
+                    f.name, img.width, img.height, k.width, k.height
+                ),
+            ));
+        }
+        if let Some(Some(d)) = scene.depths.get(i) {
+            if (d.width, d.height) != (k.width, k.height) {
+                return Err(DataError::invalid(
+                    dir,
+                    format!(
+                        "frame {}: the depth map is {}×{} but its camera is {}×{}",
+                        f.name, d.width, d.height, k.width, k.height
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The one camera all frames share, for formats that store a single camera without
+/// distortion.
+pub(crate) fn single_camera(scene: &Scene, dir: &Path, format: &str) -> Result<Intrinsics> {
+    let Some(first) = scene.frames.first() else {
+        return Err(DataError::invalid(dir, format!("cannot write {format}: the scene has no frames")));
+    };
+    let k = first.intrinsics;
+    for f in &scene.frames {
+        if f.intrinsics != k {
+            return Err(DataError::invalid(
+                dir,
+                format!(
+                    "cannot write {format}: it stores one camera, but frame {} has other intrinsics than frame {}",
+                    f.name, first.name
+                ),
+            ));
+        }
+    }
+    if !k.distortion.is_none() {
+        return Err(DataError::invalid(
+            dir,
+            format!("cannot write {format}: it has no lens distortion, but the camera has {:?}", k.distortion),
+        ));
+    }
+    Ok(k)
+}
+
+/// The largest depth written, in millimetres: 65535 marks invalid pixels in 7-Scenes.
+const MAX_MM: f64 = 65534.0;
+
+/// Converts a depth map to millimetres for a 16-bit PNG, taking its world units as metres.
+/// Valid depths below half a millimetre stay valid (1 mm) rather than becoming holes.
+pub(crate) fn depth_to_mm(d: &DepthMap, dir: &Path, frame: &str) -> Result<Vec<u16>> {
+    let mm_per_unit = d.world_per_unit * 1000.0;
+    d.data
+        .iter()
+        .map(|&v| {
+            if v == 0 {
+                return Ok(0);
+            }
+            let mm = (v as f64 * mm_per_unit).round();
+            if mm.is_nan() || mm > MAX_MM {
+                return Err(DataError::invalid(
+                    dir,
+                    format!(
+                        "frame {frame}: depth {} m does not fit a 16-bit millimetre PNG (at most {} m)",
+                        v as f64 * d.world_per_unit,
+                        MAX_MM / 1000.0
+                    ),
+                ));
+            }
+            Ok(mm.max(1.0) as u16)
+        })
+        .collect()
+}
+
+/// Every frame's depth in millimetres (`None` where it has none), converted before any file
+/// is written so a depth out of range leaves no partial output.
+pub(crate) fn depths_in_mm(scene: &Scene, dir: &Path) -> Result<Vec<Option<Vec<u16>>>> {
+    scene
+        .frames
+        .iter()
+        .enumerate()
+        .map(|(i, f)| match scene.depths.get(i) {
+            Some(Some(d)) => depth_to_mm(d, dir, &f.name).map(Some),
+            _ => Ok(None),
+        })
+        .collect()
+}
+
+/// Small decoded scenes and round-trip checks shared by the format tests.
+#[cfg(test)]
+pub(crate) mod fixtures {
+    use crate::image::{load_depth, load_rgb, DepthMap, Image8};
+    use crate::scene::{Background, DepthKind, Format, Frame, Scene, Split};
+    use geom::{Convention, Intrinsics, Pose};
+    use glam::DVec3;
+    use std::path::PathBuf;
+
+    pub const W: u32 = 32;
+    pub const H: u32 = 24;
+
+    /// A decoded scene of `names.len()` frames of 32×24 pixels looking at a point near the
+    /// origin from different heights and sides, with a colour pattern and, optionally,
+    /// metric depth (pixel (0, 0) invalid).
+    pub fn decoded_scene(format: Format, names: &[&str], k: Intrinsics, with_depth: bool) -> Scene {
+        let mut scene = Scene::empty(format, PathBuf::from("in-memory"), Convention::OpenCv);
+        for (i, name) in names.iter().enumerate() {
+            let a = 0.2 + 1.3 * i as f64;
+            let eye = DVec3::new(2.0 * a.cos(), 2.0 * a.sin(), 0.5 + 0.3 * i as f64);
+            let pose = Pose::look_at(eye, DVec3::new(0.1, -0.2, 0.3), DVec3::Z).expect("eye and target differ");
+            scene.frames.push(Frame {
+                name: name.to_string(),
+                image_path: PathBuf::from(format!("{name}.png")),
+                intrinsics: k,
+                pose,
+                split: Split::Train,
+                depth: None,
+                normal_path: None,
+                mask_path: None,
+            });
+            let mut img = Image8::new(W, H);
+            for row in 0..H {
+                for col in 0..W {
+                    img.set(
+                        col,
+                        row,
+                        [(col * 7 + i as u32 * 30) as u8, (row * 11) as u8, ((col + row) * 3 + i as u32 * 50) as u8],
+                    );
+                }
+            }
+            scene.images.push(img);
+            let depth: Vec<f32> =
+                (0..W * H)
+                    .map(|p| {
+                        if p == 0 {
+                            0.0
+                        } else {
+                            1.0 + 0.02 * (p % W) as f32 + 0.03 * (p / W) as f32 + 0.25 * i as f32
+                        }
+                    })
+                    .collect();
+            scene.depths.push(with_depth.then(|| DepthMap::from_f32(W, H, &depth, DepthKind::Metric)));
+        }
+        scene
+    }
+
+    /// Names, intrinsics and poses of `read` agree with `orig`.
+    pub fn assert_same_cameras(orig: &Scene, read: &Scene) {
+        assert_eq!(orig.frames.len(), read.frames.len(), "frame count");
+        for (a, b) in orig.frames.iter().zip(&read.frames) {
+            assert_eq!(a.name, b.name);
+            let (ka, kb) = (&a.intrinsics, &b.intrinsics);
+            assert_eq!((ka.width, ka.height), (kb.width, kb.height), "{}", a.name);
+            for (x, y) in [(ka.fx, kb.fx), (ka.fy, kb.fy), (ka.cx, kb.cx), (ka.cy, kb.cy)] {
+                assert!((x - y).abs() < 1e-9, "{}: intrinsics {ka:?} vs {kb:?}", a.name);
+            }
+            assert_eq!(ka.distortion, kb.distortion, "{}", a.name);
+            assert!(
+                (a.pose.center() - b.pose.center()).length() < 1e-5,
+                "{}: centre {:?} vs {:?}",
+                a.name,
+                a.pose,
+                b.pose
+            );
+            assert!(
+                (a.pose.rotation - b.pose.rotation).abs_diff_eq(glam::DMat3::ZERO, 1e-5),
+                "{}: {:?} vs {:?}",
+                a.name,
+                a.pose,
+                b.pose
+            );
+            assert_eq!(b.split, Split::Train);
+        }
+    }
+
+    /// The images (exactly) and depths (to the millimetre quantisation) read back from the
+    /// files `read` points at agree with `orig`'s decoded pixels.
+    pub fn assert_same_pixels(orig: &Scene, read: &Scene) {
+        for (i, f) in read.frames.iter().enumerate() {
+            let (img, _) = load_rgb(&f.image_path, 1, Background::White).expect("written image decodes");
+            assert_eq!(img, orig.images[i], "{}", f.name);
+            match (&orig.depths[i], &f.depth) {
+                (Some(d), Some(src)) => {
+                    let back = load_depth(src, 1).expect("written depth decodes");
+                    for row in 0..H {
+                        for col in 0..W {
+                            match (d.get(col, row), back.get(col, row)) {
+                                (Some(x), Some(y)) => {
+                                    assert!((x - y).abs() < 1e-3, "{} ({col}, {row}): {x} vs {y}", f.name)
+                                }
+                                (None, None) => {}
+                                other => panic!("{} ({col}, {row}): validity differs: {other:?}", f.name),
+                            }
+                        }
+                    }
+                }
+                (None, None) => {}
+                other => panic!("{}: depth presence differs: {other:?}", f.name),
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::fixtures::*;
+    use super::*;
+
+    fn names(n: usize) -> Vec<String> {
+        (0..n).map(|i| format!("frame-{:06}", i * 3 + 7)).collect()
+    }
+
+    fn write_scene(dir: &Path, n: usize) -> Scene {
+        let names = names(n);
+        let names: Vec<&str> = names.iter().map(String::as_str).collect();
+        let scene = decoded_scene(Format::RgbdFrames, &names, Intrinsics::pinhole(28.0, 29.5, 15.5, 12.25, W, H), true);
+        write(&scene, dir).expect("write");
+        scene
+    }
+
+    #[test]
+    fn round_trip() {
+        let tmp = tempfile::tempdir().unwrap();
+        let scene = write_scene(tmp.path(), 4);
+        assert!(detect(tmp.path()));
+        assert!(!super::super::colmap::detect(tmp.path()));
+        assert!(!super::super::neural_rgbd::detect(tmp.path()));
+        let back = read(tmp.path()).expect("read");
+        assert_eq!(back.format, Format::RgbdFrames);
+        assert_eq!(back.source_convention, Convention::OpenCv);
+        assert_same_cameras(&scene, &back);
+        assert_same_pixels(&scene, &back);
+        let frames_dir = tmp.path().join("rgbd-frames");
+        for f in &back.frames {
+            assert_eq!(f.image_path, frames_dir.join(format!("{}.color.png", f.name)));
+            let depth = f.depth.as_ref().expect("depth");
+            assert_eq!(depth.path, frames_dir.join(format!("{}.depth.png", f.name)));
+            assert_eq!(depth.encoding, DepthEncoding::Png16 { world_per_unit: 0.001 });
+            assert_eq!(depth.kind, DepthKind::Metric);
+        }
+        // Reading the frames folder itself finds the intrinsics in its parent.
+        let again = read(&frames_dir).expect("read frames folder");
+        assert_same_cameras(&scene, &again);
+    }
+
+    #[test]
+    fn sequences_are_read_in_order() {
+        let tmp = tempfile::tempdir().unwrap();
+        write_scene(&tmp.path().join("a"), 2);
+        write_scene(&tmp.path().join("b"), 3);
+        let root = tmp.path().join("scene");
+        std::fs::create_dir(&root).unwrap();
+        for (src, seq) in [("b", "seq-10"), ("a", "seq-2")] {
+            std::fs::rename(tmp.path().join(src).join("rgbd-frames"), root.join(seq)).unwrap();
+        }
+        std::fs::copy(tmp.path().join("a").join(INTRINSICS_FILE), root.join(INTRINSICS_FILE)).unwrap();
+        assert!(detect(&root));
+        let scene = read(&root).expect("read sequences");
+        let got: Vec<&str> = scene.frames.iter().map(|f| f.name.as_str()).collect();
+        assert_eq!(
+            got,
+            [
+                "seq-2_frame-000007",
+                "seq-2_frame-000010",
+                "seq-10_frame-000007",
+                "seq-10_frame-000010",
+                "seq-10_frame-000013"
+            ]
+        );
+        // A sequence folder on its own: intrinsics from the scene folder above it.
+        assert_eq!(read(&root.join("seq-10")).expect("read one sequence").frames.len(), 3);
+    }
+
+    #[test]
+    fn nan_pose_names_the_frame_file() {
+        let tmp = tempfile::tempdir().unwrap();
+        write_scene(tmp.path(), 3);
+        let bad = tmp.path().join("rgbd-frames").join("frame-000010.pose.txt");
+        std::fs::write(&bad, "1 0 0 nan\n0 1 0 0\n0 0 1 0\n0 0 0 1\n").unwrap();
+        let err = read(tmp.path()).expect_err("NaN pose must fail").to_string();
+        assert!(err.contains("frame-000010.pose.txt") && err.contains("non-finite"), "{err}");
+    }
+
+    #[test]
+    fn missing_intrinsics_is_named() {
+        let tmp = tempfile::tempdir().unwrap();
+        write_scene(tmp.path(), 2);
+        std::fs::remove_file(tmp.path().join(INTRINSICS_FILE)).unwrap();
+        assert!(detect(tmp.path()), "frames are still recognised");
+        let err = read(tmp.path()).expect_err("missing intrinsics must fail").to_string();
+        assert!(err.contains("camera-intrinsics.txt") && err.contains("not found"), "{err}");
+    }
+
+    #[test]
+    fn bad_intrinsics_and_pose_files() {
+        let tmp = tempfile::tempdir().unwrap();
+        write_scene(tmp.path(), 2);
+        std::fs::write(tmp.path().join(INTRINSICS_FILE), "585 0 320\n0 585 240\n").unwrap();
+        let err = read(tmp.path()).expect_err("short K").to_string();
+        assert!(err.contains("camera-intrinsics.txt") && err.contains("found 6"), "{err}");
+        std::fs::write(tmp.path().join(INTRINSICS_FILE), "585 0 320\n0 585 240\n0 0 1\n").unwrap();
+        let pose = tmp.path().join("rgbd-frames").join("frame-000007.pose.txt");
+        std::fs::write(&pose, "1 0 0 0\n0 1 0 0\n0 0 1 x\n0 0 0 1\n").unwrap();
+        let err = read(tmp.path()).expect_err("bad number").to_string();
+        assert!(err.contains("frame-000007.pose.txt") && err.contains("line 3"), "{err}");
+    }
+
+    #[test]
+    fn writer_refuses_what_the_format_cannot_hold() {
+        let tmp = tempfile::tempdir().unwrap();
+        let mut k = Intrinsics::pinhole(28.0, 28.0, 16.0, 12.0, W, H);
+        k.distortion.k1 = 0.1;
+        let scene = decoded_scene(Format::RgbdFrames, &["frame-0"], k, false);
+        let err = write(&scene, tmp.path()).expect_err("distortion").to_string();
+        assert!(err.contains("distortion"), "{err}");
+        let mut scene =
+            decoded_scene(Format::RgbdFrames, &["frame-0"], Intrinsics::pinhole(28.0, 28.0, 16.0, 12.0, W, H), false);
+        scene.depths[0] = Some(DepthMap::from_f32(W, H, &vec![80.0; (W * H) as usize], DepthKind::Metric));
+        let err = write(&scene, tmp.path()).expect_err("too deep").to_string();
+        assert!(err.contains("frame-0") && err.contains("16-bit"), "{err}");
+        assert!(!tmp.path().join("rgbd-frames").exists(), "nothing written on error");
+    }
+
+    #[test]
+    fn real_7scenes_frames() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/7scenes-50");
+        if !root.is_dir() {
+            println!("skipping: ../shared/data/7scenes-50 not found");
+            return;
+        }
+        assert!(detect(&root));
+        let scene = read(&root).expect("read 7-Scenes");
+        assert_eq!(scene.frames.len(), 50);
+        assert!(scene.warnings.is_empty(), "{:?}", scene.warnings);
+        assert_eq!(scene.frames[0].name, "frame-000150");
+        for f in &scene.frames {
+            let k = &f.intrinsics;
+            assert_eq!(
+                (k.fx, k.fy, k.cx, k.cy, k.width, k.height),
+                (585.0, 585.0, 320.0, 240.0, 640, 480),
+                "{}",
+                f.name
+            );
+            assert!(f.image_path.is_file(), "{}", f.image_path.display());
+            let depth = f.depth.as_ref().expect("depth present");
+            assert!(depth.path.is_file());
+            assert!((f.pose.rotation.determinant() - 1.0).abs() < 1e-9);
+        }
+        // Indoor depth in metres: a room, not kilometres or millimetres.
+        let d = crate::image::load_depth(scene.frames[0].depth.as_ref().expect("depth"), 1).expect("decode depth");
+        let valid: Vec<f64> = (0..d.height)
+            .flat_map(|r| (0..d.width).map(move |c| (c, r)))
+            .filter_map(|(c, r)| d.get(c, r))
+            .filter(|&z| z < 65.0)
+            .collect();
+        assert!(valid.len() > 1000);
+        let mean = valid.iter().sum::<f64>() / valid.len() as f64;
+        assert!((0.3..10.0).contains(&mean), "mean depth {mean} m");
+    }
 }
