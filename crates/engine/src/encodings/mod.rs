@@ -1,0 +1,103 @@
+//! Input encodings: each maps `input_dim` numbers per point to `output_dim` features, with an
+//! analytic backward pass for its parameters and for its inputs.
+//!
+//! Batches are row-major: `x` holds `n × input_dim` values, `out` holds `n × output_dim`.
+//! Grid encodings take positions in the unit cube [0, 1]³ (clamped); fields map their
+//! normalised frame into it.
+
+pub mod dense_grid;
+pub mod frequency;
+pub mod hash_grid;
+pub mod tensorf_vm;
+
+pub use dense_grid::DenseGrid;
+pub use frequency::Frequency;
+pub use hash_grid::{HashGrid, HashGridConfig};
+pub use tensorf_vm::TensorfVm;
+
+/// A differentiable encoding of points.
+pub trait Encoding: Send + Sync {
+    fn input_dim(&self) -> usize;
+    fn output_dim(&self) -> usize;
+    fn num_params(&self) -> usize {
+        self.params().len()
+    }
+    fn params(&self) -> &[f32];
+    fn params_mut(&mut self) -> &mut [f32];
+    /// Encodes `x.len() / input_dim` points into `out`.
+    fn forward(&self, x: &[f32], out: &mut [f32]);
+    /// Given `d_out` (∂L/∂out for the same points), adds ∂L/∂params into `d_params`
+    /// (length `num_params`) and, when `d_x` is given, writes ∂L/∂x into it.
+    fn backward(&self, x: &[f32], d_out: &[f32], d_params: &mut [f32], d_x: Option<&mut [f32]>);
+}
+
+/// Trilinear weights of the 8 corners of a cell and their derivatives with respect to the
+/// fractional position `w` (corner bit k of index c selects `w[k]` or `1 − w[k]`).
+#[inline(always)]
+pub(crate) fn trilinear(w: [f32; 3]) -> ([f32; 8], [[f32; 3]; 8]) {
+    let mut weights = [0.0; 8];
+    let mut grads = [[0.0; 3]; 8];
+    for c in 0..8 {
+        let s = [(c & 1) as f32, ((c >> 1) & 1) as f32, ((c >> 2) & 1) as f32];
+        let f = [
+            s[0] * w[0] + (1.0 - s[0]) * (1.0 - w[0]),
+            s[1] * w[1] + (1.0 - s[1]) * (1.0 - w[1]),
+            s[2] * w[2] + (1.0 - s[2]) * (1.0 - w[2]),
+        ];
+        let d = [2.0 * s[0] - 1.0, 2.0 * s[1] - 1.0, 2.0 * s[2] - 1.0];
+        weights[c] = f[0] * f[1] * f[2];
+        grads[c] = [d[0] * f[1] * f[2], f[0] * d[1] * f[2], f[0] * f[1] * d[2]];
+    }
+    (weights, grads)
+}
+
+/// Position of `x ∈ [0, 1]` on a grid with `res` cells: the cell index (in `0..res`) and
+/// the fraction within it. Points outside are clamped to the boundary, and the derivative
+/// of the fraction with respect to x is then zero (reported by the flag).
+#[inline(always)]
+pub(crate) fn grid_coord(x: f32, res: u32) -> (u32, f32, bool) {
+    let p = x * res as f32;
+    if !(p > 0.0) {
+        return (0, 0.0, false);
+    }
+    if p >= res as f32 {
+        return (res - 1, 1.0, false);
+    }
+    let i = (p as u32).min(res - 1);
+    (i, p - i as f32, true)
+}
+
+/// Deterministic small PRNG (SplitMix64) for parameter initialisation.
+#[derive(Debug, Clone)]
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    pub fn uniform(&mut self) -> f32 {
+        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    /// Uniform in [lo, hi).
+    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * self.uniform()
+    }
+
+    /// Standard normal (Box–Muller).
+    pub fn normal(&mut self) -> f32 {
+        let u1 = self.uniform().max(1e-12);
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
+    }
+}
