@@ -244,7 +244,9 @@ pub fn load_depth(src: &DepthSource, factor: u32) -> Result<DepthMap> {
                     ))
                 }
             };
-            let (data, nw, nh) = subsample(&luma, w, h, factor);
+            let (mut data, nw, nh) = subsample(&luma, w, h, factor);
+            // 65535 is the "no reading" value of Kinect-style sensors (7-Scenes), not a depth.
+            data.iter_mut().filter(|v| **v == u16::MAX).for_each(|v| *v = 0);
             Ok(DepthMap { width: nw, height: nh, data, world_per_unit, kind: src.kind })
         }
         DepthEncoding::Npy { world_per_unit } => {

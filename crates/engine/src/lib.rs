@@ -9,6 +9,7 @@
 
 pub mod adam;
 pub mod alloc;
+pub mod bench;
 pub mod encodings;
 pub mod gradcheck;
 pub mod linalg;

@@ -242,8 +242,8 @@ fn read_pose(path: &Path, frame: &str) -> Result<geom::Pose> {
     pose_from_c2w(m, Convention::OpenCv, path, frame)
 }
 
-/// A 16-bit millimetre depth PNG. In 7-Scenes 65535 also marks invalid pixels; it is left
-/// as a value (65.5 m) here, for the loader's depth-range masking to drop.
+/// A 16-bit millimetre depth PNG. In 7-Scenes 65535 also marks invalid pixels; the decoder
+/// (`image::load_depth`) treats it as invalid, like 0.
 pub(crate) fn mm_png_depth(path: PathBuf) -> DepthSource {
     DepthSource { path, encoding: DepthEncoding::Png16 { world_per_unit: 0.001 }, kind: DepthKind::Metric }
 }
