@@ -5,7 +5,8 @@
 //! Measured per thread count:
 //! * the default SDF field (hash grid + small MLP) forward + backward, samples/s;
 //! * the paper's NeuS SDF MLP (8×256, skip at 4, 6 frequencies) forward + backward;
-//! * the TensoRF VM density + appearance lookup (with its 144 → 27 basis) forward + backward;
+//! * the TensoRF VM density + appearance lookup forward + backward, alone and with its
+//!   144 → 27 appearance basis;
 //! * per dense layer shape: GFLOP/s of one plain `gemm` call over the whole batch, and of
 //!   the chunked calls the fused MLP makes;
 //! * the fused MLP against the same network composed from whole-batch `gemm` calls;
@@ -42,7 +43,10 @@ pub struct ThreadResult {
     /// Time the NeuS MLP's FLOPs would take at the measured plain-gemm rate, divided by the
     /// measured time (1 = as fast as gemm on the same FLOPs; target ≥ 0.5).
     pub neus_mlp_flop_efficiency: f64,
+    /// Density (16 components) + appearance (48 components) VM lookup at 128³, forward + backward.
     pub tensorf_samples_per_s: f64,
+    /// The same with the appearance basis matrix (144 → 27) forward + backward.
+    pub tensorf_with_basis_samples_per_s: f64,
     /// Composed-from-gemm time / fused time for the default SDF field's MLP (≥ 1: fused is faster).
     pub mlp_vs_gemm_ratio: f64,
     /// The same for the NeuS MLP.
@@ -313,42 +317,48 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
     let basis: Vec<f32> = (0..144 * 27).map(|_| rb.range(-0.1, 0.1)).collect();
     let tn = sized(1 << 18);
     let tx = ray_samples(tn, 128, 9);
+    let mut dfeat = vec![0.0f32; tn * 48];
+    let mut afeat = vec![0.0f32; tn * 144];
+    let mut d_dens = vec![0.0f32; dens.params.len()];
+    let mut d_app = vec![0.0f32; app.params.len()];
+    let ones_d = vec![1.0f32; tn * 48];
+    let ones_a = vec![1.0f32; tn * 144];
+    // Lookup only: density and appearance features, forward and parameter backward.
     let t_tensorf = median_time(3, || {
-        let gl = dens.params.len() + app.params.len() + basis.len();
-        let _g = tx
-            .par_chunks(CHUNK * 3)
+        dens.forward_parallel(&tx, &mut dfeat);
+        app.forward_parallel(&tx, &mut afeat);
+        d_dens.fill(0.0);
+        d_app.fill(0.0);
+        dens.backward_modes(&tx, &ones_d, &mut d_dens);
+        app.backward_modes(&tx, &ones_a, &mut d_app);
+    });
+    // With the appearance basis (144 → 27) as chunked products, forward and backward.
+    let mut d_afeat = vec![0.0f32; tn * 144];
+    let t_tensorf_basis = median_time(3, || {
+        dens.forward_parallel(&tx, &mut dfeat);
+        app.forward_parallel(&tx, &mut afeat);
+        let _d_basis = d_afeat
+            .par_chunks_mut(CHUNK * 144)
+            .zip(afeat.par_chunks(CHUNK * 144))
             .fold(
-                || (vec![0.0f32; gl], vec![0.0f32; CHUNK * 48], vec![0.0f32; CHUNK * 144], vec![0.0f32; CHUNK * 144]),
-                |(mut g, mut df, mut af, mut daf), xc| {
-                    let m = xc.len() / 3;
-                    dens.forward(xc, &mut df[..m * 48]);
-                    app.forward(xc, &mut af[..m * 144]);
-                    // feature = basis · app features (27), density = Σ density features
-                    let (gd, rest) = g.split_at_mut(dens.params.len());
-                    let (ga, gbasis) = rest.split_at_mut(app.params.len());
-                    for r in 0..m {
-                        let a = &af[r * 144..(r + 1) * 144];
-                        // d feature = 1 for every output: ∂/∂basis[j][k] = a[k]; ∂/∂a[k] = Σ_j basis[j][k]
-                        for j in 0..27 {
-                            add_assign(&mut gbasis[j * 144..(j + 1) * 144], a);
-                        }
-                        let da = &mut daf[r * 144..(r + 1) * 144];
-                        da.fill(0.0);
-                        for j in 0..27 {
-                            add_assign(da, &basis[j * 144..(j + 1) * 144]);
-                        }
-                    }
-                    df[..m * 48].fill(1.0);
-                    dens.backward(xc, &df[..m * 48], gd, None);
-                    app.backward(xc, &daf[..m * 144], ga, None);
-                    (g, df, af, daf)
+                || (vec![0.0f32; 27 * 144], vec![0.0f32; CHUNK * 27], vec![1.0f32; CHUNK * 27]),
+                |(mut gb, mut feat, dfe), (da, a)| {
+                    let m = a.len() / 144;
+                    matmul(m, 27, 144, &mut feat, View::rows(27), false, a, View::rows(144), &basis, View::transposed(144), gemm::Parallelism::None);
+                    matmul(27, 144, m, &mut gb, View::rows(144), true, &dfe, View::transposed(27), a, View::rows(144), gemm::Parallelism::None);
+                    matmul(m, 144, 27, da, View::rows(144), false, &dfe, View::rows(27), &basis, View::rows(144), gemm::Parallelism::None);
+                    (gb, feat, dfe)
                 },
             )
             .map(|s| s.0)
-            .reduce(|| vec![0.0f32; gl], |mut a, b| {
+            .reduce(|| vec![0.0f32; 27 * 144], |mut a, b| {
                 add_assign(&mut a, &b);
                 a
             });
+        d_dens.fill(0.0);
+        d_app.fill(0.0);
+        dens.backward_modes(&tx, &ones_d, &mut d_dens);
+        app.backward_modes(&tx, &d_afeat, &mut d_app);
     });
 
     let mut shapes: Vec<(usize, usize)> = mlp.layer_dims();
@@ -379,6 +389,7 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
         neus_mlp_samples_per_s: neus_rate,
         neus_mlp_flop_efficiency: gemm_time_per_point * neus_rate,
         tensorf_samples_per_s: tn as f64 / t_tensorf,
+        tensorf_with_basis_samples_per_s: tn as f64 / t_tensorf_basis,
         mlp_vs_gemm_ratio: t_composed_small / t_fused_small,
         neus_mlp_vs_gemm_ratio: t_neus_composed / t_neus_fused,
         hashgrid_forward_samples_per_s: n as f64 / t_hash_fwd,
@@ -393,7 +404,7 @@ impl std::fmt::Display for ThreadResult {
         writeln!(f, "threads {} (AVX-512: {})", self.threads, if self.avx512 { "yes" } else { "no" })?;
         writeln!(f, "  default SDF field fwd+bwd   {:>12.0} samples/s   [{}]", self.sdf_field_samples_per_s, self.sdf_field_config)?;
         writeln!(f, "  NeuS SDF MLP fwd+bwd        {:>12.0} samples/s   ({:.2} of its FLOPs at the plain-gemm rate)", self.neus_mlp_samples_per_s, self.neus_mlp_flop_efficiency)?;
-        writeln!(f, "  TensoRF VM dens+app fwd+bwd {:>12.0} samples/s", self.tensorf_samples_per_s)?;
+        writeln!(f, "  TensoRF VM dens+app fwd+bwd {:>12.0} samples/s   ({:.0} with the 144→27 basis)", self.tensorf_samples_per_s, self.tensorf_with_basis_samples_per_s)?;
         writeln!(f, "  fused MLP vs composed gemm  {:>12.2}× (default field MLP), {:.2}× (NeuS widths)", self.mlp_vs_gemm_ratio, self.neus_mlp_vs_gemm_ratio)?;
         writeln!(
             f,

@@ -15,6 +15,7 @@ pub mod gradcheck;
 pub mod linalg;
 pub mod mlp;
 pub mod parallel;
+pub mod simd;
 
 pub use adam::{Adam, AdamConfig, Schedule};
 pub use encodings::{DenseGrid, Encoding, Frequency, HashGrid, HashGridConfig, TensorfVm};

@@ -28,15 +28,8 @@ impl Activation {
         match self {
             Activation::None => z,
             Activation::Relu => z.max(0.0),
-            Activation::Softplus { beta } => {
-                let bz = beta * z;
-                if bz > 20.0 {
-                    z
-                } else {
-                    bz.exp().ln_1p() / beta
-                }
-            }
-            Activation::Sigmoid => 1.0 / (1.0 + (-z).exp()),
+            Activation::Softplus { beta } => crate::simd::softplus(z, beta),
+            Activation::Sigmoid => crate::simd::sigmoid(z),
         }
     }
 
@@ -47,7 +40,7 @@ impl Activation {
             Activation::None => 1.0,
             Activation::Relu => (y > 0.0) as u32 as f32,
             // y = ln(1 + e^{βz})/β  ⇒  σ(βz) = 1 − e^{−βy}
-            Activation::Softplus { beta } => 1.0 - (-beta * y).exp(),
+            Activation::Softplus { beta } => 1.0 - crate::simd::exp(-beta * y),
             Activation::Sigmoid => y * (1.0 - y),
         }
     }
@@ -338,10 +331,7 @@ impl Mlp {
                 View::transposed(l.input),
                 gemm::Parallelism::None,
             );
-            let act = self.activation_of(i);
-            if act != Activation::None {
-                out.iter_mut().for_each(|v| *v = act.apply(*v));
-            }
+            crate::simd::apply(self.activation_of(i), out);
         }
         &ws.acts[nl][..n * self.config.output]
     }
@@ -358,9 +348,8 @@ impl Mlp {
         let last = &self.layers[nl - 1];
         let act = self.activation_of(nl - 1);
         ws.delta.resize(n * last.output, 0.0);
-        for (j, (d, y)) in ws.delta.iter_mut().zip(&ws.acts[nl][..n * last.output]).enumerate() {
-            *d = d_out[j] * act.derivative_from_output(*y);
-        }
+        ws.delta.copy_from_slice(&d_out[..n * last.output]);
+        crate::simd::backward(act, &ws.acts[nl][..n * last.output], &mut ws.delta);
         for i in (0..nl).rev() {
             let l = self.layers[i];
             let xin: &[f32] = if i == 0 {
@@ -429,12 +418,12 @@ impl Mlp {
             let scale = if hd != l.input { SQRT_HALF } else { 1.0 };
             let act = self.activation_of(i - 1);
             ws.delta.resize(n * hd, 0.0);
-            let h = &ws.acts[i];
             for r in 0..n {
                 for k in 0..hd {
-                    ws.delta[r * hd + k] = ws.dx[r * l.input + k] * scale * act.derivative_from_output(h[r * hd + k]);
+                    ws.delta[r * hd + k] = ws.dx[r * l.input + k] * scale;
                 }
             }
+            crate::simd::backward(act, &ws.acts[i][..n * hd], &mut ws.delta);
         }
     }
 

@@ -125,6 +125,24 @@ fn tensorf_vm() {
 }
 
 #[test]
+fn tensorf_parallel_backward_matches_sequential() {
+    let t = TensorfVm::new([9, 11, 7], 5, 0.5, 12);
+    let x = points(2000, 13);
+    let mut r = Rng::new(4);
+    let d: Vec<f32> = (0..2000 * 15).map(|_| r.range(-1.0, 1.0)).collect();
+    let (mut a, mut b) = (vec![0.0; t.params.len()], vec![0.0; t.params.len()]);
+    t.backward(&x, &d, &mut a, None);
+    t.backward_modes(&x, &d, &mut b);
+    for (p, q) in a.iter().zip(&b) {
+        assert!((p - q).abs() <= 1e-4 * (1.0 + p.abs()), "{p} vs {q}");
+    }
+    let (mut o1, mut o2) = (vec![0.0; 2000 * 15], vec![0.0; 2000 * 15]);
+    t.forward(&x, &mut o1);
+    t.forward_parallel(&x, &mut o2);
+    assert_eq!(o1, o2);
+}
+
+#[test]
 fn tensorf_resample_keeps_values() {
     let t = TensorfVm::new([5, 5, 5], 2, 0.5, 6);
     let u = t.resample([9, 9, 9]); // vertices of the old grid are vertices of the new one

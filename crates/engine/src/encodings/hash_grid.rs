@@ -24,10 +24,13 @@ pub struct HashGridConfig {
 }
 
 impl Default for HashGridConfig {
-    /// The default of the SDF field on CPU: 16 levels × 2 features, 2^18 rows per level
-    /// (2 MiB of f32 per level, cache-friendlier than instant-ngp's 2^19), 16 → 1024.
+    /// The default of the SDF field on CPU: 16 levels × 2 features, 2^16 rows per level,
+    /// resolutions 16 → 1024. A level's table is then 512 KiB of f32, which stays in a
+    /// 1 MiB L2 cache while the level-outer loops run over it; measured on this machine
+    /// class (`nerfprior bench engine`), 2^17 and larger tables fall out of L2 and the
+    /// forward pass slows down 2.5×.
     fn default() -> Self {
-        HashGridConfig { levels: 16, features: 2, log2_table_size: 18, base_res: 16, max_res: 1024 }
+        HashGridConfig { levels: 16, features: 2, log2_table_size: 16, base_res: 16, max_res: 1024 }
     }
 }
 
@@ -43,6 +46,18 @@ pub struct HashGrid {
     pub params: Vec<f32>,
     /// Levels that produce features (coarse-to-fine); the rest output zeros.
     pub active_levels: usize,
+    levels: Vec<Level>,
+}
+
+/// What the inner loops need of a level, precomputed.
+#[derive(Debug, Clone, Copy)]
+struct Level {
+    res: u32,
+    /// Hash mask (rows − 1) for hashed levels; rows are then a power of two.
+    mask: u32,
+    hashed: bool,
+    /// Offset of the level's table in `params`, in values.
+    offset: usize,
 }
 
 const PRIMES: [u32; 3] = [1, 2_654_435_761, 805_459_861];
@@ -58,7 +73,9 @@ impl HashGrid {
         for i in 0..l {
             let res = (config.base_res as f64 * growth.powi(i as i32)).floor() as u32;
             let verts = (res as usize + 1).pow(3);
-            let rows = verts.min(max_rows).div_ceil(8) * 8;
+            // Hashed levels use exactly 2^log2_table_size rows (so the hash is masked);
+            // dense levels their vertex count rounded up to a multiple of 8.
+            let rows = if verts > max_rows { max_rows } else { verts.div_ceil(8) * 8 };
             resolutions.push(res);
             hashed.push(verts > max_rows);
             offsets.push(offsets[i] + rows);
@@ -69,7 +86,15 @@ impl HashGrid {
         for p in params.iter_mut() {
             *p = rng.range(-1e-4, 1e-4);
         }
-        HashGrid { config, resolutions, offsets, hashed, params, active_levels: l }
+        let levels = (0..l)
+            .map(|i| Level {
+                res: resolutions[i],
+                mask: ((offsets[i + 1] - offsets[i]) as u32).wrapping_sub(1),
+                hashed: hashed[i],
+                offset: offsets[i] * config.features,
+            })
+            .collect();
+        HashGrid { config, resolutions, offsets, hashed, params, active_levels: l, levels }
     }
 
     /// Table rows of level `l`.
@@ -81,32 +106,84 @@ impl HashGrid {
     /// and whether each axis was inside the unit cube.
     #[inline(always)]
     fn corners(&self, l: usize, p: &[f32]) -> ([u32; 8], [f32; 3], [bool; 3]) {
-        let res = self.resolutions[l];
-        let (ix, wx, ox) = grid_coord(p[0], res);
-        let (iy, wy, oy) = grid_coord(p[1], res);
-        let (iz, wz, oz) = grid_coord(p[2], res);
+        let lv = self.levels[l];
+        let (ix, wx, ox) = grid_coord(p[0], lv.res);
+        let (iy, wy, oy) = grid_coord(p[1], lv.res);
+        let (iz, wz, oz) = grid_coord(p[2], lv.res);
         let mut idx = [0u32; 8];
-        if self.hashed[l] {
-            let mask = (self.level_rows(l) as u32).next_power_of_two() - 1;
-            let rows = self.level_rows(l) as u32;
+        if lv.hashed {
+            let hx = [ix.wrapping_mul(PRIMES[0]), (ix + 1).wrapping_mul(PRIMES[0])];
+            let hy = [iy.wrapping_mul(PRIMES[1]), (iy + 1).wrapping_mul(PRIMES[1])];
+            let hz = [iz.wrapping_mul(PRIMES[2]), (iz + 1).wrapping_mul(PRIMES[2])];
             for (c, slot) in idx.iter_mut().enumerate() {
-                let x = ix + (c & 1) as u32;
-                let y = iy + ((c >> 1) & 1) as u32;
-                let z = iz + ((c >> 2) & 1) as u32;
-                let h = x.wrapping_mul(PRIMES[0]) ^ y.wrapping_mul(PRIMES[1]) ^ z.wrapping_mul(PRIMES[2]);
-                let r = h & mask;
-                *slot = if r < rows { r } else { r % rows };
+                *slot = (hx[c & 1] ^ hy[(c >> 1) & 1] ^ hz[c >> 2]) & lv.mask;
             }
         } else {
-            let r = res + 1;
+            let r = lv.res + 1;
+            let base = (iz * r + iy) * r + ix;
+            let step = [0, 1, r, r + 1, r * r, r * r + 1, r * r + r, r * r + r + 1];
             for (c, slot) in idx.iter_mut().enumerate() {
-                let x = ix + (c & 1) as u32;
-                let y = iy + ((c >> 1) & 1) as u32;
-                let z = iz + ((c >> 2) & 1) as u32;
-                *slot = (z * r + y) * r + x;
+                *slot = base + step[c];
             }
         }
         (idx, [wx, wy, wz], [ox, oy, oz])
+    }
+
+    /// Forward of one level over a run of points (level-outer loops keep one table hot).
+    #[inline(always)]
+    fn forward_level<const F: usize>(&self, l: usize, x: &[f32], out: &mut [f32], od: usize) {
+        let table = &self.params[self.levels[l].offset..];
+        for (p, o) in x.chunks_exact(3).zip(out.chunks_exact_mut(od)) {
+            let (idx, w, _) = self.corners(l, p);
+            let (wt, _) = trilinear(w);
+            let mut acc = [0.0f32; F];
+            for c in 0..8 {
+                let v = &table[idx[c] as usize * F..idx[c] as usize * F + F];
+                for k in 0..F {
+                    acc[k] += wt[c] * v[k];
+                }
+            }
+            o[l * F..l * F + F].copy_from_slice(&acc);
+        }
+    }
+
+    fn forward_runs(&self, x: &[f32], out: &mut [f32]) {
+        let od = self.output_dim();
+        // Runs of 256 points: small enough that the output rows stay in L1 across levels.
+        for (xr, or) in x.chunks(3 * 256).zip(out.chunks_mut(od * 256)) {
+            for l in 0..self.config.levels {
+                if l >= self.active_levels {
+                    let f = self.config.features;
+                    for o in or.chunks_exact_mut(od) {
+                        o[l * f..l * f + f].fill(0.0);
+                    }
+                    continue;
+                }
+                match self.config.features {
+                    1 => self.forward_level::<1>(l, xr, or, od),
+                    2 => self.forward_level::<2>(l, xr, or, od),
+                    4 => self.forward_level::<4>(l, xr, or, od),
+                    8 => self.forward_level::<8>(l, xr, or, od),
+                    _ => self.forward_level_dyn(l, xr, or, od),
+                }
+            }
+        }
+    }
+
+    fn forward_level_dyn(&self, l: usize, x: &[f32], out: &mut [f32], od: usize) {
+        let f = self.config.features;
+        let table = &self.params[self.levels[l].offset..];
+        for (p, o) in x.chunks_exact(3).zip(out.chunks_exact_mut(od)) {
+            let (idx, w, _) = self.corners(l, p);
+            let (wt, _) = trilinear(w);
+            let ol = &mut o[l * f..l * f + f];
+            ol.fill(0.0);
+            for c in 0..8 {
+                for k in 0..f {
+                    ol[k] += wt[c] * table[idx[c] as usize * f + k];
+                }
+            }
+        }
     }
 
     /// Forward over points in parallel chunks.
@@ -118,19 +195,42 @@ impl HashGrid {
 
     /// Adds the parameter gradient of level `l` into `d_level` (that level's slice).
     fn backward_level(&self, l: usize, x: &[f32], d_out: &[f32], d_level: &mut [f32]) {
-        let f = self.config.features;
+        match self.config.features {
+            1 => self.backward_level_f::<1>(l, x, d_out, d_level),
+            2 => self.backward_level_f::<2>(l, x, d_out, d_level),
+            4 => self.backward_level_f::<4>(l, x, d_out, d_level),
+            8 => self.backward_level_f::<8>(l, x, d_out, d_level),
+            f => {
+                let od = self.output_dim();
+                for (p, g) in x.chunks_exact(3).zip(d_out.chunks_exact(od)) {
+                    let g = &g[l * f..l * f + f];
+                    let (idx, w, _) = self.corners(l, p);
+                    let (wt, _) = trilinear(w);
+                    for c in 0..8 {
+                        for k in 0..f {
+                            d_level[idx[c] as usize * f + k] += wt[c] * g[k];
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn backward_level_f<const F: usize>(&self, l: usize, x: &[f32], d_out: &[f32], d_level: &mut [f32]) {
         let od = self.output_dim();
         for (p, g) in x.chunks_exact(3).zip(d_out.chunks_exact(od)) {
-            let g = &g[l * f..l * f + f];
-            if g.iter().all(|v| *v == 0.0) {
+            let mut gl = [0.0f32; F];
+            gl.copy_from_slice(&g[l * F..l * F + F]);
+            if gl.iter().all(|v| *v == 0.0) {
                 continue;
             }
             let (idx, w, _) = self.corners(l, p);
             let (wt, _) = trilinear(w);
             for c in 0..8 {
-                let base = idx[c] as usize * f;
-                for k in 0..f {
-                    d_level[base + k] += wt[c] * g[k];
+                let d = &mut d_level[idx[c] as usize * F..idx[c] as usize * F + F];
+                for k in 0..F {
+                    d[k] += wt[c] * gl[k];
                 }
             }
         }
@@ -189,12 +289,14 @@ impl HashGrid {
         x.par_chunks(3 * 1024)
             .map(|xc| {
                 let mut acc = 0.0f32;
-                for p in xc.chunks_exact(3) {
+                for xr in xc.chunks(3 * 256) {
                     for l in 0..self.active_levels {
-                        let (idx, _, _) = self.corners(l, p);
-                        let table = &self.params[self.offsets[l] * f..];
-                        for c in 0..8 {
-                            acc += table[idx[c] as usize * f];
+                        let table = &self.params[self.levels[l].offset..];
+                        for p in xr.chunks_exact(3) {
+                            let (idx, _, _) = self.corners(l, p);
+                            for c in 0..8 {
+                                acc += table[idx[c] as usize * f];
+                            }
                         }
                     }
                 }
@@ -222,23 +324,7 @@ impl Encoding for HashGrid {
     }
 
     fn forward(&self, x: &[f32], out: &mut [f32]) {
-        let f = self.config.features;
-        let od = self.output_dim();
-        for (p, o) in x.chunks_exact(3).zip(out.chunks_exact_mut(od)) {
-            o.fill(0.0);
-            for l in 0..self.active_levels {
-                let (idx, w, _) = self.corners(l, p);
-                let (wt, _) = trilinear(w);
-                let table = &self.params[self.offsets[l] * f..self.offsets[l + 1] * f];
-                let ol = &mut o[l * f..l * f + f];
-                for c in 0..8 {
-                    let base = idx[c] as usize * f;
-                    for k in 0..f {
-                        ol[k] += wt[c] * table[base + k];
-                    }
-                }
-            }
-        }
+        self.forward_runs(x, out);
     }
 
     fn backward(&self, x: &[f32], d_out: &[f32], d_params: &mut [f32], d_x: Option<&mut [f32]>) {

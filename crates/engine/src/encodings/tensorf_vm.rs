@@ -104,6 +104,62 @@ impl TensorfVm {
         out
     }
 
+    /// Parameter gradient of one mode into that mode's plane and line slices.
+    fn backward_mode(&self, m: usize, x: &[f32], d_out: &[f32], d_plane: &mut [f32], d_line: &mut [f32]) {
+        let c = self.components;
+        let (u, v, w) = MODES[m];
+        let (po, lo) = (self.plane_offset(m), self.line_offset(m));
+        let ru = self.res[u];
+        for (p, g) in x.chunks_exact(3).zip(d_out.chunks_exact(3 * c)) {
+            let gm = &g[m * c..m * c + c];
+            let (iu, fu, _) = lin(p[u], self.res[u]);
+            let (iv, fv, _) = lin(p[v], self.res[v]);
+            let (iw, fw, _) = lin(p[w], self.res[w]);
+            let idx = [(iv * ru + iu) * c, (iv * ru + iu + 1) * c, ((iv + 1) * ru + iu) * c, ((iv + 1) * ru + iu + 1) * c];
+            let wts = [(1.0 - fv) * (1.0 - fu), (1.0 - fv) * fu, fv * (1.0 - fu), fv * fu];
+            let (l0, l1) = (iw * c, (iw + 1) * c);
+            let params = &self.params;
+            for k in 0..c {
+                let gk = gm[k];
+                let li = (1.0 - fw) * params[lo + l0 + k] + fw * params[lo + l1 + k];
+                let pl = wts[0] * params[po + idx[0] + k]
+                    + wts[1] * params[po + idx[1] + k]
+                    + wts[2] * params[po + idx[2] + k]
+                    + wts[3] * params[po + idx[3] + k];
+                let gl = gk * li;
+                for q in 0..4 {
+                    d_plane[idx[q] + k] += gl * wts[q];
+                }
+                d_line[l0 + k] += gk * (1.0 - fw) * pl;
+                d_line[l1 + k] += gk * fw * pl;
+            }
+        }
+    }
+
+    /// The mode-`m` slices (plane, line) of a gradient buffer laid out like `params`.
+    pub fn split_modes<'a>(&self, d_params: &'a mut [f32]) -> Vec<(usize, &'a mut [f32], &'a mut [f32])> {
+        let (planes, lines) = d_params.split_at_mut(self.line_offset(0));
+        let (p0, rest) = planes.split_at_mut(self.plane_len(0));
+        let (p1, p2) = rest.split_at_mut(self.plane_len(1));
+        let (l0, rest) = lines.split_at_mut(self.line_len(0));
+        let (l1, l2) = rest.split_at_mut(self.line_len(1));
+        vec![(0, p0, l0), (1, p1, l1), (2, p2, l2)]
+    }
+
+    /// Parameter backward parallel over the three modes (each owns its plane and line, so
+    /// no per-thread copies of the tables are needed).
+    pub fn backward_modes(&self, x: &[f32], d_out: &[f32], d_params: &mut [f32]) {
+        use rayon::prelude::*;
+        self.split_modes(d_params).into_par_iter().for_each(|(m, dp, dl)| self.backward_mode(m, x, d_out, dp, dl));
+    }
+
+    /// Forward over points in parallel chunks.
+    pub fn forward_parallel(&self, x: &[f32], out: &mut [f32]) {
+        use rayon::prelude::*;
+        let od = 3 * self.components;
+        x.par_chunks(3 * 1024).zip(out.par_chunks_mut(od * 1024)).for_each(|(xc, oc)| self.forward(xc, oc));
+    }
+
     /// Sum of all `3·C` features of each point (TensoRF's density feature), written to `out`.
     pub fn forward_sum(&self, x: &[f32], out: &mut [f32]) {
         let mut buf = vec![0.0; 3 * self.components];
