@@ -59,12 +59,33 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Benchmarks, each figure next to a reference measured in the same run.
+    Bench {
+        #[command(subcommand)]
+        what: BenchWhat,
+    },
     /// The main job on the built-in room: generate it and reconstruct it (for now: generate
     /// the scene, load it back and print its summary).
     Demo {
         /// Output folder.
         #[arg(long, default_value = "runs/demo")]
         out: PathBuf,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchWhat {
+    /// Engine hot paths: SDF field, NeuS MLP, TensoRF lookup, dense layers vs plain gemm, hash grid vs pure gather.
+    Engine {
+        /// Measure only this many threads [default: 1 and 2].
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Print one JSON object {"results": [...]}.
+        #[arg(long)]
+        json: bool,
+        /// Batch size factor (1.0 = the documented sizes; smaller for a quick look).
+        #[arg(long, default_value_t = 1.0)]
+        scale: f64,
     },
 }
 
@@ -100,13 +121,30 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Synth { kind, out, views, width, height, seed } => {
             let cfg = synth_config(kind, views, width, height, seed);
-            let summary = synth::generate_and_write(&cfg, &out).with_context(|| format!("writing the scene to {}", out.display()))?;
+            let summary = synth::write(&synth::generate(&cfg), &out).with_context(|| format!("writing the scene to {}", out.display()))?;
             println!("{summary}");
+        }
+        Command::Bench { what: BenchWhat::Engine { threads, json, scale } } => {
+            let counts = match threads {
+                Some(t) => vec![t],
+                None => vec![1, 2],
+            };
+            let mut results = Vec::new();
+            for t in counts {
+                let r = engine::bench::run(t, scale);
+                if !json {
+                    print!("{r}");
+                }
+                results.push(r);
+            }
+            if json {
+                println!("{}", serde_json::to_string_pretty(&engine::bench::BenchReport { results })?);
+            }
         }
         Command::Demo { out } => {
             let cfg = synth::SynthConfig::room();
             let t = std::time::Instant::now();
-            let summary = synth::generate_and_write(&cfg, &out).with_context(|| format!("writing the scene to {}", out.display()))?;
+            let summary = synth::write(&synth::generate(&cfg), &out).with_context(|| format!("writing the scene to {}", out.display()))?;
             println!("{summary}");
             println!("generated in {:.1} s; loading it back:\n", t.elapsed().as_secs_f64());
             let report = inspect(&out, &data::LoadOptions { decode: true, ..Default::default() })?;

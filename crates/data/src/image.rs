@@ -93,6 +93,18 @@ impl NormalMap {
     }
 }
 
+/// A normal map as MonoSDF stores it: float32 (3, H, W) with components mapped to [0, 1].
+pub fn normals_to_npy(nm: &NormalMap) -> crate::npy::NpyArray {
+    let n = nm.width as usize * nm.height as usize;
+    let mut v = vec![0f32; 3 * n];
+    for (j, px) in nm.data.iter().enumerate() {
+        for c in 0..3 {
+            v[c * n + j] = px[c] as f32 / 255.0;
+        }
+    }
+    crate::npy::NpyArray::f32(vec![3, nm.height as usize, nm.width as usize], v)
+}
+
 /// A foreground mask, one byte per pixel (0 = background, 1 = foreground).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mask {

@@ -3,7 +3,7 @@
 //!
 //! **Bounds** (the region of interest, world frame), in order of preference:
 //! 1. metric depth: back-projected depth of up to 24 frames (every 4th pixel), the
-//!    0.5–99.5 % range per axis;
+//!    0.2–99.8 % range per axis, padded by 2 % of its size;
 //! 2. sparse points (COLMAP): the 1–99 % range per axis;
 //! 3. cameras alone: if the optical axes converge in front of the cameras (an object
 //!    capture) a cube around the least-squares convergence point whose half-size is the
@@ -262,7 +262,10 @@ fn estimate_bounds(scene: &Scene, factor: u32) -> Result<(Aabb, SceneKind, Strin
     let centers = scene.camera_centers();
     let dp = depth_points(scene, factor)?;
     let (mut bounds, how) = if dp.len() >= 100 {
-        (quantile_box(&dp, 0.005, 0.995), "back-projected depth".to_string())
+        // Quantiles drop sensor outliers; the 2 % pad gives back the rarely seen extremes
+        // (a ceiling seen in few views).
+        let q = quantile_box(&dp, 0.002, 0.998);
+        (Aabb::new(q.min - q.extent() * 0.02, q.max + q.extent() * 0.02), "back-projected depth".to_string())
     } else if scene.points.len() >= 20 {
         (quantile_box(&scene.points, 0.01, 0.99), "sparse points (1–99 %)".to_string())
     } else {

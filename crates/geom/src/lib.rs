@@ -32,8 +32,20 @@ pub use bvh::{Bvh, Hit};
 pub use camera::{Distortion, Intrinsics};
 pub use mesh::{label, TriMesh};
 pub use normalize::Normalization;
+pub use ply::MeshIoError;
 pub use pose::{Convention, Pose, PoseError};
 pub use ray::{image_rays, pixel_center_ray, pixel_ray, Ray};
+
+/// Reads a triangle mesh, choosing the format by the file's extension (`.ply` or `.obj`,
+/// any case).
+pub fn read_mesh(path: &std::path::Path) -> Result<TriMesh, MeshIoError> {
+    let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("ply") => ply::read(path),
+        Some("obj") => obj::read(path),
+        _ => Err(MeshIoError::UnknownFormat { path: path.to_path_buf() }),
+    }
+}
 
 /// Writes `bytes` to `path` atomically: to a temporary file in the same folder, then
 /// renamed over the target, so a crash never leaves a half-written output.

@@ -151,8 +151,8 @@ impl Pose {
     /// Returns `None` when the viewing direction is parallel to `up` or zero.
     pub fn look_at(eye: DVec3, target: DVec3, up: DVec3) -> Option<Self> {
         let z = (target - eye).try_normalize()?;
-        // OpenCV: y points down, so x = z × (−up) … equivalently x = up × z negated.
-        let x = z.cross(-up).try_normalize()?;
+        // Right-handed with y down: right = forward × up, down = forward × right.
+        let x = z.cross(up).try_normalize()?;
         let y = z.cross(x);
         Some(Pose { rotation: DMat3::from_cols(x, y, z), translation: eye })
     }

@@ -218,15 +218,7 @@ pub fn write(scene: &Scene, dir: &Path) -> Result<()> {
             crate::npy::write_npy_file(&dir.join(format!("{stem}_depth.npy")), &a)?;
         }
         if let Some(Some(nm)) = scene.normals.get(i) {
-            let n = nm.width as usize * nm.height as usize;
-            let mut v = vec![0f32; 3 * n];
-            for (j, px) in nm.data.iter().enumerate() {
-                for c in 0..3 {
-                    v[c * n + j] = px[c] as f32 / 255.0;
-                }
-            }
-            let a = NpyArray::f32(vec![3, nm.height as usize, nm.width as usize], v);
-            crate::npy::write_npy_file(&dir.join(format!("{stem}_normal.npy")), &a)?;
+            crate::npy::write_npy_file(&dir.join(format!("{stem}_normal.npy")), &crate::image::normals_to_npy(nm))?;
         }
         if let Some(Some(m)) = scene.masks.get(i) {
             let a = NpyArray { shape: vec![m.height as usize, m.width as usize], data: NpyData::U8(m.data.clone()) };

@@ -159,7 +159,8 @@ fn read_file(json_path: &Path, split: Split, scene: &mut Scene) -> Result<()> {
             None => None,
         };
         let mask_path = f.get("mask_path").and_then(Value::as_str).map(|m| resolve_image_path(&base.join(m)));
-        scene.frames.push(Frame { name, image_path, intrinsics, pose, split, depth, normal_path: None, mask_path });
+        let normal_path = f.get("normal_path").and_then(Value::as_str).map(|m| base.join(m));
+        scene.frames.push(Frame { name, image_path, intrinsics, pose, split, depth, normal_path, mask_path });
     }
     Ok(())
 }
@@ -179,8 +180,10 @@ pub fn read(path: &Path) -> Result<Scene> {
 /// Stored depth resolution of the writer: 0.1 mm per integer (a 16-bit PNG then reaches 6.5 m).
 pub const WRITE_DEPTH_SCALE: f64 = 1e-4;
 
-/// Writes a decoded scene as `transforms.json` with `rgb/NAME.png` and, when the scene
-/// has depth, `depth/NAME.png` (16-bit, `integer_depth_scale` world units per integer).
+/// Writes a decoded scene as `transforms.json` with `rgb/NAME.png` and, where the scene has
+/// them, `depth/NAME.png` (16-bit, `integer_depth_scale` world units per integer),
+/// `normal/NAME.npy` (camera-space normals, (3, H, W) in [0, 1] as MonoSDF stores them;
+/// per-frame key `normal_path`, our extension) and `mask/NAME.png` (key `mask_path`).
 /// Camera parameters are written per frame.
 pub fn write(scene: &Scene, dir: &Path) -> Result<()> {
     if !scene.is_decoded() {
@@ -220,6 +223,20 @@ pub fn write(scene: &Scene, dir: &Path) -> Result<()> {
                 .collect();
             crate::error::write_file(&dir.join(&rel), &crate::image::depth_to_png(d.width, d.height, &data))?;
             o["depth_path"] = Value::from(rel);
+        }
+        if let Some(Some(nm)) = scene.normals.get(i) {
+            let rel = format!("normal/{}.npy", f.name);
+            crate::error::create_dir(&dir.join("normal"))?;
+            crate::npy::write_npy_file(&dir.join(&rel), &crate::image::normals_to_npy(nm))?;
+            o["normal_path"] = Value::from(rel);
+        }
+        if let Some(Some(m)) = scene.masks.get(i) {
+            let rel = format!("mask/{}.png", f.name);
+            crate::error::create_dir(&dir.join("mask"))?;
+            let px: Vec<u8> = m.data.iter().map(|&v| if v != 0 { 255 } else { 0 }).collect();
+            let png = crate::image::encode_png(&px, m.width, m.height, image::ExtendedColorType::L8);
+            crate::error::write_file(&dir.join(&rel), &png)?;
+            o["mask_path"] = Value::from(rel);
         }
         frames.push(o);
     }

@@ -1,0 +1,99 @@
+//! The `nerfprior` binary as a user runs it: exit codes, messages, JSON output.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn nerfprior(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_nerfprior")).args(args).output().expect("running nerfprior")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn json(o: &Output) -> serde_json::Value {
+    assert!(o.status.success(), "command failed: {}", stderr(o));
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("stdout is not JSON ({e}): {}", String::from_utf8_lossy(&o.stdout)))
+}
+
+fn shared_data(name: &str) -> Option<PathBuf> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data").join(name);
+    if p.exists() {
+        Some(p)
+    } else {
+        eprintln!("skipping: ../shared/data/{name} not found");
+        None
+    }
+}
+
+#[test]
+fn inspect_real_datasets_as_json() {
+    for (name, format, frames, w, h, depth) in [
+        ("fox", "transforms-json", 67, 1080, 1920, false),
+        ("lego", "transforms-json", 100, 800, 800, false),
+        ("7scenes-50", "rgbd-frames", 50, 640, 480, true),
+    ] {
+        let Some(p) = shared_data(name) else { continue };
+        let v = json(&nerfprior(&["inspect", p.to_str().unwrap(), "--json"]));
+        assert_eq!(v["format"], format, "{name}");
+        assert_eq!(v["frames"], frames, "{name}");
+        assert_eq!((v["width"].as_u64(), v["height"].as_u64()), (Some(w), Some(h)), "{name}");
+        assert_eq!(v["has_depth"], depth, "{name}");
+        let text = nerfprior(&["inspect", p.to_str().unwrap()]);
+        assert!(text.status.success() && String::from_utf8_lossy(&text.stdout).contains("intrinsics"));
+    }
+}
+
+#[test]
+fn bad_input_is_an_error_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("nothing-here");
+    let o = nerfprior(&["inspect", missing.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("nothing-here") && !stderr(&o).contains("panicked"), "{}", stderr(&o));
+    std::fs::write(dir.path().join("transforms.json"), "{\"frames\": [").unwrap();
+    let o = nerfprior(&["inspect", dir.path().to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("transforms.json") && stderr(&o).contains("invalid JSON"), "{}", stderr(&o));
+    let o = nerfprior(&["inspect"]);
+    assert_eq!(o.status.code(), Some(2), "usage errors exit with 2");
+}
+
+#[test]
+fn synth_writes_both_formats_and_inspect_reads_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("room");
+    let o = nerfprior(&["synth", "room", "--out", out.to_str().unwrap(), "--views", "4", "--width", "64", "--height", "48"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.join("mesh_gt.ply").is_file() && out.join("scene.json").is_file());
+    let v = json(&nerfprior(&["inspect", out.to_str().unwrap(), "--json"]));
+    assert_eq!((v["format"].as_str(), v["frames"].as_u64(), v["width"].as_u64()), (Some("transforms-json"), Some(4), Some(64)));
+    assert_eq!(v["has_depth"], true);
+    assert_eq!(v["kind"], "indoor");
+    let m = json(&nerfprior(&["inspect", out.join("monosdf").to_str().unwrap(), "--json"]));
+    assert_eq!((m["format"].as_str(), m["frames"].as_u64()), (Some("idr-npz"), Some(4)));
+    assert_eq!((m["has_normals"].as_bool(), m["has_depth"].as_bool()), (Some(true), Some(true)));
+}
+
+#[test]
+fn synth_into_an_unwritable_place_fails_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    let out = file.join("scene");
+    let o = nerfprior(&["synth", "object", "--out", out.to_str().unwrap(), "--views", "2", "--width", "16", "--height", "12"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("a-file"), "{}", stderr(&o));
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert_eq!(left.len(), 1, "nothing but the original file is left behind");
+}
+
+#[test]
+fn bench_engine_json_has_the_documented_keys() {
+    let v = json(&nerfprior(&["bench", "engine", "--threads", "1", "--scale", "0.01", "--json"]));
+    let r = &v["results"][0];
+    assert_eq!(r["threads"], 1);
+    for key in ["sdf_field_samples_per_s", "neus_mlp_samples_per_s", "tensorf_samples_per_s", "mlp_vs_gemm_ratio", "hashgrid_vs_gather_ratio"] {
+        assert!(r[key].as_f64().is_some_and(|x| x > 0.0 && x.is_finite()), "{key}: {}", r[key]);
+    }
+}
