@@ -174,12 +174,16 @@ pub fn composed_mlp_pass(mlp: &Mlp, w: &[f32], input: &[f32], threads: usize) ->
         matmul(n, out, i, &mut y, View::rows(out), false, &acts[li], View::rows(i), &w[offs[li].0..], View::transposed(i), par);
         let b = &w[offs[li].1..offs[li].1 + out];
         let last = li + 1 == dims.len();
-        y.par_chunks_mut(out).for_each(|row| {
-            for (v, bb) in row.iter_mut().zip(b) {
-                *v += bb;
-                if !last {
-                    *v = act.apply(*v);
+        // Elementwise work uses the same vectorised kernels as the fused pass, so the ratio
+        // measures the fusion (cache residency, no full-size intermediates), not the kernels.
+        y.par_chunks_mut(out * CHUNK).for_each(|rows| {
+            for row in rows.chunks_exact_mut(out) {
+                for (v, bb) in row.iter_mut().zip(b) {
+                    *v += bb;
                 }
+            }
+            if !last {
+                crate::simd::apply(act, rows);
             }
         });
         acts.push(y);
@@ -201,7 +205,7 @@ pub fn composed_mlp_pass(mlp: &Mlp, w: &[f32], input: &[f32], threads: usize) ->
         matmul(n, i, out, &mut dx, View::rows(i), false, &delta, View::rows(out), &w[offs[li].0..], View::rows(i), par);
         if li > 0 {
             let h = &acts[li];
-            dx.par_iter_mut().zip(h.par_iter()).for_each(|(d, y)| *d *= act.derivative_from_output(*y));
+            dx.par_chunks_mut(i * CHUNK).zip(h.par_chunks(i * CHUNK)).for_each(|(d, y)| crate::simd::backward(act, y, d));
         }
         delta = dx;
     }

@@ -104,11 +104,15 @@ impl TensorfVm {
         out
     }
 
-    /// Parameter gradient of one mode into that mode's plane and line slices.
+    /// Parameter gradient of one mode into that mode's plane and line slices. Components
+    /// are processed in blocks of 16 (one AVX-512 register) with slices, so the loops
+    /// vectorise.
     fn backward_mode(&self, m: usize, x: &[f32], d_out: &[f32], d_plane: &mut [f32], d_line: &mut [f32]) {
+        const B: usize = 16;
         let c = self.components;
         let (u, v, w) = MODES[m];
-        let (po, lo) = (self.plane_offset(m), self.line_offset(m));
+        let plane = &self.params[self.plane_offset(m)..self.plane_offset(m) + self.plane_len(m)];
+        let line = &self.params[self.line_offset(m)..self.line_offset(m) + self.line_len(m)];
         let ru = self.res[u];
         for (p, g) in x.chunks_exact(3).zip(d_out.chunks_exact(3 * c)) {
             let gm = &g[m * c..m * c + c];
@@ -118,20 +122,44 @@ impl TensorfVm {
             let idx = [(iv * ru + iu) * c, (iv * ru + iu + 1) * c, ((iv + 1) * ru + iu) * c, ((iv + 1) * ru + iu + 1) * c];
             let wts = [(1.0 - fv) * (1.0 - fu), (1.0 - fv) * fu, fv * (1.0 - fu), fv * fu];
             let (l0, l1) = (iw * c, (iw + 1) * c);
-            let params = &self.params;
-            for k in 0..c {
-                let gk = gm[k];
-                let li = (1.0 - fw) * params[lo + l0 + k] + fw * params[lo + l1 + k];
-                let pl = wts[0] * params[po + idx[0] + k]
-                    + wts[1] * params[po + idx[1] + k]
-                    + wts[2] * params[po + idx[2] + k]
-                    + wts[3] * params[po + idx[3] + k];
-                let gl = gk * li;
-                for q in 0..4 {
-                    d_plane[idx[q] + k] += gl * wts[q];
+            let mut k0 = 0;
+            while k0 < c {
+                let nb = B.min(c - k0);
+                let mut gl = [0.0f32; B];
+                let mut gp0 = [0.0f32; B];
+                let mut gp1 = [0.0f32; B];
+                {
+                    let (a, b) = (&line[l0 + k0..l0 + k0 + nb], &line[l1 + k0..l1 + k0 + nb]);
+                    let q: [&[f32]; 4] = [
+                        &plane[idx[0] + k0..idx[0] + k0 + nb],
+                        &plane[idx[1] + k0..idx[1] + k0 + nb],
+                        &plane[idx[2] + k0..idx[2] + k0 + nb],
+                        &plane[idx[3] + k0..idx[3] + k0 + nb],
+                    ];
+                    let gk = &gm[k0..k0 + nb];
+                    for k in 0..nb {
+                        let li = (1.0 - fw) * a[k] + fw * b[k];
+                        let pl = wts[0] * q[0][k] + wts[1] * q[1][k] + wts[2] * q[2][k] + wts[3] * q[3][k];
+                        gl[k] = gk[k] * li;
+                        gp0[k] = gk[k] * (1.0 - fw) * pl;
+                        gp1[k] = gk[k] * fw * pl;
+                    }
                 }
-                d_line[l0 + k] += gk * (1.0 - fw) * pl;
-                d_line[l1 + k] += gk * fw * pl;
+                for qd in 0..4 {
+                    let d = &mut d_plane[idx[qd] + k0..idx[qd] + k0 + nb];
+                    for k in 0..nb {
+                        d[k] += gl[k] * wts[qd];
+                    }
+                }
+                let d = &mut d_line[l0 + k0..l0 + k0 + nb];
+                for k in 0..nb {
+                    d[k] += gp0[k];
+                }
+                let d = &mut d_line[l1 + k0..l1 + k0 + nb];
+                for k in 0..nb {
+                    d[k] += gp1[k];
+                }
+                k0 += nb;
             }
         }
     }
