@@ -7,7 +7,11 @@ use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 
 #[derive(Parser)]
-#[command(name = "nerfprior", version, about = "Surface reconstruction of rooms and objects from posed photographs, with a NeRF prior (NeRFPrior, CVPR 2025).")]
+#[command(
+    name = "nerfprior",
+    version,
+    about = "Surface reconstruction of rooms and objects from posed photographs, with a NeRF prior (NeRFPrior, CVPR 2025)."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -121,7 +125,8 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Synth { kind, out, views, width, height, seed } => {
             let cfg = synth_config(kind, views, width, height, seed);
-            let summary = synth::write(&synth::generate(&cfg), &out).with_context(|| format!("writing the scene to {}", out.display()))?;
+            let summary = synth::write(&synth::generate(&cfg), &out)
+                .with_context(|| format!("writing the scene to {}", out.display()))?;
             println!("{summary}");
         }
         Command::Bench { what: BenchWhat::Engine { threads, json, scale } } => {
@@ -144,7 +149,8 @@ fn run(cli: Cli) -> Result<()> {
         Command::Demo { out } => {
             let cfg = synth::SynthConfig::room();
             let t = std::time::Instant::now();
-            let summary = synth::write(&synth::generate(&cfg), &out).with_context(|| format!("writing the scene to {}", out.display()))?;
+            let summary = synth::write(&synth::generate(&cfg), &out)
+                .with_context(|| format!("writing the scene to {}", out.display()))?;
             println!("{summary}");
             println!("generated in {:.1} s; loading it back:\n", t.elapsed().as_secs_f64());
             let report = inspect(&out, &data::LoadOptions { decode: true, ..Default::default() })?;

@@ -13,7 +13,8 @@ fn stderr(o: &Output) -> String {
 
 fn json(o: &Output) -> serde_json::Value {
     assert!(o.status.success(), "command failed: {}", stderr(o));
-    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("stdout is not JSON ({e}): {}", String::from_utf8_lossy(&o.stdout)))
+    serde_json::from_slice(&o.stdout)
+        .unwrap_or_else(|e| panic!("stdout is not JSON ({e}): {}", String::from_utf8_lossy(&o.stdout)))
 }
 
 fn shared_data(name: &str) -> Option<PathBuf> {
@@ -63,11 +64,25 @@ fn bad_input_is_an_error_not_a_panic() {
 fn synth_writes_both_formats_and_inspect_reads_them() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("room");
-    let o = nerfprior(&["synth", "room", "--out", out.to_str().unwrap(), "--views", "4", "--width", "64", "--height", "48"]);
+    let o = nerfprior(&[
+        "synth",
+        "room",
+        "--out",
+        out.to_str().unwrap(),
+        "--views",
+        "4",
+        "--width",
+        "64",
+        "--height",
+        "48",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(out.join("mesh_gt.ply").is_file() && out.join("scene.json").is_file());
     let v = json(&nerfprior(&["inspect", out.to_str().unwrap(), "--json"]));
-    assert_eq!((v["format"].as_str(), v["frames"].as_u64(), v["width"].as_u64()), (Some("transforms-json"), Some(4), Some(64)));
+    assert_eq!(
+        (v["format"].as_str(), v["frames"].as_u64(), v["width"].as_u64()),
+        (Some("transforms-json"), Some(4), Some(64))
+    );
     assert_eq!(v["has_depth"], true);
     assert_eq!(v["kind"], "indoor");
     let m = json(&nerfprior(&["inspect", out.join("monosdf").to_str().unwrap(), "--json"]));
@@ -81,7 +96,18 @@ fn synth_into_an_unwritable_place_fails_cleanly() {
     let file = dir.path().join("a-file");
     std::fs::write(&file, "x").unwrap();
     let out = file.join("scene");
-    let o = nerfprior(&["synth", "object", "--out", out.to_str().unwrap(), "--views", "2", "--width", "16", "--height", "12"]);
+    let o = nerfprior(&[
+        "synth",
+        "object",
+        "--out",
+        out.to_str().unwrap(),
+        "--views",
+        "2",
+        "--width",
+        "16",
+        "--height",
+        "12",
+    ]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("a-file"), "{}", stderr(&o));
     let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
@@ -93,7 +119,13 @@ fn bench_engine_json_has_the_documented_keys() {
     let v = json(&nerfprior(&["bench", "engine", "--threads", "1", "--scale", "0.01", "--json"]));
     let r = &v["results"][0];
     assert_eq!(r["threads"], 1);
-    for key in ["sdf_field_samples_per_s", "neus_mlp_samples_per_s", "tensorf_samples_per_s", "mlp_vs_gemm_ratio", "hashgrid_vs_gather_ratio"] {
+    for key in [
+        "sdf_field_samples_per_s",
+        "neus_mlp_samples_per_s",
+        "tensorf_samples_per_s",
+        "mlp_vs_gemm_ratio",
+        "hashgrid_vs_gather_ratio",
+    ] {
         assert!(r[key].as_f64().is_some_and(|x| x > 0.0 && x.is_finite()), "{key}: {}", r[key]);
     }
 }

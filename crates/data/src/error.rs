@@ -28,7 +28,9 @@ impl DataError {
     /// The file the error is about.
     pub fn path(&self) -> &Path {
         match self {
-            DataError::Io { path, .. } | DataError::Invalid { path, .. } | DataError::UnknownFormat { path, .. } => path,
+            DataError::Io { path, .. } | DataError::Invalid { path, .. } | DataError::UnknownFormat { path, .. } => {
+                path
+            }
         }
     }
 }

@@ -52,7 +52,7 @@ impl DepthMap {
     /// Depth of pixel (col, row) in world units, `None` where invalid.
     pub fn get(&self, col: u32, row: u32) -> Option<f64> {
         let v = self.data[row as usize * self.width as usize + col as usize];
-        (v != 0).then(|| v as f64 * self.world_per_unit)
+        (v != 0).then_some(v as f64 * self.world_per_unit)
     }
 
     /// Quantises float depths (world units; non-positive or non-finite = invalid) to 16 bits
@@ -140,7 +140,8 @@ fn open_image(path: &Path) -> Result<image::DynamicImage> {
     if bytes.is_empty() {
         return Err(DataError::invalid(path, "image file is empty"));
     }
-    let img = image::load_from_memory(&bytes).map_err(|e| DataError::invalid(path, format!("cannot decode image: {e}")))?;
+    let img =
+        image::load_from_memory(&bytes).map_err(|e| DataError::invalid(path, format!("cannot decode image: {e}")))?;
     if img.width() == 0 || img.height() == 0 {
         return Err(DataError::invalid(path, "image has zero size"));
     }
@@ -278,7 +279,12 @@ pub fn load_normals(path: &Path, factor: u32) -> Result<NormalMap> {
     let (h, w, planar) = match arr.shape.as_slice() {
         [3, h, w] => (*h as u32, *w as u32, true),
         [h, w, 3] => (*h as u32, *w as u32, false),
-        s => return Err(DataError::invalid(path, format!("normal map must have shape (3, H, W) or (H, W, 3), found {s:?}"))),
+        s => {
+            return Err(DataError::invalid(
+                path,
+                format!("normal map must have shape (3, H, W) or (H, W, 3), found {s:?}"),
+            ))
+        }
     };
     let n = w as usize * h as usize;
     if n == 0 {

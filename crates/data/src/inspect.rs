@@ -41,7 +41,8 @@ pub struct Inspection {
 
 impl Inspection {
     pub fn of(scene: &Scene) -> Self {
-        let first = scene.frames.first().map(|f| f.intrinsics).unwrap_or_else(|| Intrinsics::pinhole(1.0, 1.0, 0.0, 0.0, 0, 0));
+        let first =
+            scene.frames.first().map(|f| f.intrinsics).unwrap_or_else(|| Intrinsics::pinhole(1.0, 1.0, 0.0, 0.0, 0, 0));
         let count = |s: Split| scene.frames.iter().filter(|f| f.split == s).count();
         Inspection {
             format: scene.format.name().to_string(),
@@ -59,7 +60,11 @@ impl Inspection {
             normalization: scene.normalization,
             normalization_source: scene.normalization_source.clone(),
             has_depth: scene.has_depth(),
-            depth_kind: scene.frames.iter().find_map(|f| f.depth.as_ref()).map(|d| format!("{:?}", d.kind).to_lowercase()),
+            depth_kind: scene
+                .frames
+                .iter()
+                .find_map(|f| f.depth.as_ref())
+                .map(|d| format!("{:?}", d.kind).to_lowercase()),
             has_normals: scene.has_normals(),
             has_masks: scene.has_masks(),
             sparse_points: scene.points.len(),
@@ -84,7 +89,12 @@ impl std::fmt::Display for Inspection {
         writeln!(
             f,
             "frames         {} ({} train, {} held out; dataset splits train/val/test {}/{}/{})",
-            self.frames, self.train_frames, self.heldout_frames, self.dataset_splits[0], self.dataset_splits[1], self.dataset_splits[2]
+            self.frames,
+            self.train_frames,
+            self.heldout_frames,
+            self.dataset_splits[0],
+            self.dataset_splits[1],
+            self.dataset_splits[2]
         )?;
         writeln!(f, "resolution     {}×{}", self.width, self.height)?;
         writeln!(
@@ -98,10 +108,20 @@ impl std::fmt::Display for Inspection {
         )?;
         let d = &k.distortion;
         if !d.is_none() {
-            writeln!(f, "distortion     k1 {:.6}  k2 {:.6}  p1 {:.6}  p2 {:.6}  k3 {:.6}", d.k1, d.k2, d.p1, d.p2, d.k3)?;
+            writeln!(
+                f,
+                "distortion     k1 {:.6}  k2 {:.6}  p1 {:.6}  p2 {:.6}  k3 {:.6}",
+                d.k1, d.k2, d.p1, d.p2, d.k3
+            )?;
         }
         writeln!(f, "convention     poses stored as {} (converted to OpenCV on load)", self.convention)?;
-        writeln!(f, "bounds (world) min {}  max {}  size {}", v3(self.bounds.min), v3(self.bounds.max), v3(self.bounds.extent()))?;
+        writeln!(
+            f,
+            "bounds (world) min {}  max {}  size {}",
+            v3(self.bounds.min),
+            v3(self.bounds.max),
+            v3(self.bounds.extent())
+        )?;
         writeln!(
             f,
             "normalisation  x_norm = {:.6} · (x_world − {})   [{}]",

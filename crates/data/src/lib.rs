@@ -22,4 +22,6 @@ pub mod scene;
 pub use error::{DataError, Result};
 pub use formats::detect;
 pub use load::load;
-pub use scene::{Background, DepthEncoding, DepthKind, DepthSource, Format, Frame, LoadOptions, Scene, SceneKind, Split};
+pub use scene::{
+    Background, DepthEncoding, DepthKind, DepthSource, Format, Frame, LoadOptions, Scene, SceneKind, Split,
+};

@@ -83,7 +83,8 @@ pub fn finish(scene: &mut Scene, opts: &LoadOptions) -> Result<()> {
 /// Compares each image's header with its camera's size; warns when the sizes differ
 /// between frames.
 fn check_image_sizes(scene: &mut Scene) -> Result<()> {
-    let sizes: Vec<Result<(u32, u32)>> = scene.frames.par_iter().map(|f| crate::image::image_size(&f.image_path)).collect();
+    let sizes: Vec<Result<(u32, u32)>> =
+        scene.frames.par_iter().map(|f| crate::image::image_size(&f.image_path)).collect();
     let mut distinct = std::collections::BTreeSet::new();
     for (f, s) in scene.frames.iter().zip(sizes) {
         let (w, h) = s?;
@@ -106,7 +107,12 @@ fn check_image_sizes(scene: &mut Scene) -> Result<()> {
 /// Decodes every image and cue in parallel.
 fn decode(scene: &mut Scene, factor: u32) -> Result<()> {
     let background = scene.background;
-    type Decoded = (crate::image::Image8, Option<crate::image::Mask>, Option<crate::image::DepthMap>, Option<crate::image::NormalMap>);
+    type Decoded = (
+        crate::image::Image8,
+        Option<crate::image::Mask>,
+        Option<crate::image::DepthMap>,
+        Option<crate::image::NormalMap>,
+    );
     let decoded: Vec<Result<Decoded>> = scene
         .frames
         .par_iter()
@@ -123,7 +129,10 @@ fn decode(scene: &mut Scene, factor: u32) -> Result<()> {
                 if (w, h) == (img.width, img.height) {
                     Ok(())
                 } else {
-                    Err(DataError::invalid(p, format!("{what} is {w}×{h} but the image of frame {} is {}×{}", f.name, img.width, img.height)))
+                    Err(DataError::invalid(
+                        p,
+                        format!("{what} is {w}×{h} but the image of frame {} is {}×{}", f.name, img.width, img.height),
+                    ))
                 }
             };
             let depth = match &f.depth {
@@ -154,7 +163,8 @@ fn decode(scene: &mut Scene, factor: u32) -> Result<()> {
         })
         .collect();
     let n = scene.frames.len();
-    let (mut images, mut masks, mut depths, mut normals) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+    let (mut images, mut masks, mut depths, mut normals) =
+        (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
     for d in decoded {
         let (img, m, dep, nrm) = d?;
         images.push(img);
@@ -332,7 +342,12 @@ fn warn_about_cameras(scene: &mut Scene) {
     let mut dupes = Vec::new();
     for (i, f) in scene.frames.iter().enumerate() {
         if let Some(j) = seen_paths.insert(f.image_path.clone(), i) {
-            dupes.push(format!("frames {} and {} use the same image {}", scene.frames[j].name, f.name, f.image_path.display()));
+            dupes.push(format!(
+                "frames {} and {} use the same image {}",
+                scene.frames[j].name,
+                f.name,
+                f.image_path.display()
+            ));
         }
     }
     for i in 1..scene.frames.len() {

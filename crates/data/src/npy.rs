@@ -69,7 +69,10 @@ impl NpyArray {
         match hw {
             Some((h, w)) if h > 0 && w > 0 => Ok((h as u32, w as u32)),
             Some(_) => Err(DataError::invalid(path, format!("array has zero size (shape {s:?})"))),
-            None => Err(DataError::invalid(path, format!("expected an image-shaped array with {channels} channel(s), found shape {s:?}"))),
+            None => Err(DataError::invalid(
+                path,
+                format!("expected an image-shaped array with {channels} channel(s), found shape {s:?}"),
+            )),
         }
     }
 
@@ -77,7 +80,10 @@ impl NpyArray {
     pub fn to_mat4(&self, path: &Path, what: &str) -> Result<glam::DMat4> {
         let ok = matches!(self.shape.as_slice(), [4, 4]) || matches!(self.shape.as_slice(), [3, 4]);
         if !ok {
-            return Err(DataError::invalid(path, format!("{what} must be a 4×4 (or 3×4) matrix, found shape {:?}", self.shape)));
+            return Err(DataError::invalid(
+                path,
+                format!("{what} must be a 4×4 (or 3×4) matrix, found shape {:?}", self.shape),
+            ));
         }
         let v = self.to_f64();
         let mut rows = [[0.0, 0.0, 0.0, 1.0]; 4];
@@ -141,7 +147,11 @@ pub fn parse_npy(bytes: &[u8], path: &Path) -> Result<NpyArray> {
         "<u2" => ('u', 2),
         "<i4" => ('i', 4),
         "<i8" => ('i', 8),
-        other => return Err(bad(&format!("unsupported dtype '{other}' (use float32, float64, uint8, bool, uint16, int32 or int64, little-endian)"))),
+        other => {
+            return Err(bad(&format!(
+            "unsupported dtype '{other}' (use float32, float64, uint8, bool, uint16, int32 or int64, little-endian)"
+        )))
+        }
     };
     if body.len() < n * size {
         return Err(bad(&format!("truncated data: shape {shape:?} needs {} bytes, file has {}", n * size, body.len())));
@@ -151,8 +161,12 @@ pub fn parse_npy(bytes: &[u8], path: &Path) -> Result<NpyArray> {
         ('f', 4) => NpyData::F32(body.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect()),
         ('f', 8) => NpyData::F64(body.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect()),
         ('u', 1) => NpyData::U8(body.to_vec()),
-        ('u', 2) => NpyData::I64(body.chunks_exact(2).map(|c| u16::from_le_bytes(c.try_into().unwrap()) as i64).collect()),
-        ('i', 4) => NpyData::I64(body.chunks_exact(4).map(|c| i32::from_le_bytes(c.try_into().unwrap()) as i64).collect()),
+        ('u', 2) => {
+            NpyData::I64(body.chunks_exact(2).map(|c| u16::from_le_bytes(c.try_into().unwrap()) as i64).collect())
+        }
+        ('i', 4) => {
+            NpyData::I64(body.chunks_exact(4).map(|c| i32::from_le_bytes(c.try_into().unwrap()) as i64).collect())
+        }
         _ => NpyData::I64(body.chunks_exact(8).map(|c| i64::from_le_bytes(c.try_into().unwrap())).collect()),
     };
     Ok(NpyArray { shape, data })
@@ -199,14 +213,17 @@ pub fn read_npz(path: &Path) -> Result<BTreeMap<String, NpyArray>> {
         .map_err(|e| DataError::invalid(path, format!("not a valid .npz (zip) archive: {e}")))?;
     let mut out = BTreeMap::new();
     for i in 0..zip.len() {
-        let mut entry = zip.by_index(i).map_err(|e| DataError::invalid(path, format!("corrupt .npz entry {i}: {e}")))?;
+        let mut entry =
+            zip.by_index(i).map_err(|e| DataError::invalid(path, format!("corrupt .npz entry {i}: {e}")))?;
         let name = entry
             .name()
             .map_err(|e| DataError::invalid(path, format!("corrupt .npz entry {i}: {e}")))?
             .trim_end_matches(".npy")
             .to_string();
         let mut buf = Vec::with_capacity(entry.size() as usize);
-        entry.read_to_end(&mut buf).map_err(|e| DataError::invalid(path, format!("corrupt .npz entry '{name}': {e}")))?;
+        entry
+            .read_to_end(&mut buf)
+            .map_err(|e| DataError::invalid(path, format!("corrupt .npz entry '{name}': {e}")))?;
         let arr = parse_npy(&buf, &path.join(format!("{name}.npy")))?;
         out.insert(name, arr);
     }

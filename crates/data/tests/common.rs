@@ -34,7 +34,11 @@ pub fn small_scene(n: usize, w: u32, h: u32) -> Scene {
             intrinsics: k,
             pose,
             split: Split::Train,
-            depth: Some(DepthSource { path: PathBuf::new(), encoding: DepthEncoding::Png16 { world_per_unit: 1e-3 }, kind: DepthKind::Metric }),
+            depth: Some(DepthSource {
+                path: PathBuf::new(),
+                encoding: DepthEncoding::Png16 { world_per_unit: 1e-3 },
+                kind: DepthKind::Metric,
+            }),
             normal_path: None,
             mask_path: None,
         });
@@ -47,7 +51,11 @@ pub fn small_scene(n: usize, w: u32, h: u32) -> Scene {
         s.images.push(img);
         let depth: Vec<f32> = (0..w * h).map(|j| 2.0 + 0.01 * (j % w) as f32).collect();
         s.depths.push(Some(DepthMap::from_f32(w, h, &depth, DepthKind::Metric)));
-        s.normals.push(Some(NormalMap { width: w, height: h, data: vec![NormalMap::encode([0.0, 0.6, -0.8]); (w * h) as usize] }));
+        s.normals.push(Some(NormalMap {
+            width: w,
+            height: h,
+            data: vec![NormalMap::encode([0.0, 0.6, -0.8]); (w * h) as usize],
+        }));
         s.masks.push(None);
     }
     s.normalization = Normalization { center: DVec3::new(0.1, 0.0, 0.2), scale: 0.25 };

@@ -16,7 +16,9 @@ fn assert_same_cameras(a: &Scene, b: &Scene) {
         assert_eq!((ka.width, ka.height), (kb.width, kb.height));
         assert!((fa.pose.center() - fb.pose.center()).length() < 1e-5);
         assert!((fa.pose.rotation - fb.pose.rotation).abs().to_cols_array().iter().all(|v| *v < 1e-5));
-        for px in [DVec2::new(0.5, 0.5), DVec2::new(17.5, 3.5), DVec2::new(ka.width as f64 - 0.5, ka.height as f64 - 0.5)] {
+        for px in
+            [DVec2::new(0.5, 0.5), DVec2::new(17.5, 3.5), DVec2::new(ka.width as f64 - 0.5, ka.height as f64 - 0.5)]
+        {
             let ra = geom::pixel_ray(ka, &fa.pose, px);
             let rb = geom::pixel_ray(kb, &fb.pose, px);
             assert!((ra.origin - rb.origin).length() < 1e-5 && (ra.direction - rb.direction).length() < 1e-5);

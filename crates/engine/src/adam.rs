@@ -26,11 +26,21 @@ impl Default for AdamConfig {
 pub enum Schedule {
     Constant,
     /// Linear warm-up over `warmup` steps, then cosine decay to `min_factor` at `total`.
-    WarmupCosine { warmup: usize, total: usize, min_factor: f32 },
+    WarmupCosine {
+        warmup: usize,
+        total: usize,
+        min_factor: f32,
+    },
     /// Exponential decay reaching `final_factor` at `total` (TensoRF: 0.1).
-    Exponential { total: usize, final_factor: f32 },
+    Exponential {
+        total: usize,
+        final_factor: f32,
+    },
     /// Multiply by `gamma` every `every` steps.
-    Step { every: usize, gamma: f32 },
+    Step {
+        every: usize,
+        gamma: f32,
+    },
 }
 
 impl Schedule {
@@ -45,7 +55,9 @@ impl Schedule {
                     min_factor + (1.0 - min_factor) * 0.5 * (1.0 + (std::f32::consts::PI * t).cos())
                 }
             }
-            Schedule::Exponential { total, final_factor } => final_factor.powf((step as f32 / total.max(1) as f32).min(1.0)),
+            Schedule::Exponential { total, final_factor } => {
+                final_factor.powf((step as f32 / total.max(1) as f32).min(1.0))
+            }
             Schedule::Step { every, gamma } => gamma.powi((step / every.max(1)) as i32),
         }
     }

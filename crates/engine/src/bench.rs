@@ -171,7 +171,19 @@ pub fn composed_mlp_pass(mlp: &Mlp, w: &[f32], input: &[f32], threads: usize) ->
     assert!(mlp.config.skips.is_empty(), "the composed reference has no skip connections");
     for (li, &(i, out)) in dims.iter().enumerate() {
         let mut y = vec![0.0f32; n * out];
-        matmul(n, out, i, &mut y, View::rows(out), false, &acts[li], View::rows(i), &w[offs[li].0..], View::transposed(i), par);
+        matmul(
+            n,
+            out,
+            i,
+            &mut y,
+            View::rows(out),
+            false,
+            &acts[li],
+            View::rows(i),
+            &w[offs[li].0..],
+            View::transposed(i),
+            par,
+        );
         let b = &w[offs[li].1..offs[li].1 + out];
         let last = li + 1 == dims.len();
         // Elementwise work uses the same vectorised kernels as the fused pass, so the ratio
@@ -192,20 +204,43 @@ pub fn composed_mlp_pass(mlp: &Mlp, w: &[f32], input: &[f32], threads: usize) ->
     let mut delta = vec![1.0f32; n * dims.last().map(|d| d.1).unwrap_or(0)];
     for li in (0..dims.len()).rev() {
         let (i, out) = dims[li];
-        matmul(out, i, n, &mut grad[offs[li].0..], View::rows(i), true, &delta, View::transposed(out), &acts[li], View::rows(i), par);
-        let gb: Vec<f32> = delta.par_chunks(out).fold(|| vec![0.0f32; out], |mut s, r| {
-            add_assign(&mut s, r);
-            s
-        }).reduce(|| vec![0.0f32; out], |mut a, b| {
-            add_assign(&mut a, &b);
-            a
-        });
+        matmul(
+            out,
+            i,
+            n,
+            &mut grad[offs[li].0..],
+            View::rows(i),
+            true,
+            &delta,
+            View::transposed(out),
+            &acts[li],
+            View::rows(i),
+            par,
+        );
+        let gb: Vec<f32> = delta
+            .par_chunks(out)
+            .fold(
+                || vec![0.0f32; out],
+                |mut s, r| {
+                    add_assign(&mut s, r);
+                    s
+                },
+            )
+            .reduce(
+                || vec![0.0f32; out],
+                |mut a, b| {
+                    add_assign(&mut a, &b);
+                    a
+                },
+            );
         add_assign(&mut grad[offs[li].1..offs[li].1 + out], &gb);
         let mut dx = vec![0.0f32; n * i];
         matmul(n, i, out, &mut dx, View::rows(i), false, &delta, View::rows(out), &w[offs[li].0..], View::rows(i), par);
         if li > 0 {
             let h = &acts[li];
-            dx.par_chunks_mut(i * CHUNK).zip(h.par_chunks(i * CHUNK)).for_each(|(d, y)| crate::simd::backward(act, y, d));
+            dx.par_chunks_mut(i * CHUNK)
+                .zip(h.par_chunks(i * CHUNK))
+                .for_each(|(d, y)| crate::simd::backward(act, y, d));
         }
         delta = dx;
     }
@@ -228,10 +263,27 @@ fn layer_rates(shapes: &[(usize, usize)], rows: usize, threads: usize) -> Vec<La
             let t_chunk = median_time(5, || {
                 y.par_chunks_mut(CHUNK * o).zip(x.par_chunks(CHUNK * i)).for_each(|(yc, xc)| {
                     let m = xc.len() / i;
-                    matmul(m, o, i, yc, View::rows(o), false, xc, View::rows(i), &w, View::transposed(i), gemm::Parallelism::None)
+                    matmul(
+                        m,
+                        o,
+                        i,
+                        yc,
+                        View::rows(o),
+                        false,
+                        xc,
+                        View::rows(i),
+                        &w,
+                        View::transposed(i),
+                        gemm::Parallelism::None,
+                    )
                 })
             });
-            LayerRate { shape: format!("{i}→{o}"), rows, gemm_gflops: flops / t_gemm / 1e9, chunked_gflops: flops / t_chunk / 1e9 }
+            LayerRate {
+                shape: format!("{i}→{o}"),
+                rows,
+                gemm_gflops: flops / t_gemm / 1e9,
+                chunked_gflops: flops / t_chunk / 1e9,
+            }
         })
         .collect()
 }
@@ -259,14 +311,19 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
     let mut grid_grad = crate::alloc::zeroed_vec(grid.params.len());
     let t_field = median_time(3, || {
         grid.forward_parallel(&x, &mut enc);
-        input.par_chunks_mut(mlp.config.input).zip(enc.par_chunks(ge)).zip(x.par_chunks(3)).for_each(|((row, e), p)| {
-            for k in 0..3 {
-                row[k] = p[k] * 2.0 - 1.0;
-            }
-            row[3..].copy_from_slice(e);
-        });
+        input.par_chunks_mut(mlp.config.input).zip(enc.par_chunks(ge)).zip(x.par_chunks(3)).for_each(
+            |((row, e), p)| {
+                for k in 0..3 {
+                    row[k] = p[k] * 2.0 - 1.0;
+                }
+                row[3..].copy_from_slice(e);
+            },
+        );
         let _g = fused_mlp_pass(&mlp, &w, &input, Some(&mut d_input));
-        d_enc.par_chunks_mut(ge).zip(d_input.par_chunks(mlp.config.input)).for_each(|(d, s)| d.copy_from_slice(&s[3..]));
+        d_enc
+            .par_chunks_mut(ge)
+            .zip(d_input.par_chunks(mlp.config.input))
+            .for_each(|(d, s)| d.copy_from_slice(&s[3..]));
         grid_grad.par_chunks_mut(1 << 16).for_each(|c| c.fill(0.0));
         grid.backward_levels(&x, &d_enc, &mut grid_grad);
     });
@@ -293,12 +350,13 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
     let t_neus = median_time(3, || {
         ne.par_chunks_mut(CHUNK * fe.output_dim()).zip(nx.par_chunks(CHUNK * 3)).for_each(|(o, i)| fe.forward(i, o));
         let _g = fused_mlp_pass(&neus, &nw, &ne, Some(&mut dne));
-        dnx.par_chunks_mut(CHUNK * 3).zip(dne.par_chunks(CHUNK * fe.output_dim())).zip(nx.par_chunks(CHUNK * 3)).for_each(
-            |((d, g), i)| {
+        dnx.par_chunks_mut(CHUNK * 3)
+            .zip(dne.par_chunks(CHUNK * fe.output_dim()))
+            .zip(nx.par_chunks(CHUNK * 3))
+            .for_each(|((d, g), i)| {
                 let mut none = [];
                 fe.backward(i, g, &mut none, Some(d));
-            },
-        );
+            });
     });
     // Reference without the skip: the same widths as a plain chain (the skip changes no FLOPs).
     let mut plain = MlpConfig::neus_sdf(fe.output_dim(), 256);
@@ -348,17 +406,56 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
                 || (vec![0.0f32; 27 * 144], vec![0.0f32; CHUNK * 27], vec![1.0f32; CHUNK * 27]),
                 |(mut gb, mut feat, dfe), (da, a)| {
                     let m = a.len() / 144;
-                    matmul(m, 27, 144, &mut feat, View::rows(27), false, a, View::rows(144), &basis, View::transposed(144), gemm::Parallelism::None);
-                    matmul(27, 144, m, &mut gb, View::rows(144), true, &dfe, View::transposed(27), a, View::rows(144), gemm::Parallelism::None);
-                    matmul(m, 144, 27, da, View::rows(144), false, &dfe, View::rows(27), &basis, View::rows(144), gemm::Parallelism::None);
+                    matmul(
+                        m,
+                        27,
+                        144,
+                        &mut feat,
+                        View::rows(27),
+                        false,
+                        a,
+                        View::rows(144),
+                        &basis,
+                        View::transposed(144),
+                        gemm::Parallelism::None,
+                    );
+                    matmul(
+                        27,
+                        144,
+                        m,
+                        &mut gb,
+                        View::rows(144),
+                        true,
+                        &dfe,
+                        View::transposed(27),
+                        a,
+                        View::rows(144),
+                        gemm::Parallelism::None,
+                    );
+                    matmul(
+                        m,
+                        144,
+                        27,
+                        da,
+                        View::rows(144),
+                        false,
+                        &dfe,
+                        View::rows(27),
+                        &basis,
+                        View::rows(144),
+                        gemm::Parallelism::None,
+                    );
                     (gb, feat, dfe)
                 },
             )
             .map(|s| s.0)
-            .reduce(|| vec![0.0f32; 27 * 144], |mut a, b| {
-                add_assign(&mut a, &b);
-                a
-            });
+            .reduce(
+                || vec![0.0f32; 27 * 144],
+                |mut a, b| {
+                    add_assign(&mut a, &b);
+                    a
+                },
+            );
         d_dens.fill(0.0);
         d_app.fill(0.0);
         dens.backward_modes(&tx, &ones_d, &mut d_dens);
@@ -388,7 +485,12 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
         sdf_field_samples_per_s: n as f64 / t_field,
         sdf_field_config: format!(
             "hash grid {}×{} 2^{} {}→{} + MLP {:?} softplus(100)",
-            gcfg.levels, gcfg.features, gcfg.log2_table_size, gcfg.base_res, gcfg.max_res, mlp.layer_dims()
+            gcfg.levels,
+            gcfg.features,
+            gcfg.log2_table_size,
+            gcfg.base_res,
+            gcfg.max_res,
+            mlp.layer_dims()
         ),
         neus_mlp_samples_per_s: neus_rate,
         neus_mlp_flop_efficiency: gemm_time_per_point * neus_rate,
@@ -406,10 +508,26 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
 impl std::fmt::Display for ThreadResult {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(f, "threads {} (AVX-512: {})", self.threads, if self.avx512 { "yes" } else { "no" })?;
-        writeln!(f, "  default SDF field fwd+bwd   {:>12.0} samples/s   [{}]", self.sdf_field_samples_per_s, self.sdf_field_config)?;
-        writeln!(f, "  NeuS SDF MLP fwd+bwd        {:>12.0} samples/s   ({:.2} of its FLOPs at the plain-gemm rate)", self.neus_mlp_samples_per_s, self.neus_mlp_flop_efficiency)?;
-        writeln!(f, "  TensoRF VM dens+app fwd+bwd {:>12.0} samples/s   ({:.0} with the 144→27 basis)", self.tensorf_samples_per_s, self.tensorf_with_basis_samples_per_s)?;
-        writeln!(f, "  fused MLP vs composed gemm  {:>12.2}× (default field MLP), {:.2}× (NeuS widths)", self.mlp_vs_gemm_ratio, self.neus_mlp_vs_gemm_ratio)?;
+        writeln!(
+            f,
+            "  default SDF field fwd+bwd   {:>12.0} samples/s   [{}]",
+            self.sdf_field_samples_per_s, self.sdf_field_config
+        )?;
+        writeln!(
+            f,
+            "  NeuS SDF MLP fwd+bwd        {:>12.0} samples/s   ({:.2} of its FLOPs at the plain-gemm rate)",
+            self.neus_mlp_samples_per_s, self.neus_mlp_flop_efficiency
+        )?;
+        writeln!(
+            f,
+            "  TensoRF VM dens+app fwd+bwd {:>12.0} samples/s   ({:.0} with the 144→27 basis)",
+            self.tensorf_samples_per_s, self.tensorf_with_basis_samples_per_s
+        )?;
+        writeln!(
+            f,
+            "  fused MLP vs composed gemm  {:>12.2}× (default field MLP), {:.2}× (NeuS widths)",
+            self.mlp_vs_gemm_ratio, self.neus_mlp_vs_gemm_ratio
+        )?;
         writeln!(
             f,
             "  hash grid fwd / pure gather {:>12.2}  ({:.0} vs {:.0} samples/s)",
@@ -417,7 +535,11 @@ impl std::fmt::Display for ThreadResult {
         )?;
         writeln!(f, "  dense layers (GFLOP/s):      shape        rows   one gemm   fused chunks")?;
         for l in &self.layers {
-            writeln!(f, "                               {:<10} {:>6} {:>10.1} {:>12.1}", l.shape, l.rows, l.gemm_gflops, l.chunked_gflops)?;
+            writeln!(
+                f,
+                "                               {:<10} {:>6} {:>10.1} {:>12.1}",
+                l.shape, l.rows, l.gemm_gflops, l.chunked_gflops
+            )?;
         }
         Ok(())
     }

@@ -36,7 +36,14 @@ pub struct Report {
 
 /// Checks `analytic(params, x, d_out) -> (d_params, d_x)` against finite differences of
 /// `eval(params, x) -> outputs`. `d_x` may be empty when input gradients are not provided.
-pub fn check<E, A>(name: &str, params: &[f32], x: &[f32], eval: E, analytic: A, tol: Tolerance) -> Result<Report, String>
+pub fn check<E, A>(
+    name: &str,
+    params: &[f32],
+    x: &[f32],
+    eval: E,
+    analytic: A,
+    tol: Tolerance,
+) -> Result<Report, String>
 where
     E: Fn(&[f32], &[f32]) -> Vec<f32>,
     A: Fn(&[f32], &[f32], &[f32]) -> (Vec<f32>, Vec<f32>),
@@ -110,7 +117,8 @@ where
     }
     let probes = report.checked + report.skipped_kinks;
     if report.skipped_kinks * 4 > probes {
-        failures.push(format!("{} of {probes} probes sat on kinks: the check is not informative", report.skipped_kinks));
+        failures
+            .push(format!("{} of {probes} probes sat on kinks: the check is not informative", report.skipped_kinks));
     }
     if report.checked == 0 {
         failures.push("nothing was checked".into());

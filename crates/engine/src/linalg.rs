@@ -42,7 +42,8 @@ pub fn matmul(
     if m == 0 || n == 0 {
         return;
     }
-    let span = |v: View, r: usize, c: usize| (r.saturating_sub(1)) as isize * v.rs + (c.saturating_sub(1)) as isize * v.cs + 1;
+    let span =
+        |v: View, r: usize, c: usize| (r.saturating_sub(1)) as isize * v.rs + (c.saturating_sub(1)) as isize * v.cs + 1;
     assert!(span(dv, m, n) as usize <= dst.len(), "matmul: destination too short");
     if k == 0 {
         if !accumulate {
@@ -105,7 +106,19 @@ mod tests {
         let a: Vec<f32> = (0..m * k).map(|i| i as f32 * 0.1 - 0.4).collect();
         let b: Vec<f32> = (0..n * k).map(|i| (i as f32 * 0.37).sin()).collect(); // stored n×k, used transposed
         let mut c = vec![1.0; m * n];
-        matmul(m, n, k, &mut c, View::rows(n), true, &a, View::rows(k), &b, View::transposed(k), gemm::Parallelism::None);
+        matmul(
+            m,
+            n,
+            k,
+            &mut c,
+            View::rows(n),
+            true,
+            &a,
+            View::rows(k),
+            &b,
+            View::transposed(k),
+            gemm::Parallelism::None,
+        );
         for r in 0..m {
             for j in 0..n {
                 let want: f32 = 1.0 + (0..k).map(|t| a[r * k + t] * b[j * k + t]).sum::<f32>();

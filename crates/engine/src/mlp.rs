@@ -18,7 +18,9 @@ pub enum Activation {
     None,
     Relu,
     /// softplus(βz) / β (NeuS: β = 100).
-    Softplus { beta: f32 },
+    Softplus {
+        beta: f32,
+    },
     Sigmoid,
 }
 
@@ -338,7 +340,15 @@ impl Mlp {
 
     /// Backward pass after [`Mlp::forward`] on the same workspace: adds ∂L/∂(effective
     /// weights) into `grad` (length [`Mlp::grad_len`]) and writes ∂L/∂x into `d_x` if given.
-    pub fn backward(&self, weights: &[f32], x: &[f32], d_out: &[f32], ws: &mut Workspace, grad: &mut [f32], mut d_x: Option<&mut [f32]>) {
+    pub fn backward(
+        &self,
+        weights: &[f32],
+        x: &[f32],
+        d_out: &[f32],
+        ws: &mut Workspace,
+        grad: &mut [f32],
+        mut d_x: Option<&mut [f32]>,
+    ) {
         let n = ws.n;
         let nl = self.layers.len();
         let input = self.config.input;

@@ -12,10 +12,10 @@ use crate::mlp::Activation;
 /// e^x for x in about [−87, 88] (clamped outside): 2^n · p(r) with x = n·ln 2 + r.
 #[inline(always)]
 pub fn exp(x: f32) -> f32 {
-    let x = x.max(-87.0).min(88.0);
+    let x = x.clamp(-87.0, 88.0);
     let n = (x * std::f32::consts::LOG2_E).round_ties_even();
     let r = n.mul_add(2.121_944_4e-4, n.mul_add(-0.693_359_4, x)); // ln 2 split in two for accuracy
-    // Taylor polynomial of e^r on |r| ≤ ln2/2 (fused multiply-adds where the CPU has them).
+                                                                   // Taylor polynomial of e^r on |r| ≤ ln2/2 (fused multiply-adds where the CPU has them).
     let p = r.mul_add(0.001_388_9, 0.008_333_6);
     let p = r.mul_add(p, 0.041_666_5);
     let p = r.mul_add(p, 0.166_666_67);

@@ -4,7 +4,9 @@
 
 use engine::encodings::Rng;
 use engine::gradcheck::{check, Tolerance};
-use engine::{Activation, DenseGrid, Encoding, Frequency, HashGrid, HashGridConfig, Mlp, MlpConfig, TensorfVm, Workspace};
+use engine::{
+    Activation, DenseGrid, Encoding, Frequency, HashGrid, HashGridConfig, Mlp, MlpConfig, TensorfVm, Workspace,
+};
 use std::cell::RefCell;
 
 fn points(n: usize, seed: u64) -> Vec<f32> {
@@ -156,7 +158,16 @@ fn tensorf_resample_keeps_values() {
 }
 
 fn config(input: usize, hidden: usize, layers: usize, act: Activation, out_act: Activation) -> MlpConfig {
-    MlpConfig { input, output: 4, hidden, hidden_layers: layers, activation: act, output_activation: out_act, skips: vec![], weight_norm: false }
+    MlpConfig {
+        input,
+        output: 4,
+        hidden,
+        hidden_layers: layers,
+        activation: act,
+        output_activation: out_act,
+        skips: vec![],
+        weight_norm: false,
+    }
 }
 
 #[test]
@@ -216,7 +227,11 @@ fn neus_sdf_network_geometric_init_is_a_sphere() {
             let x: Vec<f32> = radii.iter().flat_map(|t| [d[0] * t, d[1] * t, d[2] * t]).collect();
             let mut e = vec![0.0; radii.len() * enc.output_dim()];
             enc.forward(&x, &mut e);
-            let s: Vec<f32> = mlp.forward(&w, &e, radii.len(), &mut ws).chunks(9).map(|o| if inverted { -o[0] } else { o[0] }).collect();
+            let s: Vec<f32> = mlp
+                .forward(&w, &e, radii.len(), &mut ws)
+                .chunks(9)
+                .map(|o| if inverted { -o[0] } else { o[0] })
+                .collect();
             assert!(s[0] < -0.1 && s[4] > 0.1, "sdf along {d:?}: {s:?}");
             assert!(s.windows(2).all(|p| p[1] > p[0]), "sdf grows with the radius: {s:?}");
         }

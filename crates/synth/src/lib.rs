@@ -319,7 +319,13 @@ impl std::fmt::Display for SynthSummary {
         let [w, fl, c, o] = self.label_counts;
         writeln!(f, "scene          {}", self.dir.display())?;
         writeln!(f, "views          {} at {}×{}", self.views, self.width, self.height)?;
-        writeln!(f, "ground truth   {} ({} vertices, {} faces: {w} wall, {fl} floor, {c} ceiling, {o} object)", self.mesh_path.display(), self.vertices, self.faces)?;
+        writeln!(
+            f,
+            "ground truth   {} ({} vertices, {} faces: {w} wall, {fl} floor, {c} ceiling, {o} object)",
+            self.mesh_path.display(),
+            self.vertices,
+            self.faces
+        )?;
         writeln!(f, "transforms     {}", self.transforms_path.display())?;
         writeln!(f, "monosdf        {}", self.monosdf_dir.display())?;
         write!(f, "description    {}", self.info_path.display())

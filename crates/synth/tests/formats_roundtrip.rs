@@ -21,10 +21,16 @@ fn assert_same_cameras(what: &str, a: &Scene, b: &Scene) {
             assert!((x - y).abs() < 1e-5, "{what} frame {i}: intrinsics {ka:?} vs {kb:?}");
         }
         assert!((fa.pose.center() - fb.pose.center()).length() < 1e-5, "{what} frame {i}: centre");
-        assert!((fa.pose.rotation - fb.pose.rotation).abs().to_cols_array().iter().all(|v| *v < 1e-5), "{what} frame {i}: rotation");
+        assert!(
+            (fa.pose.rotation - fb.pose.rotation).abs().to_cols_array().iter().all(|v| *v < 1e-5),
+            "{what} frame {i}: rotation"
+        );
         for px in [DVec2::new(0.5, 0.5), DVec2::new(40.5, 30.5), DVec2::new(79.5, 59.5)] {
             let (ra, rb) = (geom::pixel_ray(ka, &fa.pose, px), geom::pixel_ray(kb, &fb.pose, px));
-            assert!((ra.origin - rb.origin).length() < 1e-5 && (ra.direction - rb.direction).length() < 1e-5, "{what}: rays");
+            assert!(
+                (ra.origin - rb.origin).length() < 1e-5 && (ra.direction - rb.direction).length() < 1e-5,
+                "{what}: rays"
+            );
         }
     }
 }

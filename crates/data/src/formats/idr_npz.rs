@@ -84,7 +84,9 @@ fn image_files(dir: &Path) -> Result<Vec<PathBuf>> {
     };
     let rgb: Vec<PathBuf> = list_dir(dir)?
         .into_iter()
-        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.ends_with("_rgb.png") || n.ends_with("_rgb.jpg")))
+        .filter(|p| {
+            p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.ends_with("_rgb.png") || n.ends_with("_rgb.jpg"))
+        })
         .collect();
     if !rgb.is_empty() {
         return Ok(sorted(rgb));
@@ -138,10 +140,14 @@ pub fn read(path: &Path) -> Result<Scene> {
         let (sx, sy, sz) = (m.x_axis.x, m.y_axis.y, m.z_axis.z);
         let uniform = (sx - sy).abs() <= 1e-9 * sx.abs() && (sx - sz).abs() <= 1e-9 * sx.abs();
         if !(sx > 0.0) || !uniform || m.to_cols_array().iter().any(|v| !v.is_finite()) {
-            return Err(DataError::invalid(&npz_path, "scale_mat_0 must be a uniform positive scale plus a translation"));
+            return Err(DataError::invalid(
+                &npz_path,
+                "scale_mat_0 must be a uniform positive scale plus a translation",
+            ));
         }
         scene.normalization = Normalization { center: m.w_axis.truncate(), scale: 1.0 / sx };
-        scene.normalization_source = format!("{} scale_mat_0", npz_path.file_name().unwrap_or_default().to_string_lossy());
+        scene.normalization_source =
+            format!("{} scale_mat_0", npz_path.file_name().unwrap_or_default().to_string_lossy());
     }
     let depth_world_per_unit = 1.0 / scene.normalization.scale;
     let mask_dir = dir.join("mask");
@@ -152,8 +158,9 @@ pub fn read(path: &Path) -> Result<Scene> {
         if p.to_cols_array().iter().any(|v| !v.is_finite()) {
             return Err(DataError::invalid(&npz_path, format!("world_mat_{i} contains a non-finite number")));
         }
-        let ([fx, fy, cx, cy, skew], r, t) = decompose_projection(&p)
-            .ok_or_else(|| DataError::invalid(&npz_path, format!("world_mat_{i} is not a valid projection matrix (singular)")))?;
+        let ([fx, fy, cx, cy, skew], r, t) = decompose_projection(&p).ok_or_else(|| {
+            DataError::invalid(&npz_path, format!("world_mat_{i} is not a valid projection matrix (singular)"))
+        })?;
         if skew.abs() > 1e-6 * fx {
             scene.warnings.push(format!("world_mat_{i}: skew {skew:.3} ignored"));
         }
@@ -213,7 +220,8 @@ pub fn write(scene: &Scene, dir: &Path) -> Result<()> {
         crate::error::write_file(&dir.join(format!("{stem}_rgb.png")), &scene.images[i].to_png())?;
         if let Some(Some(d)) = scene.depths.get(i) {
             let s = scene.normalization.scale;
-            let v: Vec<f32> = d.data.iter().map(|&x| if x == 0 { 0.0 } else { (x as f64 * d.world_per_unit * s) as f32 }).collect();
+            let v: Vec<f32> =
+                d.data.iter().map(|&x| if x == 0 { 0.0 } else { (x as f64 * d.world_per_unit * s) as f32 }).collect();
             let a = NpyArray::f32(vec![d.height as usize, d.width as usize], v);
             crate::npy::write_npy_file(&dir.join(format!("{stem}_depth.npy")), &a)?;
         }
@@ -236,7 +244,8 @@ mod tests {
     fn decomposition_recovers_k_and_pose() {
         let pose = Pose::look_at(DVec3::new(1.0, -2.0, 0.5), DVec3::new(0.2, 0.1, 0.0), DVec3::Z).unwrap();
         let (r, t) = pose.to_w2c();
-        let k = DMat3::from_cols(DVec3::new(500.0, 0.0, 0.0), DVec3::new(0.0, 480.0, 0.0), DVec3::new(160.0, 120.0, 1.0));
+        let k =
+            DMat3::from_cols(DVec3::new(500.0, 0.0, 0.0), DVec3::new(0.0, 480.0, 0.0), DVec3::new(160.0, 120.0, 1.0));
         let kr = k * r;
         let kt = k * t;
         for scale in [1.0, -3.0] {

@@ -92,7 +92,10 @@ pub fn parse_numbers(text: &str, path: &Path, line_no: usize) -> Result<Vec<f64>
 /// row-major, as 7-Scenes and Neural RGB-D store poses.
 pub fn parse_mat4_rows(values: &[f64], path: &Path, what: &str) -> Result<glam::DMat4> {
     if values.len() != 16 {
-        return Err(DataError::invalid(path, format!("{what}: expected 16 numbers (a 4×4 matrix), found {}", values.len())));
+        return Err(DataError::invalid(
+            path,
+            format!("{what}: expected 16 numbers (a 4×4 matrix), found {}", values.len()),
+        ));
     }
     let mut rows = [[0.0; 4]; 4];
     for r in 0..4 {

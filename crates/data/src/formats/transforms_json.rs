@@ -28,10 +28,7 @@ const SPLIT_FILES: [(&str, Split); 4] = [
 ];
 
 fn is_transforms_name(p: &Path) -> bool {
-    p.file_name()
-        .and_then(|n| n.to_str())
-        .map(|n| n.starts_with("transforms") && n.ends_with(".json"))
-        .unwrap_or(false)
+    p.file_name().and_then(|n| n.to_str()).map(|n| n.starts_with("transforms") && n.ends_with(".json")).unwrap_or(false)
 }
 
 pub fn detect(path: &Path) -> bool {
@@ -58,7 +55,13 @@ fn files(path: &Path) -> Vec<(PathBuf, Split)> {
 }
 
 /// A number from the frame's object, falling back to the file's top level.
-fn number(frame: &Map<String, Value>, top: &Map<String, Value>, key: &str, path: &Path, name: &str) -> Result<Option<f64>> {
+fn number(
+    frame: &Map<String, Value>,
+    top: &Map<String, Value>,
+    key: &str,
+    path: &Path,
+    name: &str,
+) -> Result<Option<f64>> {
     match frame.get(key).or_else(|| top.get(key)) {
         None | Some(Value::Null) => Ok(None),
         Some(v) => v
@@ -69,7 +72,9 @@ fn number(frame: &Map<String, Value>, top: &Map<String, Value>, key: &str, path:
 }
 
 fn matrix(v: &Value, path: &Path, name: &str) -> Result<glam::DMat4> {
-    let bad = || DataError::invalid(path, format!("frame {name}: 'transform_matrix' must be a 4×4 (or 3×4) array of numbers"));
+    let bad = || {
+        DataError::invalid(path, format!("frame {name}: 'transform_matrix' must be a 4×4 (or 3×4) array of numbers"))
+    };
     let rows = v.as_array().ok_or_else(bad)?;
     if rows.len() != 4 && rows.len() != 3 {
         return Err(bad());
@@ -90,8 +95,9 @@ fn matrix(v: &Value, path: &Path, name: &str) -> Result<glam::DMat4> {
 
 fn read_file(json_path: &Path, split: Split, scene: &mut Scene) -> Result<()> {
     let text = read_text(json_path)?;
-    let root: Value = serde_json::from_str(&text)
-        .map_err(|e| DataError::invalid(json_path, format!("invalid JSON (line {}, column {}): {e}", e.line(), e.column())))?;
+    let root: Value = serde_json::from_str(&text).map_err(|e| {
+        DataError::invalid(json_path, format!("invalid JSON (line {}, column {}): {e}", e.line(), e.column()))
+    })?;
     let top = root.as_object().ok_or_else(|| DataError::invalid(json_path, "the top level must be a JSON object"))?;
     let frames = top
         .get("frames")
@@ -103,12 +109,14 @@ fn read_file(json_path: &Path, split: Split, scene: &mut Scene) -> Result<()> {
     }
     let depth_scale = top.get("integer_depth_scale").and_then(Value::as_f64);
     for (i, fv) in frames.iter().enumerate() {
-        let f = fv.as_object().ok_or_else(|| DataError::invalid(json_path, format!("frame {i} is not a JSON object")))?;
+        let f =
+            fv.as_object().ok_or_else(|| DataError::invalid(json_path, format!("frame {i} is not a JSON object")))?;
         let file_path = f
             .get("file_path")
             .and_then(Value::as_str)
             .ok_or_else(|| DataError::invalid(json_path, format!("frame {i} has no 'file_path'")))?;
-        let name = Path::new(file_path).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| i.to_string());
+        let name =
+            Path::new(file_path).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| i.to_string());
         let image_path = resolve_image_path(&base.join(file_path));
         let num = |k: &str| number(f, top, k, json_path, &name);
         let (w, h) = match (num("w")?, num("h")?) {
@@ -119,7 +127,10 @@ fn read_file(json_path: &Path, split: Split, scene: &mut Scene) -> Result<()> {
             (Some(fx), _) => fx,
             (None, Some(a)) => 0.5 * w as f64 / (0.5 * a).tan(),
             (None, None) => {
-                return Err(DataError::invalid(json_path, format!("frame {name}: no focal length ('fl_x' or 'camera_angle_x')")))
+                return Err(DataError::invalid(
+                    json_path,
+                    format!("frame {name}: no focal length ('fl_x' or 'camera_angle_x')"),
+                ))
             }
         };
         let fy = match (num("fl_y")?, num("camera_angle_y")?) {
@@ -152,7 +163,9 @@ fn read_file(json_path: &Path, split: Split, scene: &mut Scene) -> Result<()> {
             Some(dp) => Some(DepthSource {
                 path: resolve_image_path(&base.join(dp)),
                 encoding: DepthEncoding::Png16 {
-                    world_per_unit: number(f, top, "integer_depth_scale", json_path, &name)?.or(depth_scale).unwrap_or(0.001),
+                    world_per_unit: number(f, top, "integer_depth_scale", json_path, &name)?
+                        .or(depth_scale)
+                        .unwrap_or(0.001),
                 },
                 kind: DepthKind::Metric,
             }),

@@ -65,7 +65,8 @@ const PRIMES: [u32; 3] = [1, 2_654_435_761, 805_459_861];
 impl HashGrid {
     pub fn new(config: HashGridConfig, seed: u64) -> Self {
         let l = config.levels.max(1);
-        let growth = if l > 1 { ((config.max_res as f64 / config.base_res as f64).ln() / (l - 1) as f64).exp() } else { 1.0 };
+        let growth =
+            if l > 1 { ((config.max_res as f64 / config.base_res as f64).ln() / (l - 1) as f64).exp() } else { 1.0 };
         let max_rows = 1usize << config.log2_table_size;
         let mut resolutions = Vec::with_capacity(l);
         let mut offsets = vec![0usize];
@@ -246,16 +247,21 @@ impl HashGrid {
             slices.push((l, a));
             rest = b;
         }
-        slices.into_par_iter().filter(|(l, _)| *l < self.active_levels).for_each(|(l, s)| self.backward_level(l, x, d_out, s));
+        slices
+            .into_par_iter()
+            .filter(|(l, _)| *l < self.active_levels)
+            .for_each(|(l, s)| self.backward_level(l, x, d_out, s));
     }
 
     /// Input gradient only (∂L/∂x), parallel over chunks of points.
     pub fn input_gradient(&self, x: &[f32], d_out: &[f32], d_x: &mut [f32]) {
         let od = self.output_dim();
         const CHUNK: usize = 1024;
-        x.par_chunks(CHUNK * 3).zip(d_out.par_chunks(CHUNK * od)).zip(d_x.par_chunks_mut(CHUNK * 3)).for_each(|((xc, gc), dc)| {
-            self.input_gradient_seq(xc, gc, dc);
-        });
+        x.par_chunks(CHUNK * 3).zip(d_out.par_chunks(CHUNK * od)).zip(d_x.par_chunks_mut(CHUNK * 3)).for_each(
+            |((xc, gc), dc)| {
+                self.input_gradient_seq(xc, gc, dc);
+            },
+        );
     }
 
     fn input_gradient_seq(&self, x: &[f32], d_out: &[f32], d_x: &mut [f32]) {

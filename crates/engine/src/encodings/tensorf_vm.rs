@@ -119,7 +119,8 @@ impl TensorfVm {
             let (iu, fu, _) = lin(p[u], self.res[u]);
             let (iv, fv, _) = lin(p[v], self.res[v]);
             let (iw, fw, _) = lin(p[w], self.res[w]);
-            let idx = [(iv * ru + iu) * c, (iv * ru + iu + 1) * c, ((iv + 1) * ru + iu) * c, ((iv + 1) * ru + iu + 1) * c];
+            let idx =
+                [(iv * ru + iu) * c, (iv * ru + iu + 1) * c, ((iv + 1) * ru + iu) * c, ((iv + 1) * ru + iu + 1) * c];
             let wts = [(1.0 - fv) * (1.0 - fu), (1.0 - fv) * fu, fv * (1.0 - fu), fv * fu];
             let (l0, l1) = (iw * c, (iw + 1) * c);
             let mut k0 = 0;
@@ -255,12 +256,22 @@ impl Encoding for TensorfVm {
                 let po = self.plane_offset(m);
                 let lo = self.line_offset(m);
                 let ru = self.res[u];
-                let idx = [po + (iv * ru + iu) * c, po + (iv * ru + iu + 1) * c, po + ((iv + 1) * ru + iu) * c, po + ((iv + 1) * ru + iu + 1) * c];
+                let idx = [
+                    po + (iv * ru + iu) * c,
+                    po + (iv * ru + iu + 1) * c,
+                    po + ((iv + 1) * ru + iu) * c,
+                    po + ((iv + 1) * ru + iu + 1) * c,
+                ];
                 let wts = [(1.0 - fv) * (1.0 - fu), (1.0 - fv) * fu, fv * (1.0 - fu), fv * fu];
                 let (l0, l1) = (lo + iw * c, lo + (iw + 1) * c);
                 let gm = &g[m * c..m * c + c];
                 for k in 0..c {
-                    let pv = [self.params[idx[0] + k], self.params[idx[1] + k], self.params[idx[2] + k], self.params[idx[3] + k]];
+                    let pv = [
+                        self.params[idx[0] + k],
+                        self.params[idx[1] + k],
+                        self.params[idx[2] + k],
+                        self.params[idx[3] + k],
+                    ];
                     let pl = wts[0] * pv[0] + wts[1] * pv[1] + wts[2] * pv[2] + wts[3] * pv[3];
                     let li = (1.0 - fw) * self.params[l0 + k] + fw * self.params[l1 + k];
                     let gk = gm[k];
