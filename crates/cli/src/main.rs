@@ -63,6 +63,35 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Score a mesh against a ground-truth mesh with a named protocol (world frame, metres
+    /// for rooms): accuracy, completeness, Chamfer, normal consistency, precision, recall,
+    /// F-score, and the same on objects alone when the ground truth has part labels.
+    Eval {
+        /// The predicted mesh (.ply or .obj).
+        #[arg(long)]
+        mesh: PathBuf,
+        /// The ground-truth mesh (.ply or .obj).
+        #[arg(long)]
+        gt: PathBuf,
+        /// The dataset whose cameras (and bounds) cull both meshes; needed by neural-rgbd and replica.
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// neural-rgbd, replica, scannet or dtu-like.
+        #[arg(long)]
+        protocol: String,
+        /// neural-rgbd: views in which a vertex must be observed for its faces to count [default: 1].
+        #[arg(long)]
+        min_views: Option<u32>,
+        /// Seed of the surface sampling.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Where the metrics JSON is written [default: MESH with extension .eval.json].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print the JSON instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Benchmarks, each figure next to a reference measured in the same run.
     Bench {
         #[command(subcommand)]
@@ -128,6 +157,30 @@ fn run(cli: Cli) -> Result<()> {
             let summary = synth::write(&synth::generate(&cfg), &out)
                 .with_context(|| format!("writing the scene to {}", out.display()))?;
             println!("{summary}");
+        }
+        Command::Eval { mesh, gt, scene, protocol, min_views, seed, out, json } => {
+            let mut protocol: eval::Protocol = protocol.parse()?;
+            if let (Some(n), eval::Protocol::NeuralRgbd(p)) = (min_views, &mut protocol) {
+                p.min_views = n;
+            }
+            let (views, bounds) = match &scene {
+                Some(path) => {
+                    let s =
+                        data::load(path, &data::LoadOptions { decode: false, holdout_every: 0, ..Default::default() })?;
+                    (s.frames.iter().map(|f| eval::View::new(f.intrinsics, f.pose)).collect(), Some(s.bounds))
+                }
+                None => (Vec::new(), None),
+            };
+            let metrics = eval::evaluate_files(&mesh, &gt, &views, bounds, &protocol, seed)?;
+            let text = serde_json::to_string_pretty(&metrics)?;
+            let out = out.unwrap_or_else(|| mesh.with_extension("eval.json"));
+            geom::write_atomic(&out, text.as_bytes()).with_context(|| format!("writing {}", out.display()))?;
+            if json {
+                println!("{text}");
+            } else {
+                println!("{metrics}");
+                println!("metrics written to {}", out.display());
+            }
         }
         Command::Bench { what: BenchWhat::Engine { threads, json, scale } } => {
             let counts = match threads {

@@ -129,3 +129,56 @@ fn bench_engine_json_has_the_documented_keys() {
         assert!(r[key].as_f64().is_some_and(|x| x > 0.0 && x.is_finite()), "{key}: {}", r[key]);
     }
 }
+
+#[test]
+fn eval_prints_and_writes_the_documented_keys() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("room");
+    let o = nerfprior(&[
+        "synth",
+        "room",
+        "--out",
+        out.to_str().unwrap(),
+        "--views",
+        "6",
+        "--width",
+        "48",
+        "--height",
+        "36",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let gt = out.join("mesh_gt.ply");
+    let json_path = dir.path().join("m.json");
+    let args = ["eval", "--mesh", gt.to_str().unwrap(), "--gt", gt.to_str().unwrap(), "--scene", out.to_str().unwrap()];
+    let mut with_json = args.to_vec();
+    with_json.extend(["--protocol", "replica", "--json", "--out", json_path.to_str().unwrap()]);
+    let v = json(&nerfprior(&with_json));
+    for key in [
+        "accuracy",
+        "completeness",
+        "chamfer",
+        "normal_consistency",
+        "precision",
+        "recall",
+        "fscore",
+        "threshold",
+        "unit",
+        "protocol",
+        "points_pred",
+        "points_gt",
+        "objects_fscore",
+        "objects_precision",
+        "objects_recall",
+        "fscore_2cm",
+    ] {
+        assert!(!v[key].is_null(), "missing {key}: {v}");
+    }
+    assert!(v["fscore"].as_f64().unwrap() > 0.999);
+    let written: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json_path).unwrap()).unwrap();
+    assert_eq!(written, v);
+    let mut bad = args.to_vec();
+    bad.extend(["--protocol", "no-such-protocol"]);
+    let o = nerfprior(&bad);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("no-such-protocol"), "{}", stderr(&o));
+}

@@ -172,6 +172,11 @@ impl RayBoxes {
     }
 }
 
+/// Slack on the barycentric edge tests. Without it a ray through an edge shared by two
+/// triangles can round to "outside" for both and slip through a closed mesh; with it such
+/// a ray hits at least one of them (the closest-hit result is the same either way).
+const EDGE_SLACK: f64 = 1e-9;
+
 /// Möller–Trumbore in `f64`: `(t, u, v)` when the ray meets the triangle at `t` in
 /// `(t_min, t_max)`.
 #[inline(always)]
@@ -188,16 +193,16 @@ fn intersect_triangle(tri: &[f32; 9], ray: &Ray, t_min: f64, t_max: f64) -> Opti
     let inv = 1.0 / det;
     let s = [ray.origin.x - p0[0], ray.origin.y - p0[1], ray.origin.z - p0[2]];
     let u = dot(s, p) * inv;
-    if !(0.0..=1.0).contains(&u) {
+    if !(-EDGE_SLACK..=1.0 + EDGE_SLACK).contains(&u) {
         return None;
     }
     let q = cross(s, e1);
     let v = dot(d, q) * inv;
-    if v < 0.0 || u + v > 1.0 {
+    if v < -EDGE_SLACK || u + v > 1.0 + EDGE_SLACK {
         return None;
     }
     let t = dot(e2, q) * inv;
-    (t > t_min && t < t_max).then_some((t, u, v))
+    (t > t_min && t < t_max).then_some((t, u.clamp(0.0, 1.0), v.clamp(0.0, 1.0)))
 }
 
 #[inline(always)]
@@ -615,6 +620,30 @@ fn partition(prims: &mut [PrimRef], pred: impl Fn(&PrimRef) -> bool) -> usize {
 
 #[cfg(test)]
 mod tests {
+
+    /// Rays through the shared edge (and the shared corner) of a quad's two triangles, with
+    /// the round numbers that make both edge tests round to "outside", still hit.
+    #[test]
+    fn shared_edges_are_watertight() {
+        let mesh = crate::TriMesh {
+            vertices: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]],
+            faces: vec![[0, 1, 2], [0, 2, 3]],
+            ..Default::default()
+        };
+        let bvh = Bvh::build(&mesh);
+        for k in 0..200 {
+            let a = k as f64 / 199.0;
+            let origin = glam::DVec3::new(0.3 + 0.1 * a, -0.7 + 0.05 * a, 2.0 + a);
+            for target in
+                [glam::DVec3::new(a, a, 0.0), glam::DVec3::new(0.0, 0.0, 0.0), glam::DVec3::new(1.0, 1.0, 0.0)]
+            {
+                let direction = (target - origin).normalize();
+                let ray = crate::Ray { origin, direction, z_scale: 1.0 };
+                assert!(bvh.intersect(&ray, f64::INFINITY).is_some(), "ray to {target:?} slipped through");
+            }
+        }
+    }
+
     use super::*;
     use glam::DVec3;
 

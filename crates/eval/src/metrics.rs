@@ -1,0 +1,401 @@
+//! Point-set comparison: accuracy, completeness, Chamfer-L1, normal consistency,
+//! precision, recall and F-score, overall and on the objects alone, and the
+//! [`Metrics`] record every protocol returns.
+//!
+//! Definitions (GO-Surf's `compute_metrics`, MonoSDF's `evaluate`, NICE-SLAM's
+//! `calc_3d_metric` agree on them, and differ only in the details [`CompareSpec`] holds):
+//! * accuracy: mean distance from each predicted point to its nearest ground-truth point;
+//! * completeness: mean distance from each ground-truth point to its nearest predicted point;
+//! * chamfer: the mean of the two (C-L1);
+//! * normal consistency: mean |n_pred · n_gt| over nearest-neighbour pairs, averaged over
+//!   both directions (the absolute value forgives inconsistently oriented meshes, as
+//!   GO-Surf does);
+//! * precision / recall: the fraction of predicted / ground-truth points whose distance is
+//!   within the threshold (`≤` for GO-Surf, `<` for MonoSDF and NICE-SLAM);
+//! * F-score: 2PR / (P + R), 0 when both are 0.
+//!
+//! On the objects alone (ground truth with face labels): the predicted points whose
+//! nearest ground-truth point lies on an OBJECT face, and the ground-truth points on
+//! OBJECT faces; their distances are those to the whole other set, so an object is not
+//! credited for points that belong to the wall behind it, nor blamed for them. With no
+//! predicted point next to an object, the objects' precision is 0 (the prediction put
+//! nothing there).
+
+use crate::kdtree::{KdTree, Neighbor};
+use geom::label;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Points with unit normals and, for the ground truth, optional per-point part labels.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PointSet {
+    pub points: Vec<[f32; 3]>,
+    pub normals: Vec<[f32; 3]>,
+    /// Part label of each point ([`geom::label`]), when the mesh has face labels.
+    pub labels: Option<Vec<u8>>,
+}
+
+/// The details in which protocols differ, in the meshes' units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CompareSpec {
+    /// Distance threshold of precision and recall.
+    pub threshold: f64,
+    /// Whether a distance equal to a threshold counts (`≤`) or not (`<`).
+    pub inclusive: bool,
+    /// A second, finer threshold (2 cm for rooms in metres), when reported.
+    pub fine_threshold: Option<f64>,
+    /// Distances at or above this are left out of the means (DTU's outlier rule).
+    pub cap: Option<f64>,
+    /// Factor from the meshes' units to the reported unit (100 for metres → cm).
+    pub report_scale: f64,
+    /// Name of the reported unit.
+    pub unit: String,
+}
+
+/// The result of an evaluation. Distances are in [`Metrics::unit`]; precision, recall and
+/// F-scores are fractions in [0, 1] (the table printed by `Display` shows them in %).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Metrics {
+    /// The protocol's name (`neural-rgbd`, `replica`, `scannet`, `dtu-like`).
+    pub protocol: String,
+    /// Unit of every distance here.
+    pub unit: String,
+    /// Threshold of precision, recall and F-score.
+    pub threshold: f64,
+    /// Mean distance prediction → ground truth.
+    pub accuracy: f64,
+    /// Mean distance ground truth → prediction.
+    pub completeness: f64,
+    /// Mean of accuracy and completeness (C-L1).
+    pub chamfer: f64,
+    /// Mean |n·n| of nearest neighbours, averaged over both directions.
+    pub normal_consistency: f64,
+    pub precision: f64,
+    pub recall: f64,
+    pub fscore: f64,
+    /// The finer threshold (2 cm for rooms), when the protocol's units are metric.
+    pub threshold_2cm: Option<f64>,
+    pub precision_2cm: Option<f64>,
+    pub recall_2cm: Option<f64>,
+    pub fscore_2cm: Option<f64>,
+    /// Metrics on furniture and objects alone (ground truth with face labels only).
+    pub objects_precision: Option<f64>,
+    pub objects_recall: Option<f64>,
+    pub objects_fscore: Option<f64>,
+    pub objects_fscore_2cm: Option<f64>,
+    pub objects_accuracy: Option<f64>,
+    pub objects_completeness: Option<f64>,
+    /// Number of points compared.
+    pub points_pred: usize,
+    pub points_gt: usize,
+    /// Number of points in the objects-alone comparison.
+    pub points_objects_pred: Option<usize>,
+    pub points_objects_gt: Option<usize>,
+    /// Faces of each mesh that entered the comparison (after subdivision and culling).
+    pub faces_pred: usize,
+    pub faces_gt: usize,
+    /// What was culled, from which mesh, and how.
+    pub culling: String,
+    /// Whether the ground truth was culled by the cameras.
+    pub gt_culled: bool,
+    /// Distances at or above this were left out of the means (dtu-like), in `unit`.
+    pub distance_cap: Option<f64>,
+    /// Fraction of predicted / ground-truth points left out of the means by the cap.
+    pub capped_pred: Option<f64>,
+    pub capped_gt: Option<f64>,
+    /// Seed of the surface sampling.
+    pub seed: u64,
+}
+
+impl std::fmt::Display for Metrics {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let u = self.unit.as_str();
+        // (metric, value, unit) rows, laid out once their widths are known.
+        let mut rows: Vec<(String, String, String)> = Vec::new();
+        let dist = |rows: &mut Vec<(String, String, String)>, name: &str, v: f64| {
+            rows.push((name.into(), fmt_num(v), u.into()))
+        };
+        let pct = |rows: &mut Vec<(String, String, String)>, name: String, v: f64| {
+            rows.push((name, format!("{:.2}", 100.0 * v), "%".into()))
+        };
+        dist(&mut rows, "accuracy", self.accuracy);
+        dist(&mut rows, "completeness", self.completeness);
+        dist(&mut rows, "chamfer (C-L1)", self.chamfer);
+        rows.push(("normal consistency".into(), format!("{:.4}", self.normal_consistency), "-".into()));
+        let t = fmt_len(self.threshold, u);
+        pct(&mut rows, format!("precision @ {t}"), self.precision);
+        pct(&mut rows, format!("recall @ {t}"), self.recall);
+        pct(&mut rows, format!("F-score @ {t}"), self.fscore);
+        let t2 = self.threshold_2cm.map(|t| fmt_len(t, u));
+        if let (Some(t2), Some(p), Some(r), Some(fs)) = (&t2, self.precision_2cm, self.recall_2cm, self.fscore_2cm) {
+            pct(&mut rows, format!("precision @ {t2}"), p);
+            pct(&mut rows, format!("recall @ {t2}"), r);
+            pct(&mut rows, format!("F-score @ {t2}"), fs);
+        }
+        if let (Some(p), Some(r), Some(fs)) = (self.objects_precision, self.objects_recall, self.objects_fscore) {
+            pct(&mut rows, format!("objects precision @ {t}"), p);
+            pct(&mut rows, format!("objects recall @ {t}"), r);
+            pct(&mut rows, format!("objects F-score @ {t}"), fs);
+            if let (Some(t2), Some(fs2)) = (&t2, self.objects_fscore_2cm) {
+                pct(&mut rows, format!("objects F-score @ {t2}"), fs2);
+            }
+            if let Some(a) = self.objects_accuracy {
+                dist(&mut rows, "objects accuracy", a);
+            }
+            if let Some(c) = self.objects_completeness {
+                dist(&mut rows, "objects completeness", c);
+            }
+        }
+        if let Some(cap) = self.distance_cap {
+            dist(&mut rows, "distance cap", cap);
+        }
+        let w = rows.iter().map(|r| r.0.chars().count()).max().unwrap_or(6).max(6);
+        let wv = rows.iter().map(|r| r.1.len()).max().unwrap_or(5).max(5);
+        writeln!(f, "protocol {}  (threshold {}, seed {})", self.protocol, t, self.seed)?;
+        writeln!(f, "culling: {}", self.culling)?;
+        writeln!(f, "{:<w$}  {:>wv$}  unit", "metric", "value")?;
+        for (name, value, unit) in &rows {
+            writeln!(f, "{name:<w$}  {value:>wv$}  {unit}")?;
+        }
+        if let (Some(a), Some(b)) = (self.capped_pred, self.capped_gt) {
+            writeln!(
+                f,
+                "left out of the means by the cap: {:.2} % of predicted, {:.2} % of ground-truth points",
+                100.0 * a,
+                100.0 * b
+            )?;
+        }
+        write!(
+            f,
+            "points: {} predicted, {} ground truth; faces: {} predicted, {} ground truth",
+            self.points_pred, self.points_gt, self.faces_pred, self.faces_gt
+        )?;
+        if let (Some(a), Some(b)) = (self.points_objects_pred, self.points_objects_gt) {
+            write!(f, "; object points: {a} predicted, {b} ground truth")?;
+        }
+        Ok(())
+    }
+}
+
+/// Four significant digits.
+fn fmt_num(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let digits = (3 - v.abs().log10().floor() as i32).clamp(0, 9) as usize;
+    format!("{v:.digits$}")
+}
+
+/// Four significant digits without trailing zeros, and the unit: for labels.
+fn fmt_len(v: f64, unit: &str) -> String {
+    let s = fmt_num(v);
+    let s = if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s };
+    format!("{s} {unit}")
+}
+
+fn within(d: f32, t: f64, inclusive: bool) -> bool {
+    let d = d as f64;
+    if inclusive {
+        d <= t
+    } else {
+        d < t
+    }
+}
+
+fn fraction(n: usize, of: usize) -> f64 {
+    if of == 0 {
+        0.0
+    } else {
+        n as f64 / of as f64
+    }
+}
+
+fn fscore(p: f64, r: f64) -> f64 {
+    if p + r > 0.0 {
+        2.0 * p * r / (p + r)
+    } else {
+        0.0
+    }
+}
+
+/// Mean of the distances below `cap` (all of them without a cap), and the fraction left
+/// out. With every distance at or above the cap the mean is reported as the cap itself.
+fn capped_mean(nn: &[Neighbor], select: impl Fn(usize) -> bool + Sync, cap: Option<f64>) -> (f64, usize, usize) {
+    let (sum, n, total) = nn
+        .par_iter()
+        .enumerate()
+        .filter(|(i, _)| select(*i))
+        .map(|(_, x)| {
+            let d = x.distance as f64;
+            if cap.is_some_and(|c| d >= c) {
+                (0.0, 0usize, 1usize)
+            } else {
+                (d, 1, 1)
+            }
+        })
+        .reduce(|| (0.0, 0, 0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
+    let mean = if n > 0 { sum / n as f64 } else { cap.unwrap_or(0.0) };
+    (mean, n, total)
+}
+
+fn count_within(nn: &[Neighbor], select: impl Fn(usize) -> bool + Sync, t: f64, inclusive: bool) -> usize {
+    nn.par_iter().enumerate().filter(|(i, x)| select(*i) && within(x.distance, t, inclusive)).count()
+}
+
+fn dot_abs(a: &[f32; 3], b: &[f32; 3]) -> f64 {
+    (a[0] as f64 * b[0] as f64 + a[1] as f64 * b[1] as f64 + a[2] as f64 * b[2] as f64).abs()
+}
+
+/// Compares two non-empty point sets, each with one normal per point. The protocol fills
+/// in the fields about itself (name, culling, faces, seed).
+pub(crate) fn compare(pred: &PointSet, gt: &PointSet, spec: &CompareSpec) -> Metrics {
+    let gt_tree = KdTree::build(&gt.points);
+    let pred_tree = KdTree::build(&pred.points);
+    let acc_nn = gt_tree.nearest_many(&pred.points);
+    let comp_nn = pred_tree.nearest_many(&gt.points);
+    drop((gt_tree, pred_tree));
+
+    let all = |_: usize| true;
+    let (accuracy, acc_kept, _) = capped_mean(&acc_nn, all, spec.cap);
+    let (completeness, comp_kept, _) = capped_mean(&comp_nn, all, spec.cap);
+    let nc_acc: f64 =
+        acc_nn.par_iter().enumerate().map(|(i, n)| dot_abs(&pred.normals[i], &gt.normals[n.index as usize])).sum();
+    let nc_comp: f64 =
+        comp_nn.par_iter().enumerate().map(|(i, n)| dot_abs(&gt.normals[i], &pred.normals[n.index as usize])).sum();
+    let normal_consistency = 0.5 * nc_acc / acc_nn.len() as f64 + 0.5 * nc_comp / comp_nn.len() as f64;
+
+    let pr = |t: f64,
+              sel_pred: &(dyn Fn(usize) -> bool + Sync),
+              sel_gt: &(dyn Fn(usize) -> bool + Sync),
+              np: usize,
+              ng: usize| {
+        let p = fraction(count_within(&acc_nn, sel_pred, t, spec.inclusive), np);
+        let r = fraction(count_within(&comp_nn, sel_gt, t, spec.inclusive), ng);
+        (p, r, fscore(p, r))
+    };
+    let (precision, recall, f) = pr(spec.threshold, &all, &all, pred.points.len(), gt.points.len());
+    let fine = spec.fine_threshold.map(|t| pr(t, &all, &all, pred.points.len(), gt.points.len()));
+
+    let s = spec.report_scale;
+    let mut m = Metrics {
+        protocol: String::new(),
+        unit: spec.unit.clone(),
+        threshold: spec.threshold * s,
+        accuracy: accuracy * s,
+        completeness: completeness * s,
+        chamfer: 0.5 * (accuracy + completeness) * s,
+        normal_consistency,
+        precision,
+        recall,
+        fscore: f,
+        threshold_2cm: spec.fine_threshold.map(|t| t * s),
+        precision_2cm: fine.map(|x| x.0),
+        recall_2cm: fine.map(|x| x.1),
+        fscore_2cm: fine.map(|x| x.2),
+        objects_precision: None,
+        objects_recall: None,
+        objects_fscore: None,
+        objects_fscore_2cm: None,
+        objects_accuracy: None,
+        objects_completeness: None,
+        points_pred: pred.points.len(),
+        points_gt: gt.points.len(),
+        points_objects_pred: None,
+        points_objects_gt: None,
+        faces_pred: 0,
+        faces_gt: 0,
+        culling: String::new(),
+        gt_culled: false,
+        distance_cap: spec.cap.map(|c| c * s),
+        capped_pred: spec.cap.map(|_| 1.0 - fraction(acc_kept, acc_nn.len())),
+        capped_gt: spec.cap.map(|_| 1.0 - fraction(comp_kept, comp_nn.len())),
+        seed: 0,
+    };
+
+    if let Some(labels) = &gt.labels {
+        let gt_obj = |i: usize| labels[i] == label::OBJECT;
+        let n_gt_obj = (0..labels.len()).into_par_iter().filter(|&i| gt_obj(i)).count();
+        if n_gt_obj > 0 {
+            let pred_obj = |i: usize| labels[acc_nn[i].index as usize] == label::OBJECT;
+            let n_pred_obj = (0..acc_nn.len()).into_par_iter().filter(|&i| pred_obj(i)).count();
+            let (p, r, f) = pr(spec.threshold, &pred_obj, &gt_obj, n_pred_obj, n_gt_obj);
+            m.objects_precision = Some(p);
+            m.objects_recall = Some(r);
+            m.objects_fscore = Some(f);
+            m.objects_fscore_2cm = spec.fine_threshold.map(|t| pr(t, &pred_obj, &gt_obj, n_pred_obj, n_gt_obj).2);
+            m.objects_accuracy = (n_pred_obj > 0).then(|| capped_mean(&acc_nn, pred_obj, spec.cap).0 * s);
+            m.objects_completeness = Some(capped_mean(&comp_nn, gt_obj, spec.cap).0 * s);
+            m.points_objects_pred = Some(n_pred_obj);
+            m.points_objects_gt = Some(n_gt_obj);
+        }
+    }
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn set(points: Vec<[f32; 3]>, labels: Option<Vec<u8>>) -> PointSet {
+        let normals = vec![[0.0, 0.0, 1.0]; points.len()];
+        PointSet { points, normals, labels }
+    }
+
+    fn spec(inclusive: bool) -> CompareSpec {
+        CompareSpec {
+            threshold: 0.05,
+            inclusive,
+            fine_threshold: Some(0.02),
+            cap: None,
+            report_scale: 1.0,
+            unit: "m".into(),
+        }
+    }
+
+    #[test]
+    fn hand_computed_case() {
+        // Prediction: points 0, 3 and 10 cm above the ground truth's two points.
+        let gt = set(vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], None);
+        let pred = set(vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.03], [1.0, 0.0, 0.1]], None);
+        let m = compare(&pred, &gt, &spec(false));
+        assert!((m.accuracy - (0.0 + 0.03 + 0.1) / 3.0).abs() < 1e-6);
+        assert!((m.completeness - 0.015).abs() < 1e-6);
+        assert!((m.chamfer - 0.5 * (m.accuracy + m.completeness)).abs() < 1e-12);
+        assert!((m.precision - 2.0 / 3.0).abs() < 1e-12 && m.recall == 1.0);
+        assert!((m.fscore - 0.8).abs() < 1e-12);
+        // At 2 cm: precision 1/3, recall 1/2 (the 3 cm point is too far).
+        assert!((m.fscore_2cm.unwrap() - 0.4).abs() < 1e-12);
+        assert!((m.normal_consistency - 1.0).abs() < 1e-12);
+        assert!(m.objects_fscore.is_none());
+    }
+
+    #[test]
+    fn threshold_strictness_and_cap() {
+        // A distance of exactly the threshold (1/16 is exact in f32 and f64).
+        let gt = set(vec![[0.0, 0.0, 0.0]], None);
+        let pred = set(vec![[0.0, 0.0, 0.0625]], None);
+        let at = |inclusive| CompareSpec { threshold: 0.0625, ..spec(inclusive) };
+        assert_eq!(compare(&pred, &gt, &at(true)).precision, 1.0);
+        assert_eq!(compare(&pred, &gt, &at(false)).precision, 0.0);
+        let pred = set(vec![[0.0, 0.0, 0.01], [0.0, 0.0, 1.0]], None);
+        let capped = CompareSpec { cap: Some(0.5), report_scale: 100.0, unit: "cm".into(), ..spec(false) };
+        let m = compare(&pred, &gt, &capped);
+        assert!((m.accuracy - 1.0).abs() < 1e-5, "the 1 m outlier is left out: {}", m.accuracy);
+        assert_eq!(m.capped_pred, Some(0.5));
+        assert!((m.threshold - 5.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn objects_alone() {
+        // Ground truth: a wall point (label 0) and an object point (label 3) 1 m apart.
+        // The prediction has the wall exactly and a point 3 cm off the object.
+        let gt = set(vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], Some(vec![label::WALL, label::OBJECT]));
+        let pred = set(vec![[0.0, 0.0, 0.0], [1.03, 0.0, 0.0]], None);
+        let m = compare(&pred, &gt, &spec(false));
+        assert_eq!(m.points_objects_pred, Some(1));
+        assert_eq!(m.points_objects_gt, Some(1));
+        assert_eq!(m.objects_fscore, Some(1.0));
+        assert_eq!(m.objects_fscore_2cm, Some(0.0));
+        assert!((m.objects_accuracy.unwrap() - 0.03).abs() < 1e-6);
+    }
+}
