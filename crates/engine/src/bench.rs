@@ -77,6 +77,33 @@ fn median_time(reps: usize, mut f: impl FnMut()) -> f64 {
     t[t.len() / 2]
 }
 
+/// Times `a` and `b` alternately `reps` times (after a warm-up of each) and returns the
+/// median of `b`'s time and `a`'s time and the median of the per-pair ratios time(b)/time(a).
+/// Alternating keeps both under the same load on a shared, noisy machine.
+fn paired_times(reps: usize, mut a: impl FnMut(), mut b: impl FnMut()) -> (f64, f64, f64) {
+    a();
+    b();
+    let mut ta = Vec::new();
+    let mut tb = Vec::new();
+    let mut ratio = Vec::new();
+    for _ in 0..reps.max(1) {
+        let s = Instant::now();
+        a();
+        let x = s.elapsed().as_secs_f64();
+        let s = Instant::now();
+        b();
+        let y = s.elapsed().as_secs_f64();
+        ta.push(x);
+        tb.push(y);
+        ratio.push(y / x);
+    }
+    let med = |mut v: Vec<f64>| {
+        v.sort_by(|p, q| p.total_cmp(q));
+        v[v.len() / 2]
+    };
+    (med(ta), med(tb), med(ratio))
+}
+
 /// Sample positions along random rays through the unit cube, in ray order (the order a
 /// renderer produces them: spatially coherent).
 pub fn ray_samples(n: usize, per_ray: usize, seed: u64) -> Vec<f32> {
@@ -98,13 +125,14 @@ pub fn ray_samples(n: usize, per_ray: usize, seed: u64) -> Vec<f32> {
     x
 }
 
-/// The default SDF field's MLP: [x, grid features] → 64 → 64 → 1 SDF + 15 features.
+/// The default SDF field's MLP: [x, grid features] → 64 → 1 SDF + 15 features, one hidden
+/// layer as NeuS2 and Instant-NSR use behind a hash grid (the grid carries the detail).
 pub fn default_sdf_mlp(grid_features: usize) -> MlpConfig {
     MlpConfig {
         input: 3 + grid_features,
         output: 16,
         hidden: 64,
-        hidden_layers: 2,
+        hidden_layers: 1,
         activation: Activation::Softplus { beta: 100.0 },
         output_activation: Activation::None,
         skips: vec![],
@@ -327,15 +355,17 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
         grid_grad.par_chunks_mut(1 << 16).for_each(|c| c.fill(0.0));
         grid.backward_levels(&x, &d_enc, &mut grid_grad);
     });
-    let t_fused_small = median_time(5, || {
-        let _ = fused_mlp_pass(&mlp, &w, &input, None);
-    });
-    let t_composed_small = median_time(5, || {
-        let _ = composed_mlp_pass(&mlp, &w, &input, threads);
-    });
-    let t_hash_fwd = median_time(5, || grid.forward_parallel(&x, &mut enc));
+    let (_, _, mlp_ratio) = paired_times(
+        7,
+        || {
+            let _ = fused_mlp_pass(&mlp, &w, &input, None);
+        },
+        || {
+            let _ = composed_mlp_pass(&mlp, &w, &input, threads);
+        },
+    );
     let mut sink = 0.0;
-    let t_gather = median_time(5, || sink += grid.gather_only(&x));
+    let (t_gather, t_hash_fwd, hash_ratio) = paired_times(7, || sink += grid.gather_only(&x), || grid.forward_parallel(&x, &mut enc));
     std::hint::black_box(sink);
 
     // (b) NeuS SDF MLP with 6 frequencies.
@@ -364,12 +394,15 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
     plain.weight_norm = false;
     let neus_plain = Mlp::new(plain, 4);
     let pw = neus_plain.effective_weights();
-    let t_neus_fused = median_time(3, || {
-        let _ = fused_mlp_pass(&neus_plain, &pw, &ne, None);
-    });
-    let t_neus_composed = median_time(3, || {
-        let _ = composed_mlp_pass(&neus_plain, &pw, &ne, threads);
-    });
+    let (_, _, neus_ratio) = paired_times(
+        5,
+        || {
+            let _ = fused_mlp_pass(&neus_plain, &pw, &ne, None);
+        },
+        || {
+            let _ = composed_mlp_pass(&neus_plain, &pw, &ne, threads);
+        },
+    );
 
     // (c) TensoRF VM density (16 components) + appearance (48 components, basis 144 → 27).
     let res = [128, 128, 128];
@@ -391,8 +424,7 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
         app.forward_parallel(&tx, &mut afeat);
         d_dens.fill(0.0);
         d_app.fill(0.0);
-        dens.backward_modes(&tx, &ones_d, &mut d_dens);
-        app.backward_modes(&tx, &ones_a, &mut d_app);
+        TensorfVm::backward_modes_many(&mut [(&dens, &tx, &ones_d, &mut d_dens), (&app, &tx, &ones_a, &mut d_app)]);
     });
     // With the appearance basis (144 → 27) as chunked products, forward and backward.
     let mut d_afeat = vec![0.0f32; tn * 144];
@@ -458,8 +490,7 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
             );
         d_dens.fill(0.0);
         d_app.fill(0.0);
-        dens.backward_modes(&tx, &ones_d, &mut d_dens);
-        app.backward_modes(&tx, &d_afeat, &mut d_app);
+        TensorfVm::backward_modes_many(&mut [(&dens, &tx, &ones_d, &mut d_dens), (&app, &tx, &d_afeat, &mut d_app)]);
     });
 
     let mut shapes: Vec<(usize, usize)> = mlp.layer_dims();
@@ -496,11 +527,11 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
         neus_mlp_flop_efficiency: gemm_time_per_point * neus_rate,
         tensorf_samples_per_s: tn as f64 / t_tensorf,
         tensorf_with_basis_samples_per_s: tn as f64 / t_tensorf_basis,
-        mlp_vs_gemm_ratio: t_composed_small / t_fused_small,
-        neus_mlp_vs_gemm_ratio: t_neus_composed / t_neus_fused,
+        mlp_vs_gemm_ratio: mlp_ratio,
+        neus_mlp_vs_gemm_ratio: neus_ratio,
         hashgrid_forward_samples_per_s: n as f64 / t_hash_fwd,
         gather_samples_per_s: n as f64 / t_gather,
-        hashgrid_vs_gather_ratio: t_gather / t_hash_fwd,
+        hashgrid_vs_gather_ratio: 1.0 / hash_ratio,
         layers,
     }
 }

@@ -182,6 +182,23 @@ impl TensorfVm {
         self.split_modes(d_params).into_par_iter().for_each(|(m, dp, dl)| self.backward_mode(m, x, d_out, dp, dl));
     }
 
+    /// Parameter backward of several VMs over the same points at once (TensoRF's density
+    /// and appearance tensors), all their modes as one pool of tasks so the threads stay
+    /// balanced (an appearance mode is 3× a density mode).
+    pub fn backward_modes_many(jobs: &mut [(&TensorfVm, &[f32], &[f32], &mut [f32])]) {
+        use rayon::prelude::*;
+        let mut tasks = Vec::new();
+        for (vm, x, d_out, d_params) in jobs.iter_mut() {
+            let (vm, x, d_out) = (*vm, *x, *d_out);
+            for (m, dp, dl) in vm.split_modes(d_params) {
+                tasks.push((vm, x, d_out, m, dp, dl));
+            }
+        }
+        // Largest tasks first, so the last ones to run are the small ones.
+        tasks.sort_by_key(|t| std::cmp::Reverse(t.0.components * t.0.res[MODES[t.3].2]));
+        tasks.into_par_iter().with_max_len(1).for_each(|(vm, x, d_out, m, dp, dl)| vm.backward_mode(m, x, d_out, dp, dl));
+    }
+
     /// Forward over points in parallel chunks.
     pub fn forward_parallel(&self, x: &[f32], out: &mut [f32]) {
         use rayon::prelude::*;
