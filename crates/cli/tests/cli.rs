@@ -7,6 +7,12 @@ fn nerfprior(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_nerfprior")).args(args).output().expect("running nerfprior")
 }
 
+/// `nerfprior synth KIND --out OUT` at a small size.
+fn synth(out: &Path, kind: &str, views: u32, width: u32, height: u32) -> Output {
+    let (v, w, h) = (views.to_string(), width.to_string(), height.to_string());
+    nerfprior(&["synth", kind, "--out", out.to_str().unwrap(), "--views", &v, "--width", &w, "--height", &h])
+}
+
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -64,18 +70,7 @@ fn bad_input_is_an_error_not_a_panic() {
 fn synth_writes_both_formats_and_inspect_reads_them() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("room");
-    let o = nerfprior(&[
-        "synth",
-        "room",
-        "--out",
-        out.to_str().unwrap(),
-        "--views",
-        "4",
-        "--width",
-        "64",
-        "--height",
-        "48",
-    ]);
+    let o = synth(&out, "room", 4, 64, 48);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(out.join("mesh_gt.ply").is_file() && out.join("scene.json").is_file());
     let v = json(&nerfprior(&["inspect", out.to_str().unwrap(), "--json"]));
@@ -96,18 +91,7 @@ fn synth_into_an_unwritable_place_fails_cleanly() {
     let file = dir.path().join("a-file");
     std::fs::write(&file, "x").unwrap();
     let out = file.join("scene");
-    let o = nerfprior(&[
-        "synth",
-        "object",
-        "--out",
-        out.to_str().unwrap(),
-        "--views",
-        "2",
-        "--width",
-        "16",
-        "--height",
-        "12",
-    ]);
+    let o = synth(&out, "object", 2, 16, 12);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("a-file"), "{}", stderr(&o));
     let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
@@ -134,18 +118,7 @@ fn bench_engine_json_has_the_documented_keys() {
 fn eval_prints_and_writes_the_documented_keys() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("room");
-    let o = nerfprior(&[
-        "synth",
-        "room",
-        "--out",
-        out.to_str().unwrap(),
-        "--views",
-        "6",
-        "--width",
-        "48",
-        "--height",
-        "36",
-    ]);
+    let o = synth(&out, "room", 6, 48, 36);
     assert!(o.status.success(), "{}", stderr(&o));
     let gt = out.join("mesh_gt.ply");
     let json_path = dir.path().join("m.json");
@@ -153,24 +126,7 @@ fn eval_prints_and_writes_the_documented_keys() {
     let mut with_json = args.to_vec();
     with_json.extend(["--protocol", "replica", "--json", "--out", json_path.to_str().unwrap()]);
     let v = json(&nerfprior(&with_json));
-    for key in [
-        "accuracy",
-        "completeness",
-        "chamfer",
-        "normal_consistency",
-        "precision",
-        "recall",
-        "fscore",
-        "threshold",
-        "unit",
-        "protocol",
-        "points_pred",
-        "points_gt",
-        "objects_fscore",
-        "objects_precision",
-        "objects_recall",
-        "fscore_2cm",
-    ] {
+    for key in eval::metrics::REQUIRED_KEYS {
         assert!(!v[key].is_null(), "missing {key}: {v}");
     }
     assert!(v["fscore"].as_f64().unwrap() > 0.999);

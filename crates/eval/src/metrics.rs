@@ -52,6 +52,27 @@ pub struct CompareSpec {
     pub unit: String,
 }
 
+/// The JSON keys every evaluation reports (the objects-alone ones and `fscore_2cm` are null
+/// where they do not apply); consumers and tests rely on them.
+pub const REQUIRED_KEYS: [&str; 16] = [
+    "accuracy",
+    "completeness",
+    "chamfer",
+    "normal_consistency",
+    "precision",
+    "recall",
+    "fscore",
+    "threshold",
+    "unit",
+    "protocol",
+    "points_pred",
+    "points_gt",
+    "objects_fscore",
+    "objects_precision",
+    "objects_recall",
+    "fscore_2cm",
+];
+
 /// The result of an evaluation. Distances are in [`Metrics::unit`]; precision, recall and
 /// F-scores are fractions in [0, 1] (the table printed by `Display` shows them in %).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

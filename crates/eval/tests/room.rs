@@ -141,25 +141,7 @@ fn files_json_and_table() {
     assert!(e.to_string().contains("missing.ply"), "{e}");
 
     let json = serde_json::to_value(&m).unwrap();
-    for key in [
-        "accuracy",
-        "completeness",
-        "chamfer",
-        "normal_consistency",
-        "precision",
-        "recall",
-        "fscore",
-        "threshold",
-        "unit",
-        "protocol",
-        "points_pred",
-        "points_gt",
-        "objects_fscore",
-        "objects_precision",
-        "objects_recall",
-        "fscore_2cm",
-        "culling",
-    ] {
+    for key in eval::metrics::REQUIRED_KEYS.iter().chain(&["culling"]) {
         assert!(json.get(key).is_some(), "missing key {key}");
     }
     assert_eq!(json["protocol"], "scannet");

@@ -13,7 +13,7 @@
 //! # Ok::<(), data::DataError>(())
 //! ```
 
-use super::rgbd_frames::check_decoded;
+use super::writing::check_decoded;
 use super::{natural_key, parse_numbers};
 use crate::error::{self, DataError, Result};
 use crate::scene::{Format, Frame, Scene, Split};
@@ -720,8 +720,8 @@ fn read_points_bin(path: &Path, warnings: &mut Vec<String>) -> Result<Vec<DVec3>
 
 #[cfg(test)]
 mod tests {
-    use super::super::rgbd_frames::fixtures::*;
     use super::*;
+    use crate::formats::fixtures::*;
 
     /// Names in natural order (cam_2 before cam_10), the order the reader sorts into.
     const NAMES: [&str; 4] = ["cam_1", "cam_2", "cam_10", "cam_11"];

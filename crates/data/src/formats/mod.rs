@@ -10,10 +10,13 @@
 //! repeat them.
 
 pub mod colmap;
+#[cfg(test)]
+pub(crate) mod fixtures;
 pub mod idr_npz;
 pub mod neural_rgbd;
 pub mod rgbd_frames;
 pub mod transforms_json;
+pub(crate) mod writing;
 
 use crate::error::{DataError, Result};
 use crate::scene::{Format, Scene};

@@ -14,7 +14,7 @@
 //! # Ok::<(), data::DataError>(())
 //! ```
 
-use super::rgbd_frames::{check_decoded, depths_in_mm, mat4_text, mm_png_depth, name_list, single_camera};
+use super::writing::{check_decoded, depths_in_mm, mat4_text, mm_png_depth, name_list, single_camera};
 use super::{check_intrinsics, list_dir, natural_key, parse_mat4_rows, parse_numbers, pose_from_c2w, IMAGE_EXTENSIONS};
 use crate::error::{self, DataError, Result};
 use crate::image::depth_to_png;
@@ -250,8 +250,8 @@ fn read_focal(path: &Path) -> Result<f64> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::rgbd_frames::fixtures::*;
     use super::*;
+    use crate::formats::fixtures::*;
     use crate::scene::{DepthEncoding, DepthKind};
 
     fn write_scene(dir: &Path, n: usize, with_depth: bool) -> Scene {

@@ -59,16 +59,12 @@ impl Default for DtuLikeParams {
 
 impl DtuLikeParams {
     pub(crate) fn check(&self) -> Result<(), EvalError> {
-        for (name, v) in [
+        super::check_positive(&[
             ("voxel_fraction", self.voxel_fraction),
             ("cap_fraction", self.cap_fraction),
             ("threshold_fraction", self.threshold_fraction),
             ("samples_per_voxel_area", self.samples_per_voxel_area),
-        ] {
-            if !(v > 0.0 && v.is_finite()) {
-                return Err(EvalError::InvalidParameter { name, msg: format!("must be positive and finite, got {v}") });
-            }
-        }
+        ])?;
         if self.max_samples == 0 {
             return Err(EvalError::InvalidParameter { name: "max_samples", msg: "must be at least 1".into() });
         }

@@ -183,6 +183,16 @@ fn evaluate_named(
     Ok(m)
 }
 
+/// Checks that every named parameter is positive and finite.
+pub(crate) fn check_positive(params: &[(&'static str, f64)]) -> Result<(), EvalError> {
+    for &(name, v) in params {
+        if !(v > 0.0 && v.is_finite()) {
+            return Err(EvalError::InvalidParameter { name, msg: format!("must be positive and finite, got {v}") });
+        }
+    }
+    Ok(())
+}
+
 fn check_mesh(mesh: &TriMesh, name: &MeshName) -> Result<(), EvalError> {
     mesh.validate().map_err(|msg| name.invalid(msg))?;
     if mesh.faces.is_empty() {

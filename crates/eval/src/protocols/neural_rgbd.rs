@@ -89,11 +89,7 @@ impl NeuralRgbdParams {
             ("threshold", self.threshold),
             ("fine_threshold", self.fine_threshold),
         ];
-        for (name, v) in positive {
-            if !(v > 0.0 && v.is_finite()) {
-                return Err(EvalError::InvalidParameter { name, msg: format!("must be positive and finite, got {v}") });
-            }
-        }
+        super::check_positive(&positive)?;
         for (name, v) in [("bounds_margin", self.bounds_margin), ("occlusion_tolerance", self.occlusion_tolerance)] {
             if !(v >= 0.0 && v.is_finite()) {
                 return Err(EvalError::InvalidParameter {

@@ -47,11 +47,7 @@ impl ReplicaParams {
         if self.samples == 0 {
             return Err(EvalError::InvalidParameter { name: "samples", msg: "must be at least 1".into() });
         }
-        for (name, v) in [("threshold", self.threshold), ("fine_threshold", self.fine_threshold)] {
-            if !(v > 0.0 && v.is_finite()) {
-                return Err(EvalError::InvalidParameter { name, msg: format!("must be positive and finite, got {v}") });
-            }
-        }
+        super::check_positive(&[("threshold", self.threshold), ("fine_threshold", self.fine_threshold)])?;
         Ok(())
     }
 

@@ -42,13 +42,11 @@ impl Default for ScannetParams {
 
 impl ScannetParams {
     pub(crate) fn check(&self) -> Result<(), EvalError> {
-        for (name, v) in [("voxel", self.voxel), ("threshold", self.threshold), ("fine_threshold", self.fine_threshold)]
-        {
-            if !(v > 0.0 && v.is_finite()) {
-                return Err(EvalError::InvalidParameter { name, msg: format!("must be positive and finite, got {v}") });
-            }
-        }
-        Ok(())
+        super::check_positive(&[
+            ("voxel", self.voxel),
+            ("threshold", self.threshold),
+            ("fine_threshold", self.fine_threshold),
+        ])
     }
 
     pub(crate) fn spec(&self) -> CompareSpec {
