@@ -63,9 +63,14 @@ pub struct BenchReport {
     pub results: Vec<ThreadResult>,
 }
 
-/// Median wall time of `reps` runs of `f` (after one warm-up run).
+/// Median wall time of `reps` runs of `f` after three warm-up runs. Training runs for
+/// thousands of steps, so the steady state is what matters: the first passes over fresh
+/// buffers pay page faults and the kernel's huge-page set-up (measured: the first pass of
+/// the SDF field is ~1.7× slower than the fifth).
 fn median_time(reps: usize, mut f: impl FnMut()) -> f64 {
-    f();
+    for _ in 0..3 {
+        f();
+    }
     let mut t: Vec<f64> = (0..reps.max(1))
         .map(|_| {
             let s = Instant::now();
@@ -337,7 +342,7 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
     let mut d_input = vec![0.0f32; n * mlp.config.input];
     let mut d_enc = vec![0.0f32; n * ge];
     let mut grid_grad = crate::alloc::zeroed_vec(grid.params.len());
-    let t_field = median_time(3, || {
+    let t_field = median_time(5, || {
         grid.forward_parallel(&x, &mut enc);
         input.par_chunks_mut(mlp.config.input).zip(enc.par_chunks(ge)).zip(x.par_chunks(3)).for_each(
             |((row, e), p)| {
@@ -419,7 +424,7 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
     let ones_d = vec![1.0f32; tn * 48];
     let ones_a = vec![1.0f32; tn * 144];
     // Lookup only: density and appearance features, forward and parameter backward.
-    let t_tensorf = median_time(3, || {
+    let t_tensorf = median_time(5, || {
         dens.forward_parallel(&tx, &mut dfeat);
         app.forward_parallel(&tx, &mut afeat);
         d_dens.fill(0.0);
@@ -428,7 +433,7 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
     });
     // With the appearance basis (144 → 27) as chunked products, forward and backward.
     let mut d_afeat = vec![0.0f32; tn * 144];
-    let t_tensorf_basis = median_time(3, || {
+    let t_tensorf_basis = median_time(5, || {
         dens.forward_parallel(&tx, &mut dfeat);
         app.forward_parallel(&tx, &mut afeat);
         let _d_basis = d_afeat
