@@ -1,0 +1,47 @@
+//! `inspect`'s warnings: cameras far outside the others, duplicate frames, mixed image sizes.
+
+mod common;
+use common::small_scene;
+use data::inspect::Inspection;
+use data::LoadOptions;
+
+fn edit_json(dir: &std::path::Path, f: impl FnOnce(&mut serde_json::Value)) {
+    let p = dir.join("transforms.json");
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    f(&mut v);
+    std::fs::write(&p, serde_json::to_string(&v).unwrap()).unwrap();
+}
+
+fn inspect(dir: &std::path::Path) -> Inspection {
+    Inspection::of(&data::load(dir, &LoadOptions { decode: false, ..Default::default() }).unwrap())
+}
+
+#[test]
+fn a_clean_scene_has_no_warnings() {
+    let dir = tempfile::tempdir().unwrap();
+    data::formats::transforms_json::write(&small_scene(6, 24, 16), dir.path()).unwrap();
+    let r = inspect(dir.path());
+    assert!(r.warnings.is_empty(), "{:?}", r.warnings);
+    assert_eq!((r.frames, r.width, r.height, r.has_depth), (6, 24, 16, true));
+}
+
+#[test]
+fn far_camera_duplicates_and_mixed_sizes_are_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut scene = small_scene(6, 24, 16);
+    // Frame 5: a smaller image.
+    scene.images[5] = data::image::Image8::new(12, 8);
+    scene.frames[5].intrinsics = scene.frames[5].intrinsics.downscaled(2);
+    scene.depths[5] = None;
+    scene.normals[5] = None;
+    data::formats::transforms_json::write(&scene, dir.path()).unwrap();
+    edit_json(dir.path(), |v| {
+        // Frame 1 moved 100 units away; frame 3 a copy of frame 2's pose.
+        v["frames"][1]["transform_matrix"][0][3] = 100.0.into();
+        v["frames"][3]["transform_matrix"] = v["frames"][2]["transform_matrix"].clone();
+    });
+    let w = inspect(dir.path()).warnings.join("\n");
+    assert!(w.contains("frame 0001 is far outside"), "{w}");
+    assert!(w.contains("frames 0002 and 0003 have identical poses"), "{w}");
+    assert!(w.contains("different sizes: 12×8, 24×16"), "{w}");
+}
