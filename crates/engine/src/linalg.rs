@@ -2,6 +2,8 @@
 //! feature: it picks AVX-512, AVX2 or scalar kernels at run time, so the binary runs on any
 //! x86-64). Matrices are described by row and column strides.
 
+pub use gemm::Parallelism;
+
 /// A strided view: element (r, c) is at `r * rs + c * cs`.
 #[derive(Clone, Copy)]
 pub struct View {

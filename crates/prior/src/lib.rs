@@ -1,0 +1,11 @@
+//! The NeRF prior of NeRFPrior (paper §3.1): a grid radiance field in the TensoRF style,
+//! fitted to the photos in minutes, then frozen and queried by the surface stage for
+//! density, alpha and colour.
+//!
+//! * [`field`]: the radiance field itself — VM-decomposed density and appearance tensors,
+//!   an appearance basis and a small view-dependent colour MLP — with batched forward and
+//!   analytic backward passes.
+
+pub mod field;
+
+pub use field::{FieldConfig, FieldGrads, RadianceField, Samples};
