@@ -370,7 +370,8 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
         },
     );
     let mut sink = 0.0;
-    let (t_gather, t_hash_fwd, hash_ratio) = paired_times(7, || sink += grid.gather_only(&x), || grid.forward_parallel(&x, &mut enc));
+    let (t_gather, t_hash_fwd, hash_ratio) =
+        paired_times(7, || sink += grid.gather_only(&x), || grid.forward_parallel(&x, &mut enc));
     std::hint::black_box(sink);
 
     // (b) NeuS SDF MLP with 6 frequencies.

@@ -10,6 +10,7 @@
 pub mod adam;
 pub mod alloc;
 pub mod bench;
+pub mod checkpoint;
 pub mod encodings;
 pub mod gradcheck;
 pub mod linalg;

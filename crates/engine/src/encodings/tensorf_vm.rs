@@ -196,7 +196,10 @@ impl TensorfVm {
         }
         // Largest tasks first, so the last ones to run are the small ones.
         tasks.sort_by_key(|t| std::cmp::Reverse(t.0.components * t.0.res[MODES[t.3].2]));
-        tasks.into_par_iter().with_max_len(1).for_each(|(vm, x, d_out, m, dp, dl)| vm.backward_mode(m, x, d_out, dp, dl));
+        tasks
+            .into_par_iter()
+            .with_max_len(1)
+            .for_each(|(vm, x, d_out, m, dp, dl)| vm.backward_mode(m, x, d_out, dp, dl));
     }
 
     /// Forward over points in parallel chunks.
