@@ -4,8 +4,12 @@
 //!
 //! * [`field`]: the radiance field itself — VM-decomposed density and appearance tensors,
 //!   an appearance basis and a small view-dependent colour MLP — with batched forward and
-//!   analytic backward passes.
+//!   analytic backward passes;
+//! * [`frozen`]: the trained field in one file and the surface stage's queries (density,
+//!   alpha, colour, local volume rendering of ray segments, density variance).
 
 pub mod field;
+pub mod frozen;
 
 pub use field::{FieldConfig, FieldGrads, RadianceField, Samples};
+pub use frozen::{Prior, Segment};
