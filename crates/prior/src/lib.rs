@@ -10,6 +10,7 @@
 
 pub mod field;
 pub mod frozen;
+pub mod regularizers;
 
 pub use field::{FieldConfig, FieldGrads, RadianceField, Samples};
 pub use frozen::{Prior, Segment};
