@@ -8,6 +8,7 @@
 //! * [`frozen`]: the trained field in one file and the surface stage's queries (density,
 //!   alpha, colour, local volume rendering of ray segments, density variance).
 
+pub mod config;
 pub mod field;
 pub mod frozen;
 pub mod regularizers;

@@ -1,0 +1,176 @@
+//! The prior stage's configuration: one struct, documented fields, presets as TOML files
+//! (`presets/indoor.toml`, `presets/object.toml`) compiled into the binary. The resolved
+//! configuration is saved next to every checkpoint.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PriorConfig {
+    /// Training iterations (one batch of rays each).
+    pub iterations: usize,
+    /// Rays per batch.
+    pub batch_rays: usize,
+    /// Grid voxels at the start (the per-axis resolution follows the box's aspect).
+    pub voxels_init: usize,
+    /// Grid voxels at the end; the count grows log-linearly at `upsample_at`.
+    pub voxels_final: usize,
+    /// Fractions of the run at which the grid is upsampled.
+    pub upsample_at: Vec<f64>,
+    /// Fractions of the run at which the occupancy (alpha) mask is recomputed; the first
+    /// also shrinks the box to the occupied region.
+    pub mask_update_at: Vec<f64>,
+    /// Adam learning rate of the tensors.
+    pub lr_grid: f32,
+    /// Adam learning rate of the basis and the colour MLP.
+    pub lr_mlp: f32,
+    /// Both rates decay exponentially to this factor at the end.
+    pub lr_final_factor: f32,
+    /// L1 weight on the density tensor before the first mask update.
+    pub l1_weight_initial: f32,
+    /// L1 weight after it.
+    pub l1_weight_rest: f32,
+    /// Total-variation weight on the density planes.
+    pub tv_weight_density: f32,
+    /// Total-variation weight on the appearance planes.
+    pub tv_weight_app: f32,
+    /// Ray-march step as a fraction of the voxel size.
+    pub step_ratio: f32,
+    /// Cells whose alpha (at the march step) is below this are empty in the mask.
+    pub alpha_mask_threshold: f32,
+    /// Added to the density feature before softplus.
+    pub density_shift: f32,
+    /// Multiplies step lengths in alpha (kept the same by every consumer of the prior).
+    pub distance_scale: f32,
+    pub density_components: usize,
+    pub appearance_components: usize,
+    pub app_features: usize,
+    /// Cap on samples per ray.
+    pub max_samples_per_ray: usize,
+}
+
+/// A named preset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Preset {
+    Indoor,
+    Object,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("unknown preset '{0}' (expected indoor or object)")]
+    UnknownPreset(String),
+    #[error("{what}: {msg}")]
+    Invalid { what: String, msg: String },
+}
+
+impl std::str::FromStr for Preset {
+    type Err = ConfigError;
+    fn from_str(s: &str) -> Result<Self, ConfigError> {
+        match s {
+            "indoor" => Ok(Preset::Indoor),
+            "object" => Ok(Preset::Object),
+            _ => Err(ConfigError::UnknownPreset(s.into())),
+        }
+    }
+}
+
+impl PriorConfig {
+    /// The preset's configuration.
+    pub fn preset(p: Preset) -> Self {
+        let text = match p {
+            Preset::Indoor => include_str!("../presets/indoor.toml"),
+            Preset::Object => include_str!("../presets/object.toml"),
+        };
+        Self::from_toml(text, "built-in preset").expect("built-in presets parse")
+    }
+
+    /// Parses a TOML configuration (every field required), then checks it.
+    pub fn from_toml(text: &str, what: &str) -> Result<Self, ConfigError> {
+        let c: PriorConfig =
+            toml::from_str(text).map_err(|e| ConfigError::Invalid { what: what.into(), msg: e.to_string() })?;
+        c.validate().map_err(|msg| ConfigError::Invalid { what: what.into(), msg })?;
+        Ok(c)
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("the configuration serialises")
+    }
+
+    /// Checks ranges; returns a description of the first problem.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.iterations == 0 || self.batch_rays == 0 {
+            return Err("iterations and batch_rays must be at least 1".into());
+        }
+        if self.voxels_init < 8 || self.voxels_final < self.voxels_init {
+            return Err("voxels_init must be ≥ 8 and voxels_final ≥ voxels_init".into());
+        }
+        for f in self.upsample_at.iter().chain(&self.mask_update_at) {
+            if !(0.0..1.0).contains(f) {
+                return Err(format!("schedule fraction {f} is outside [0, 1)"));
+            }
+        }
+        for (name, v) in [
+            ("lr_grid", self.lr_grid),
+            ("lr_mlp", self.lr_mlp),
+            ("lr_final_factor", self.lr_final_factor),
+            ("step_ratio", self.step_ratio),
+            ("distance_scale", self.distance_scale),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(format!("{name} must be positive, got {v}"));
+            }
+        }
+        if self.density_components == 0 || self.appearance_components == 0 || self.app_features == 0 {
+            return Err("component counts must be at least 1".into());
+        }
+        Ok(())
+    }
+
+    /// The step of the run at which a schedule fraction falls.
+    pub fn step_at(&self, fraction: f64) -> usize {
+        (fraction * self.iterations as f64).round() as usize
+    }
+
+    /// Voxel count after `upsamples` upsampling events: log-linear from init to final.
+    pub fn voxels_after(&self, upsamples: usize) -> usize {
+        let n = self.upsample_at.len();
+        if n == 0 {
+            return self.voxels_init;
+        }
+        let t = upsamples.min(n) as f64 / n as f64;
+        ((self.voxels_init as f64).ln() * (1.0 - t) + (self.voxels_final as f64).ln() * t).exp().round() as usize
+    }
+}
+
+/// Per-axis vertex counts for `voxels` voxels over a box of `extent` (cubic voxels, as
+/// TensoRF's `N_to_reso`).
+pub fn resolution_for(voxels: usize, extent: [f64; 3]) -> [usize; 3] {
+    let vol = extent[0] * extent[1] * extent[2];
+    let size = (vol / voxels.max(1) as f64).cbrt();
+    extent.map(|e| ((e / size).round() as usize).max(2))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_parse_and_round_trip() {
+        for p in [Preset::Indoor, Preset::Object] {
+            let c = PriorConfig::preset(p);
+            assert_eq!(PriorConfig::from_toml(&c.to_toml(), "round trip").unwrap(), c);
+        }
+        assert!(PriorConfig::from_toml("iterations = 3", "partial").is_err());
+    }
+
+    #[test]
+    fn schedule() {
+        let c = PriorConfig::preset(Preset::Object);
+        assert_eq!(c.voxels_after(0), c.voxels_init);
+        assert_eq!(c.voxels_after(c.upsample_at.len()), c.voxels_final);
+        assert!(c.voxels_after(2) > c.voxels_after(1));
+        let r = resolution_for(64 * 64 * 64, [2.0, 1.0, 1.0]);
+        assert!((r[0] as f64 / r[1] as f64 - 2.0).abs() < 0.05 && r[0] * r[1] * r[2] > 250_000);
+    }
+}
