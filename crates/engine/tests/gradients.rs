@@ -145,6 +145,21 @@ fn tensorf_parallel_backward_matches_sequential() {
 }
 
 #[test]
+fn tensorf_region_resample_keeps_values_inside() {
+    let t = TensorfVm::new([9, 9, 9], 2, 0.5, 14);
+    let (lo, hi) = ([0.25f32, 0.0, 0.5], [0.75f32, 0.5, 1.0]);
+    let u = t.resample_region(lo, hi, [17, 17, 17]); // old vertices stay vertices
+    let q = [0.5f32, 0.25, 0.75]; // an old vertex inside the region
+    let q_new = [(q[0] - lo[0]) / (hi[0] - lo[0]), (q[1] - lo[1]) / (hi[1] - lo[1]), (q[2] - lo[2]) / (hi[2] - lo[2])];
+    let (mut a, mut b) = (vec![0.0; 6], vec![0.0; 6]);
+    t.forward(&q, &mut a);
+    u.forward(&q_new, &mut b);
+    for (p, r) in a.iter().zip(&b) {
+        assert!((p - r).abs() < 1e-5, "{p} vs {r}");
+    }
+}
+
+#[test]
 fn tensorf_resample_keeps_values() {
     let t = TensorfVm::new([5, 5, 5], 2, 0.5, 6);
     let u = t.resample([9, 9, 9]); // vertices of the old grid are vertices of the new one

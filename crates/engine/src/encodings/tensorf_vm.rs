@@ -72,17 +72,26 @@ impl TensorfVm {
     /// Resamples every plane and line to a new resolution (bilinear / linear), as TensoRF's
     /// resolution growth does; features keep their values at the same positions.
     pub fn resample(&self, res: [usize; 3]) -> TensorfVm {
+        self.resample_region([0.0; 3], [1.0; 3], res)
+    }
+
+    /// Resamples the part `[lo, hi]` (in this tensor's unit coordinates, per axis) onto a new
+    /// tensor of `res` vertices covering exactly that part — TensoRF's box shrinking, with
+    /// bilinear / linear interpolation so a shrunk box keeps the field's values.
+    pub fn resample_region(&self, lo: [f32; 3], hi: [f32; 3], res: [usize; 3]) -> TensorfVm {
         let res = res.map(|r| r.max(2));
         let c = self.components;
         let mut out = TensorfVm { res, components: c, params: vec![0.0; 0] };
         out.params = vec![0.0; out.total_len()];
+        // Unit coordinate along `axis` of the new tensor's vertex `i`, in the old tensor.
+        let coord = |axis: usize, i: usize| lo[axis] + (hi[axis] - lo[axis]) * i as f32 / (res[axis] - 1) as f32;
         for m in 0..3 {
             let (u, v, w) = MODES[m];
             let (po_old, po_new) = (self.plane_offset(m), out.plane_offset(m));
             for j in 0..res[v] {
-                let (j0, fj, _) = lin(j as f32 / (res[v] - 1) as f32, self.res[v]);
+                let (j0, fj, _) = lin(coord(v, j), self.res[v]);
                 for i in 0..res[u] {
-                    let (i0, fi, _) = lin(i as f32 / (res[u] - 1) as f32, self.res[u]);
+                    let (i0, fi, _) = lin(coord(u, i), self.res[u]);
                     for k in 0..c {
                         let at = |jj: usize, ii: usize| self.params[po_old + (jj * self.res[u] + ii) * c + k];
                         let val = (1.0 - fj) * ((1.0 - fi) * at(j0, i0) + fi * at(j0, i0 + 1))
@@ -93,7 +102,7 @@ impl TensorfVm {
             }
             let (lo_old, lo_new) = (self.line_offset(m), out.line_offset(m));
             for i in 0..res[w] {
-                let (i0, f, _) = lin(i as f32 / (res[w] - 1) as f32, self.res[w]);
+                let (i0, f, _) = lin(coord(w, i), self.res[w]);
                 for k in 0..c {
                     out.params[lo_new + i * c + k] =
                         (1.0 - f) * self.params[lo_old + i0 * c + k] + f * self.params[lo_old + (i0 + 1) * c + k];
