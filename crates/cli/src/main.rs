@@ -92,6 +92,36 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Train the NeRF prior (TensoRF-style radiance field) on a dataset; writes the frozen
+    /// prior, checkpoints, held-out renders and metrics.json into the output folder.
+    Prior {
+        /// The dataset (any supported format).
+        data: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// indoor or object [default: from where the cameras are].
+        #[arg(long)]
+        preset: Option<String>,
+        /// Training iterations [default: the preset's].
+        #[arg(long)]
+        iters: Option<usize>,
+        /// Rays per batch [default: the preset's].
+        #[arg(long)]
+        batch: Option<usize>,
+        /// Integer image downscale factor.
+        #[arg(long, default_value_t = 1)]
+        downscale: u32,
+        /// Continue from the checkpoint in the output folder.
+        #[arg(long)]
+        resume: bool,
+        /// Steps between checkpoints.
+        #[arg(long, default_value_t = 500)]
+        checkpoint_every: usize,
+        /// Random seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
     /// Benchmarks, each figure next to a reference measured in the same run.
     Bench {
         #[command(subcommand)]
@@ -181,6 +211,33 @@ fn run(cli: Cli) -> Result<()> {
                 println!("{metrics}");
                 println!("metrics written to {}", out.display());
             }
+        }
+        Command::Prior { data: path, out, preset, iters, batch, downscale, resume, checkpoint_every, seed } => {
+            let scene = data::load(&path, &data::LoadOptions { downscale, ..Default::default() })?;
+            let preset = match preset {
+                Some(p) => p.parse()?,
+                None if scene.kind == data::SceneKind::Indoor => prior::config::Preset::Indoor,
+                None => prior::config::Preset::Object,
+            };
+            let mut config = prior::config::PriorConfig::preset(preset);
+            if let Some(n) = iters {
+                config.iterations = n;
+            }
+            if let Some(b) = batch {
+                config.batch_rays = b;
+            }
+            let opts = prior::run::RunOptions {
+                out: out.clone(),
+                config,
+                seed,
+                resume,
+                checkpoint_every,
+                renders: true,
+                quiet: false,
+            };
+            let m = prior::run::run(&scene, &opts)?;
+            println!("{}", serde_json::to_string_pretty(&m)?);
+            println!("prior written to {}", out.join("prior.safetensors").display());
         }
         Command::Bench { what: BenchWhat::Engine { threads, json, scale } } => {
             let counts = match threads {

@@ -74,7 +74,7 @@ impl Tensors {
             header.insert("__metadata__".into(), serde_json::to_value(&self.metadata).expect("strings serialise"));
         }
         let mut h = serde_json::to_vec(&header).expect("the header serialises");
-        while h.len() % 8 != 0 {
+        while !h.len().is_multiple_of(8) {
             h.push(b' ');
         }
         let mut out = Vec::with_capacity(8 + h.len() + offset);

@@ -108,6 +108,8 @@ pub struct FieldGrads {
 #[derive(Debug, Default, Clone)]
 pub struct FieldWorkspace {
     n: usize,
+    /// Samples of the last colour pass.
+    nc: usize,
     unit: Vec<f32>,
     density_raw: Vec<f32>,
     sigma: Vec<f32>,
@@ -126,9 +128,9 @@ impl FieldWorkspace {
         &self.sigma[..self.n]
     }
 
-    /// Colours of the last forward pass (n × 3).
+    /// Colours of the last colour pass (n × 3).
     pub fn rgb(&self) -> &[f32] {
-        &self.rgb[..self.n * 3]
+        &self.rgb[..self.nc * 3]
     }
 
     /// Positions of the last forward pass mapped to the unit cube (n × 3).
@@ -235,12 +237,20 @@ impl RadianceField {
     /// Forward pass of a chunk: densities and view-dependent colours, keeping what the
     /// backward pass needs. `mlp_weights` are `self.mlp.effective_weights()` (once per batch).
     pub fn forward(&self, mlp_weights: &[f32], s: Samples, ws: &mut FieldWorkspace) {
-        let n = s.len();
+        self.forward_density(s.positions, ws);
+        let unit = std::mem::take(&mut ws.unit);
+        self.forward_color_unit(mlp_weights, &unit, s.directions, ws);
+        ws.unit = unit;
+    }
+
+    /// Densities only (the cheap part): σ for every sample, kept in the workspace.
+    pub fn forward_density(&self, positions: &[f32], ws: &mut FieldWorkspace) {
+        let n = positions.len() / 3;
         let c = &self.config;
-        let (dc, ac, af) = (3 * c.density_components, 3 * c.appearance_components, c.app_features);
+        let dc = 3 * c.density_components;
         ws.n = n;
         ws.unit.resize(n * 3, 0.0);
-        self.to_unit(s.positions, &mut ws.unit);
+        self.to_unit(positions, &mut ws.unit);
         ws.density_raw.resize(n * dc, 0.0);
         self.density.forward(&ws.unit, &mut ws.density_raw);
         ws.sigma.resize(n, 0.0);
@@ -250,8 +260,18 @@ impl RadianceField {
             let f: f32 = ws.density_raw[i * dc..(i + 1) * dc].iter().sum();
             ws.sigma[i] = if inside { softplus(f + c.density_shift) } else { 0.0 };
         }
+    }
+
+    /// Colours only, for samples given in the tensors' unit coordinates (TensoRF evaluates
+    /// appearance only where the rendering weight is significant); kept in the workspace's
+    /// colour part, which is separate from the density part.
+    pub fn forward_color_unit(&self, mlp_weights: &[f32], unit: &[f32], directions: &[f32], ws: &mut FieldWorkspace) {
+        let n = unit.len() / 3;
+        let c = &self.config;
+        let (ac, af) = (3 * c.appearance_components, c.app_features);
+        ws.nc = n;
         ws.app.resize(n * ac, 0.0);
-        self.appearance.forward(&ws.unit, &mut ws.app);
+        self.appearance.forward(unit, &mut ws.app);
         // feat (n × af) = app (n × ac) · basisᵀ
         ws.feat.resize(n * af, 0.0);
         matmul(
@@ -275,7 +295,7 @@ impl RadianceField {
         for i in 0..n {
             let row = &mut ws.mlp_in[i * md..(i + 1) * md];
             fe.forward(&ws.feat[i * af..(i + 1) * af], &mut row[..fo]);
-            de.forward(&s.directions[i * 3..i * 3 + 3], &mut row[fo..fo + dout]);
+            de.forward(&directions[i * 3..i * 3 + 3], &mut row[fo..fo + dout]);
         }
         let out = self.mlp.forward(mlp_weights, &ws.mlp_in, n, &mut ws.mlp_ws);
         ws.rgb.resize(n * 3, 0.0);
@@ -288,6 +308,7 @@ impl RadianceField {
     /// (n) and ∂L/∂rgb (n × 3). Adds the basis and MLP gradients into `grads` and writes
     /// the per-sample gradients of the density features (n × 3·C_σ) and appearance
     /// features (n × 3·C_c) for [`RadianceField::backward_tables`].
+    #[allow(clippy::too_many_arguments)]
     pub fn backward(
         &self,
         mlp_weights: &[f32],
@@ -298,16 +319,36 @@ impl RadianceField {
         d_density_feat: &mut [f32],
         d_app_feat: &mut [f32],
     ) {
-        let n = ws.n;
+        self.backward_density(d_sigma, ws, d_density_feat);
+        self.backward_color(mlp_weights, d_rgb, ws, grads, d_app_feat);
+    }
+
+    /// ∂L/∂σ → per-sample density-feature gradients (n × 3·C_σ).
+    pub fn backward_density(&self, d_sigma: &[f32], ws: &FieldWorkspace, d_density_feat: &mut [f32]) {
         let c = &self.config;
-        let (dc, ac, af) = (3 * c.density_components, 3 * c.appearance_components, c.app_features);
+        let dc = 3 * c.density_components;
         // σ = softplus(Σf + shift) ⇒ ∂σ/∂f_k = sigmoid(Σf + shift) for every feature k.
-        for i in 0..n {
+        for i in 0..ws.n {
             let inside = ws.unit[i * 3..i * 3 + 3].iter().all(|v| (0.0..=1.0).contains(v));
             let f: f32 = ws.density_raw[i * dc..(i + 1) * dc].iter().sum();
             let g = if inside { d_sigma[i] * sigmoid(f + c.density_shift) } else { 0.0 };
             d_density_feat[i * dc..(i + 1) * dc].fill(g);
         }
+    }
+
+    /// ∂L/∂rgb of the samples of the last colour pass → basis and MLP gradients and the
+    /// per-sample appearance-feature gradients (n × 3·C_c).
+    pub fn backward_color(
+        &self,
+        mlp_weights: &[f32],
+        d_rgb: &[f32],
+        ws: &mut FieldWorkspace,
+        grads: &mut FieldGrads,
+        d_app_feat: &mut [f32],
+    ) {
+        let n = ws.nc;
+        let c = &self.config;
+        let (ac, af) = (3 * c.appearance_components, c.app_features);
         // rgb = sigmoid(o) ⇒ ∂rgb/∂o = rgb (1 − rgb)
         let mut d_out = vec![0.0f32; n * 3];
         for j in 0..n * 3 {
@@ -355,6 +396,22 @@ impl RadianceField {
             View::rows(ac),
             Parallelism::None,
         );
+    }
+
+    /// Scatters per-sample density- and appearance-feature gradients into the tensors'
+    /// gradients; the two sets of samples may differ (appearance only where it was evaluated).
+    pub fn backward_tables_split(
+        &self,
+        unit_density: &[f32],
+        d_density_feat: &[f32],
+        unit_app: &[f32],
+        d_app_feat: &[f32],
+        grads: &mut FieldGrads,
+    ) {
+        TensorfVm::backward_modes_many(&mut [
+            (&self.density, unit_density, d_density_feat, &mut grads.density),
+            (&self.appearance, unit_app, d_app_feat, &mut grads.appearance),
+        ]);
     }
 
     /// Scatters per-sample feature gradients of a whole batch into the tensors' gradients

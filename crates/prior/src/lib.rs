@@ -12,6 +12,8 @@ pub mod config;
 pub mod field;
 pub mod frozen;
 pub mod regularizers;
+pub mod run;
+pub mod train;
 
 pub use field::{FieldConfig, FieldGrads, RadianceField, Samples};
 pub use frozen::{Prior, Segment};

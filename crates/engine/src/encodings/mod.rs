@@ -72,6 +72,16 @@ pub(crate) fn grid_coord(x: f32, res: u32) -> (u32, f32, bool) {
 pub struct Rng(u64);
 
 impl Rng {
+    /// The generator's state, to save in a checkpoint.
+    pub fn state(&self) -> u64 {
+        self.0
+    }
+
+    /// A generator resumed from [`Rng::state`].
+    pub fn from_state(state: u64) -> Self {
+        Rng(state)
+    }
+
     pub fn new(seed: u64) -> Self {
         Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
     }

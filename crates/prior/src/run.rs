@@ -1,0 +1,189 @@
+//! `nerfprior prior`: a whole prior run in a folder — resolved configuration, periodic
+//! checkpoints (atomic) with resume, progress, held-out evaluation with renders, the frozen
+//! prior and `metrics.json`.
+//!
+//! Folder layout: `config.toml` (resolved), `checkpoint.safetensors` (full training state),
+//! `prior.safetensors` (the frozen prior), `renders/NAME_{rgb,gt,depth,opacity}.png` for
+//! held-out views, `log.jsonl` (one line per logged step) and `metrics.json`.
+
+use crate::config::PriorConfig;
+use crate::train::{TrainError, Trainer};
+use data::Scene;
+use engine::progress::Progress;
+use serde::Serialize;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    pub out: PathBuf,
+    pub config: PriorConfig,
+    pub seed: u64,
+    /// Continue from `out/checkpoint.safetensors` when it exists.
+    pub resume: bool,
+    /// Steps between checkpoints.
+    pub checkpoint_every: usize,
+    /// Write PNG renders of the held-out views.
+    pub renders: bool,
+    pub quiet: bool,
+}
+
+/// What `metrics.json` holds.
+#[derive(Debug, Clone, Serialize)]
+pub struct PriorMetrics {
+    pub heldout_psnr: f64,
+    pub heldout_ssim: f64,
+    /// Median |rendered − true| z-depth over held-out pixels with valid metric depth (world units).
+    pub depth_median_abs_error: Option<f64>,
+    /// The same relative to the diagonal of the scene bounds.
+    pub depth_median_abs_error_rel_diagonal: Option<f64>,
+    pub iterations: usize,
+    pub train_seconds: f64,
+    pub rays_per_s: f64,
+    pub samples_per_s: f64,
+    pub heldout_views: usize,
+    pub final_train_psnr: f64,
+    pub resolution: [usize; 3],
+}
+
+fn io_err(path: &Path, e: std::io::Error) -> TrainError {
+    TrainError::Invalid(format!("{}: {e}", path.display()))
+}
+
+/// Trains (or resumes) the prior on `scene` and writes the run folder.
+pub fn run(scene: &Scene, opts: &RunOptions) -> Result<PriorMetrics, TrainError> {
+    std::fs::create_dir_all(&opts.out).map_err(|e| io_err(&opts.out, e))?;
+    let ckpt = opts.out.join("checkpoint.safetensors");
+    let cfg_path = opts.out.join("config.toml");
+    geom::write_atomic(&cfg_path, opts.config.to_toml().as_bytes()).map_err(|e| io_err(&cfg_path, e))?;
+    let mut trainer = Trainer::new(scene, opts.config.clone(), opts.seed)?;
+    if opts.resume && ckpt.is_file() {
+        trainer.load_checkpoint(&ckpt)?;
+        if !opts.quiet {
+            eprintln!("resumed from {} at step {}", ckpt.display(), trainer.step);
+        }
+    }
+    let total = opts.config.iterations;
+    let log_path = opts.out.join("log.jsonl");
+    let mut log =
+        std::fs::OpenOptions::new().create(true).append(true).open(&log_path).map_err(|e| io_err(&log_path, e))?;
+    let mut progress = Progress::new("prior", total, trainer.step, "rays");
+    if opts.quiet {
+        progress = progress.quiet();
+    }
+    let start = Instant::now();
+    let (mut samples, mut last_psnr) = (0u64, 0.0f64);
+    let mut psnr_avg = 0.0f64;
+    while trainer.step < total {
+        let l = trainer.train_step()?;
+        samples += l.samples as u64;
+        psnr_avg = if psnr_avg == 0.0 { l.psnr as f64 } else { 0.95 * psnr_avg + 0.05 * l.psnr as f64 };
+        last_psnr = psnr_avg;
+        if l.step % 50 == 0 || l.step == total {
+            let line = serde_json::to_string(&l).unwrap_or_default();
+            writeln!(log, "{line}").map_err(|e| io_err(&log_path, e))?;
+        }
+        progress.update(
+            trainer.step,
+            trainer.rays_done as f64,
+            &[
+                ("loss", l.loss as f64),
+                ("PSNR", psnr_avg),
+                ("samples/ray", l.samples as f64 / opts.config.batch_rays as f64),
+            ],
+        );
+        if opts.checkpoint_every > 0 && trainer.step % opts.checkpoint_every == 0 && trainer.step < total {
+            trainer.save_checkpoint(&ckpt)?;
+        }
+    }
+    let train_seconds = start.elapsed().as_secs_f64();
+    trainer.save_checkpoint(&ckpt)?;
+    let prior_path = opts.out.join("prior.safetensors");
+    trainer.prior().save(&prior_path)?;
+    let metrics = evaluate(scene, &trainer, opts, train_seconds, samples, last_psnr)?;
+    let mpath = opts.out.join("metrics.json");
+    let text = serde_json::to_string_pretty(&metrics).unwrap_or_default();
+    geom::write_atomic(&mpath, text.as_bytes()).map_err(|e| io_err(&mpath, e))?;
+    Ok(metrics)
+}
+
+fn evaluate(
+    scene: &Scene,
+    t: &Trainer,
+    opts: &RunOptions,
+    train_seconds: f64,
+    samples: u64,
+    last_psnr: f64,
+) -> Result<PriorMetrics, TrainError> {
+    let mut psnrs = Vec::new();
+    let mut ssims = Vec::new();
+    let mut depth_err = Vec::new();
+    let renders = opts.out.join("renders");
+    if opts.renders {
+        std::fs::create_dir_all(&renders).map_err(|e| io_err(&renders, e))?;
+    }
+    for &i in &scene.heldout {
+        let fr = t.render_frame(i)?;
+        let k = &scene.frames[i].intrinsics;
+        let (w, h) = (k.width as usize, k.height as usize);
+        let mse = fr.color.iter().zip(&fr.target).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>()
+            / fr.color.len().max(1) as f64;
+        psnrs.push(-10.0 * mse.max(1e-12).log10());
+        ssims.push(render::losses::ssim(&fr.color, &fr.target, w, h)? as f64);
+        if let Some(Some(d)) = scene.depths.get(i) {
+            if d.kind == data::DepthKind::Metric {
+                for row in 0..h as u32 {
+                    for col in 0..w as u32 {
+                        let j = row as usize * w + col as usize;
+                        if let (Some(gt), true) = (d.get(col, row), fr.depth[j] > 0.0) {
+                            depth_err.push((fr.depth[j] as f64 - gt).abs());
+                        }
+                    }
+                }
+            }
+        }
+        if opts.renders {
+            let name = &scene.frames[i].name;
+            let to8 = |v: &[f32]| v.iter().map(|x| (x.clamp(0.0, 1.0) * 255.0).round() as u8).collect::<Vec<u8>>();
+            let save = |suffix: &str, img: data::image::Image8| {
+                let p = renders.join(format!("{name}_{suffix}.png"));
+                geom::write_atomic(&p, &img.to_png()).map_err(|e| io_err(&p, e))
+            };
+            save("rgb", data::image::Image8 { width: w as u32, height: h as u32, data: to8(&fr.color) })?;
+            save("gt", data::image::Image8 { width: w as u32, height: h as u32, data: to8(&fr.target) })?;
+            let dmax = fr.depth.iter().cloned().fold(0.0f32, f32::max).max(1e-6);
+            let gray = |v: &[f32], s: f32| v.iter().flat_map(|x| [(x / s).clamp(0.0, 1.0); 3]).collect::<Vec<f32>>();
+            save(
+                "depth",
+                data::image::Image8 { width: w as u32, height: h as u32, data: to8(&gray(&fr.depth, dmax)) },
+            )?;
+            save(
+                "opacity",
+                data::image::Image8 { width: w as u32, height: h as u32, data: to8(&gray(&fr.opacity, 1.0)) },
+            )?;
+        }
+    }
+    let mean = |v: &[f64]| if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
+    let median = |mut v: Vec<f64>| {
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(|a, b| a.total_cmp(b));
+        Some(v[v.len() / 2])
+    };
+    let dmed = median(depth_err);
+    Ok(PriorMetrics {
+        heldout_psnr: mean(&psnrs),
+        heldout_ssim: mean(&ssims),
+        depth_median_abs_error: dmed,
+        depth_median_abs_error_rel_diagonal: dmed.map(|d| d / scene.bounds.diagonal()),
+        iterations: t.step,
+        train_seconds,
+        rays_per_s: t.rays_done as f64 / train_seconds.max(1e-9),
+        samples_per_s: samples as f64 / train_seconds.max(1e-9),
+        heldout_views: scene.heldout.len(),
+        final_train_psnr: last_psnr,
+        resolution: t.field.config.resolution,
+    })
+}

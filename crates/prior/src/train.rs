@@ -1,0 +1,556 @@
+//! Training the prior (paper §3.1, DESIGN §2.1): MSE on pixel colour over random rays of
+//! the training views, TensoRF's schedule as fractions of the run — log-linear resolution
+//! growth, occupancy (alpha) mask updates with the box shrunk to the occupied region at the
+//! first, empty-space skipping with that mask, L1 on the density and total variation on
+//! the planes, exponential learning-rate decay — and checkpoints that resume exactly.
+//!
+//! One step: draw rays → march them through the box (skipping empty cells) → in parallel
+//! chunks of rays: field forward, volume rendering, loss, rendering backward, field
+//! backward (basis and MLP gradients per thread, per-sample feature gradients in shared
+//! buffers) → scatter the feature gradients into the tensors for the sub-batch → add the
+//! regularisers → Adam on the four parameter groups. Samples are processed in sub-batches
+//! of at most [`SUB_BATCH_SAMPLES`] so the per-sample buffers stay small.
+
+use crate::config::{resolution_for, PriorConfig};
+use crate::field::{FieldConfig, FieldGrads, FieldWorkspace, RadianceField};
+use crate::frozen::Prior;
+use crate::regularizers;
+use data::Scene;
+use engine::checkpoint::{CheckpointError, Tensors};
+use engine::{Adam, AdamConfig, Schedule};
+use rayon::prelude::*;
+use render::volume::{render_density, render_density_backward};
+use render::{grid_step, Aabb32, OccupancyGrid, RayBatch, RaySampler, RenderGrads, RenderOptions, Rng, StepSampler};
+use std::path::Path;
+
+/// Samples per sub-batch (the per-sample gradient buffers hold 3·(C_σ + C_c) floats each).
+pub const SUB_BATCH_SAMPLES: usize = 1 << 16;
+/// Rays per parallel task.
+const RAY_CHUNK: usize = 64;
+/// Samples whose rendering weight is at most this get no appearance evaluation.
+pub const WEIGHT_THRESHOLD: f32 = 1e-4;
+
+/// What one chunk of rays produced.
+struct ChunkGrads {
+    sse: f64,
+    out: Option<render::RenderOutput>,
+    grads: Option<FieldGrads>,
+    unit_app: Vec<f32>,
+    d_app: Vec<f32>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error(transparent)]
+    Render(#[from] render::RenderError),
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// Figures of one step.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct StepLog {
+    pub step: usize,
+    pub loss: f32,
+    pub psnr: f32,
+    pub samples: usize,
+    pub l1: f32,
+    pub tv: f32,
+}
+
+/// The prior's training state.
+pub struct Trainer<'a> {
+    pub config: PriorConfig,
+    pub field: RadianceField,
+    opt: [Adam; 4],
+    sampler: RaySampler<'a>,
+    pub occupancy: Option<OccupancyGrid>,
+    pub step: usize,
+    upsamples_done: usize,
+    masks_done: usize,
+    rng: Rng,
+    pub march_step: f32,
+    background: [f32; 3],
+    /// Rays processed since this trainer was created (for the rate).
+    pub rays_done: u64,
+}
+
+fn bbox32(b: &geom::Aabb) -> Aabb32 {
+    Aabb32::from_aabb(b)
+}
+
+fn adams(field: &RadianceField, cfg: &PriorConfig, step: usize) -> [Adam; 4] {
+    let schedule = Schedule::Exponential { total: cfg.iterations, final_factor: cfg.lr_final_factor };
+    // The tensors' gradients are tiny at the start (σ = softplus(f − 10) has slope
+    // ~4.5e-5 there) and shrink as the grid grows: an ε far below them keeps Adam's step
+    // scale-free, as instant-ngp does for its grids (1e-15). The MLP keeps PyTorch's 1e-8.
+    let grid = AdamConfig { beta1: 0.9, beta2: 0.99, eps: 1e-15 };
+    let mlp = AdamConfig { beta1: 0.9, beta2: 0.99, eps: 1e-8 };
+    let mk = |n: usize, lr: f32, ac: AdamConfig| {
+        let mut a = Adam::new(n, lr, schedule, ac);
+        a.step = step;
+        a
+    };
+    [
+        mk(field.density.params.len(), cfg.lr_grid, grid),
+        mk(field.appearance.params.len(), cfg.lr_grid, grid),
+        mk(field.basis.len(), cfg.lr_mlp, mlp),
+        mk(field.mlp.params.len(), cfg.lr_mlp, mlp),
+    ]
+}
+
+impl<'a> Trainer<'a> {
+    /// A fresh trainer over the scene's region of interest (normalised frame).
+    pub fn new(scene: &'a Scene, config: PriorConfig, seed: u64) -> Result<Self, TrainError> {
+        config.validate().map_err(TrainError::Invalid)?;
+        let sampler = RaySampler::new(scene)?;
+        let bbox = scene.normalization.box_to_normalized(&scene.bounds);
+        let res = resolution_for(config.voxels_init, bbox.extent().to_array());
+        let fc = FieldConfig {
+            resolution: res,
+            density_components: config.density_components,
+            appearance_components: config.appearance_components,
+            app_features: config.app_features,
+            density_shift: config.density_shift,
+            distance_scale: config.distance_scale,
+            ..FieldConfig::default()
+        };
+        let field = RadianceField::new(fc, bbox, seed);
+        let opt = adams(&field, &config, 0);
+        let march_step = grid_step(&bbox32(&bbox), res.map(|r| r as u32), config.step_ratio);
+        Ok(Trainer {
+            field,
+            opt,
+            sampler,
+            occupancy: None,
+            step: 0,
+            upsamples_done: 0,
+            masks_done: 0,
+            rng: Rng::new(seed ^ 0xA11CE),
+            march_step,
+            background: RenderOptions::background_of(scene.background),
+            rays_done: 0,
+            config,
+        })
+    }
+
+    fn render_options(&self) -> RenderOptions {
+        RenderOptions::default().with_background(self.background)
+    }
+
+    fn step_sampler(&self, jitter: bool) -> Result<StepSampler, TrainError> {
+        Ok(StepSampler::new(bbox32(&self.field.bbox), self.march_step, self.config.max_samples_per_ray, jitter)?)
+    }
+
+    fn march(&self, rays: &RayBatch, jitter: bool, rng: &mut Rng) -> Result<render::Samples, TrainError> {
+        let ss = self.step_sampler(jitter)?;
+        Ok(match &self.occupancy {
+            Some(g) => ss.sample_occupied(&rays.origins, &rays.directions, 0.0, f32::MAX, g, rng),
+            None => ss.sample(&rays.origins, &rays.directions, 0.0, f32::MAX, rng),
+        })
+    }
+
+    /// One training step; returns its figures.
+    pub fn train_step(&mut self) -> Result<StepLog, TrainError> {
+        let cfg = self.config.clone();
+        let mut rng = Rng::from_state(self.rng.state());
+        let rays = self.sampler.sample(cfg.batch_rays, &mut rng);
+        let s = self.march(&rays, true, &mut rng)?;
+        self.rng = rng;
+        let w = self.field.mlp.effective_weights();
+        let mut grads = self.field.zero_grads();
+        let n_rays = rays.len();
+        // Sub-batches of whole rays holding at most SUB_BATCH_SAMPLES samples.
+        let mut sse = 0.0f64;
+        let mut r0 = 0;
+        while r0 < n_rays {
+            let mut r1 = r0 + 1;
+            while r1 < n_rays && (s.offsets[r1 + 1] - s.offsets[r0]) as usize <= SUB_BATCH_SAMPLES {
+                r1 += 1;
+            }
+            sse += self.sub_batch(&w, &rays, &s, r0, r1, n_rays, &mut grads);
+            r0 = r1;
+        }
+        let l1_w = if self.masks_done == 0 { cfg.l1_weight_initial } else { cfg.l1_weight_rest };
+        let l1 = regularizers::l1(&self.field.density, l1_w, &mut grads.density);
+        let tv = regularizers::tv(&self.field.density, cfg.tv_weight_density, &mut grads.density)
+            + regularizers::tv(&self.field.appearance, cfg.tv_weight_app, &mut grads.appearance);
+        let mlp_grad = self.field.mlp.param_gradient(&grads.mlp);
+        let f = &mut self.field;
+        let [o0, o1, o2, o3] = &mut self.opt;
+        o0.step(&mut f.density.params, &grads.density);
+        o1.step(&mut f.appearance.params, &grads.appearance);
+        o2.step(&mut f.basis, &grads.basis);
+        o3.step(&mut f.mlp.params, &mlp_grad);
+        self.step += 1;
+        self.rays_done += n_rays as u64;
+        self.apply_schedule()?;
+        let mse = (sse / (3 * n_rays.max(1)) as f64) as f32;
+        Ok(StepLog { step: self.step, loss: mse + l1 + tv, psnr: render::losses::psnr(mse), samples: s.len(), l1, tv })
+    }
+
+    /// Forward and backward of rays `r0..r1`; adds gradients, returns the summed squared error.
+    #[allow(clippy::too_many_arguments)]
+    fn sub_batch(
+        &self,
+        w: &[f32],
+        rays: &RayBatch,
+        s: &render::Samples,
+        r0: usize,
+        r1: usize,
+        n_total: usize,
+        grads: &mut FieldGrads,
+    ) -> f64 {
+        let c = &self.field.config;
+        let (dc, ac) = (3 * c.density_components, 3 * c.appearance_components);
+        let base = s.offsets[r0] as usize;
+        let m = s.offsets[r1] as usize - base;
+        if m == 0 {
+            // Rays that miss the box or the occupied cells still see the background.
+            return (r0..r1)
+                .map(|r| (0..3).map(|k| ((self.background[k] - rays.colors[r * 3 + k]) as f64).powi(2)).sum::<f64>())
+                .sum();
+        }
+        let mut d_dens = vec![0.0f32; m * dc];
+        // Split the per-sample buffer at ray-chunk boundaries so tasks own disjoint slices.
+        let mut tasks = Vec::new();
+        let mut rest_d = d_dens.as_mut_slice();
+        let mut ra = r0;
+        while ra < r1 {
+            let rb = (ra + RAY_CHUNK).min(r1);
+            let len = (s.offsets[rb] - s.offsets[ra]) as usize;
+            let (a, b) = std::mem::take(&mut rest_d).split_at_mut(len * dc);
+            tasks.push((ra, rb, a));
+            rest_d = b;
+            ra = rb;
+        }
+        let inv = 2.0 / (3 * n_total) as f32;
+        let parts: Vec<ChunkGrads> = tasks
+            .into_par_iter()
+            .map_init(FieldWorkspace::default, |ws, (ra, rb, dd)| {
+                let target = &rays.colors[ra * 3..rb * 3];
+                self.chunk(
+                    w,
+                    rays,
+                    s,
+                    ra,
+                    rb,
+                    ws,
+                    |color, dcol| {
+                        let mut sse = 0.0f64;
+                        for k in 0..dcol.len() {
+                            let e = color[k] - target[k];
+                            sse += (e as f64) * (e as f64);
+                            dcol[k] = inv * e;
+                        }
+                        sse
+                    },
+                    Some(dd),
+                )
+            })
+            .collect();
+        let mut sse = 0.0;
+        let (mut unit_app, mut d_app) = (Vec::new(), Vec::new());
+        for p in parts {
+            let g = p.grads.expect("training chunks return gradients");
+            engine::parallel::add_assign(&mut grads.basis, &g.basis);
+            engine::parallel::add_assign(&mut grads.mlp, &g.mlp);
+            sse += p.sse;
+            unit_app.extend(p.unit_app);
+            d_app.extend(p.d_app);
+        }
+        let _ = ac;
+        let mut unit = vec![0.0f32; m * 3];
+        self.field.to_unit(&s.positions[base * 3..(base + m) * 3], &mut unit);
+        self.field.backward_tables_split(&unit, &d_dens, &unit_app, &d_app, grads);
+        sse
+    }
+
+    /// Forward (and, when `d_dens` is given, backward) of rays `ra..rb`. Densities are
+    /// evaluated at every sample, appearance only where the rendering weight exceeds
+    /// [`WEIGHT_THRESHOLD`] (TensoRF's `rayMarch_weight_thres`): the colour MLP is most of
+    /// the cost and the other samples contribute nothing visible. `loss(color, d_color)`
+    /// fills the colour gradient and returns the summed squared error.
+    #[allow(clippy::too_many_arguments)]
+    fn chunk(
+        &self,
+        w: &[f32],
+        rays: &RayBatch,
+        s: &render::Samples,
+        ra: usize,
+        rb: usize,
+        ws: &mut FieldWorkspace,
+        loss: impl Fn(&[f32], &mut [f32]) -> f64,
+        d_dens: Option<&mut [f32]>,
+    ) -> ChunkGrads {
+        let opts = self.render_options();
+        let ds = self.field.config.distance_scale;
+        let (sa, sb) = (s.offsets[ra] as usize, s.offsets[rb] as usize);
+        let local: Vec<u32> = s.offsets[ra..=rb].iter().map(|o| o - sa as u32).collect();
+        let (t, deltas) = (&s.t[sa..sb], &s.deltas[sa..sb]);
+        self.field.forward_density(&s.positions[sa * 3..sb * 3], ws);
+        let sigma: Vec<f32> = ws.sigma().iter().map(|v| v * ds).collect();
+        let m = sb - sa;
+        let mut colors = vec![0.0f32; m * 3];
+        let weights = render_density(&local, t, deltas, &sigma, &colors, &opts).weights;
+        let selected: Vec<usize> = (0..m).filter(|&j| weights[j] > WEIGHT_THRESHOLD).collect();
+        let mut unit_sel = Vec::with_capacity(selected.len() * 3);
+        let mut dirs_sel = Vec::with_capacity(selected.len() * 3);
+        let mut ray_of = Vec::with_capacity(m);
+        for r in ra..rb {
+            for _ in s.offsets[r]..s.offsets[r + 1] {
+                ray_of.push(r);
+            }
+        }
+        for &j in &selected {
+            unit_sel.extend_from_slice(&ws.unit_positions()[j * 3..j * 3 + 3]);
+            dirs_sel.extend_from_slice(&rays.directions[ray_of[j] * 3..ray_of[j] * 3 + 3]);
+        }
+        // The colour pass keeps its own buffers in the workspace, beside the density part.
+        self.field.forward_color_unit(w, &unit_sel, &dirs_sel, ws);
+        for (k, &j) in selected.iter().enumerate() {
+            colors[j * 3..j * 3 + 3].copy_from_slice(&ws.rgb()[k * 3..k * 3 + 3]);
+        }
+        let out = render_density(&local, t, deltas, &sigma, &colors, &opts);
+        let mut dcol = vec![0.0f32; (rb - ra) * 3];
+        let sse = loss(&out.color, &mut dcol);
+        let Some(dd) = d_dens else {
+            return ChunkGrads { sse, out: Some(out), grads: None, unit_app: vec![], d_app: vec![] };
+        };
+        let rg = RenderGrads { color: Some(&dcol), ..Default::default() };
+        let sg = render_density_backward(&local, t, deltas, &sigma, &colors, &opts, &rg);
+        let d_sigma: Vec<f32> = sg.opacity.iter().map(|v| v * ds).collect();
+        self.field.backward_density(&d_sigma, ws, dd);
+        let mut d_rgb_sel = Vec::with_capacity(selected.len() * 3);
+        for &j in &selected {
+            d_rgb_sel.extend_from_slice(&sg.color[j * 3..j * 3 + 3]);
+        }
+        let ac = 3 * self.field.config.appearance_components;
+        let mut d_app = vec![0.0f32; selected.len() * ac];
+        let mut g = FieldGrads {
+            density: vec![],
+            appearance: vec![],
+            basis: vec![0.0; self.field.basis.len()],
+            mlp: vec![0.0; self.field.mlp.grad_len()],
+        };
+        self.field.backward_color(w, &d_rgb_sel, ws, &mut g, &mut d_app);
+        ChunkGrads { sse, out: None, grads: Some(g), unit_app: unit_sel, d_app }
+    }
+
+    /// Upsampling and mask updates due at the current step.
+    fn apply_schedule(&mut self) -> Result<(), TrainError> {
+        let cfg = self.config.clone();
+        while self.masks_done < cfg.mask_update_at.len()
+            && self.step >= cfg.step_at(cfg.mask_update_at[self.masks_done]).max(1)
+        {
+            self.update_mask(self.masks_done == 0)?;
+            self.masks_done += 1;
+        }
+        while self.upsamples_done < cfg.upsample_at.len()
+            && self.step >= cfg.step_at(cfg.upsample_at[self.upsamples_done]).max(1)
+        {
+            self.upsamples_done += 1;
+            let res = resolution_for(cfg.voxels_after(self.upsamples_done), self.field.bbox.extent().to_array());
+            self.set_resolution(res, None);
+        }
+        Ok(())
+    }
+
+    /// Resamples both tensors to `res` (over `region` of the current box, in unit
+    /// coordinates, when the box shrinks), resets the optimiser state as TensoRF does, and
+    /// recomputes the march step.
+    fn set_resolution(&mut self, res: [usize; 3], region: Option<([f32; 3], [f32; 3])>) {
+        let (lo, hi) = region.unwrap_or(([0.0; 3], [1.0; 3]));
+        self.field.density = self.field.density.resample_region(lo, hi, res);
+        self.field.appearance = self.field.appearance.resample_region(lo, hi, res);
+        self.field.config.resolution = res;
+        self.opt = adams(&self.field, &self.config, self.step);
+        self.march_step = grid_step(&bbox32(&self.field.bbox), res.map(|r| r as u32), self.config.step_ratio);
+    }
+
+    /// Recomputes the occupancy mask from the field's alpha at the march step (dilated by
+    /// one cell, TensoRF's 3³ max-pool); with `shrink`, first shrinks the box to the
+    /// occupied cells.
+    fn update_mask(&mut self, shrink: bool) -> Result<(), TrainError> {
+        let res = self.field.config.resolution.map(|r| (r as u32).clamp(2, 256));
+        let step = self.march_step;
+        let field = &self.field;
+        let grid = OccupancyGrid::build(bbox32(&field.bbox), res, self.config.alpha_mask_threshold, |p| {
+            let mut a = vec![0.0; p.len() / 3];
+            a.par_chunks_mut(4096).zip(p.par_chunks(4096 * 3)).for_each(|(o, q)| field.alpha_at(q, step, o));
+            a
+        })?
+        .dilated(1);
+        // A mask built before the field has any density would be empty and stop training
+        // for good (no samples, no gradients): keep marching the whole box until it has.
+        if grid.count_occupied() * 10_000 < grid.num_cells() {
+            return Ok(());
+        }
+        if shrink {
+            if let Some(ob) = grid.occupied_bounds() {
+                let old = self.field.bbox;
+                let new_box = ob.to_aabb();
+                let ext = old.extent();
+                let lo = ((new_box.min - old.min) / ext).as_vec3().to_array();
+                let hi = ((new_box.max - old.min) / ext).as_vec3().to_array();
+                let shrinks =
+                    (new_box.extent().x * new_box.extent().y * new_box.extent().z) < 0.98 * (ext.x * ext.y * ext.z);
+                if shrinks {
+                    self.field.bbox = new_box;
+                    let res =
+                        resolution_for(self.config.voxels_after(self.upsamples_done), new_box.extent().to_array());
+                    self.set_resolution(res, Some((lo, hi)));
+                }
+            }
+        }
+        self.occupancy = Some(grid);
+        Ok(())
+    }
+
+    /// Renders one frame (any index: held-out views too): colour (H·W × 3), z-depth in
+    /// world units where the accumulated opacity is above 0.5 (else 0), opacity.
+    pub fn render_frame(&self, index: usize) -> Result<FrameRender, TrainError> {
+        let rays = self.sampler.frame_rays(index)?;
+        let mut rng = Rng::new(0);
+        let s = self.march(&rays, false, &mut rng)?;
+        let w = self.field.mlp.effective_weights();
+        let n = rays.len();
+        let scale = self.sampler.scene().normalization.scale as f32;
+        let chunks: Vec<(usize, usize)> = (0..n).step_by(256).map(|a| (a, (a + 256).min(n))).collect();
+        let parts: Vec<(Vec<f32>, Vec<f32>, Vec<f32>)> = chunks
+            .par_iter()
+            .map_init(FieldWorkspace::default, |ws, &(ra, rb)| {
+                let out = self
+                    .chunk(&w, &rays, &s, ra, rb, ws, |_, _| 0.0, None)
+                    .out
+                    .expect("forward-only chunks return renders");
+                let depth: Vec<f32> = (ra..rb)
+                    .map(|r| {
+                        let o = out.opacity[r - ra];
+                        if o > 0.5 {
+                            out.depth[r - ra] / o / scale * rays.z_scales[r]
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect();
+                (out.color, depth, out.opacity)
+            })
+            .collect();
+        let mut fr = FrameRender {
+            color: Vec::with_capacity(n * 3),
+            depth: Vec::with_capacity(n),
+            opacity: Vec::with_capacity(n),
+            target: rays.colors.clone(),
+        };
+        for (c, d, o) in parts {
+            fr.color.extend(c);
+            fr.depth.extend(d);
+            fr.opacity.extend(o);
+        }
+        Ok(fr)
+    }
+
+    /// The frozen prior.
+    pub fn prior(&self) -> Prior {
+        Prior::new(self.field.clone(), self.march_step, self.sampler.scene().normalization)
+    }
+
+    /// Writes the full training state atomically.
+    pub fn save_checkpoint(&self, path: &Path) -> Result<(), TrainError> {
+        let mut t = Tensors::default();
+        let f = &self.field;
+        t.insert("density", vec![f.density.params.len()], f.density.params.clone());
+        t.insert("appearance", vec![f.appearance.params.len()], f.appearance.params.clone());
+        t.insert("basis", vec![f.basis.len()], f.basis.clone());
+        t.insert("mlp", vec![f.mlp.params.len()], f.mlp.params.clone());
+        for (i, o) in self.opt.iter().enumerate() {
+            t.insert(&format!("adam{i}.m"), vec![o.m.len()], o.m.clone());
+            t.insert(&format!("adam{i}.v"), vec![o.v.len()], o.v.clone());
+        }
+        let meta = [
+            ("step", self.step.to_string()),
+            ("upsamples_done", self.upsamples_done.to_string()),
+            ("masks_done", self.masks_done.to_string()),
+            ("rng", self.rng.state().to_string()),
+            (
+                "adam_steps",
+                serde_json::to_string(&self.opt.iter().map(|o| o.step).collect::<Vec<_>>()).unwrap_or_default(),
+            ),
+            ("bbox", serde_json::to_string(&f.bbox).unwrap_or_default()),
+            ("field_config", serde_json::to_string(&f.config).unwrap_or_default()),
+            ("config", self.config.to_toml()),
+            ("march_step", self.march_step.to_string()),
+        ];
+        for (k, v) in meta {
+            t.metadata.insert(k.into(), v);
+        }
+        // The mask is a function of the field at the step it was built, so it is stored
+        // (not rebuilt) for the resumed run to sample exactly the same points.
+        if let Some(g) = &self.occupancy {
+            t.metadata.insert("occupancy".into(), serde_json::to_string(g).unwrap_or_default());
+        }
+        t.save(path)?;
+        Ok(())
+    }
+
+    /// Restores the state saved by [`Trainer::save_checkpoint`] (same scene, same config).
+    pub fn load_checkpoint(&mut self, path: &Path) -> Result<(), TrainError> {
+        let t = Tensors::load(path)?;
+        let bad = |m: String| TrainError::Checkpoint(CheckpointError::Invalid { path: path.into(), msg: m });
+        let meta = |k: &str| t.metadata.get(k).cloned().ok_or_else(|| bad(format!("metadata has no '{k}'")));
+        let num =
+            |k: &str| -> Result<u64, TrainError> { meta(k)?.parse::<u64>().map_err(|_| bad(format!("bad '{k}'"))) };
+        let cfg = PriorConfig::from_toml(&meta("config")?, "checkpoint config").map_err(|e| bad(e.to_string()))?;
+        if cfg != self.config {
+            return Err(TrainError::Invalid(format!(
+                "{}: the checkpoint was made with a different configuration; remove it or run with the same options",
+                path.display()
+            )));
+        }
+        let fc: FieldConfig = serde_json::from_str(&meta("field_config")?).map_err(|e| bad(e.to_string()))?;
+        let bbox: geom::Aabb = serde_json::from_str(&meta("bbox")?).map_err(|e| bad(e.to_string()))?;
+        let mut field = RadianceField::new(fc, bbox, 0);
+        for (name, dst) in [
+            ("density", &mut field.density.params),
+            ("appearance", &mut field.appearance.params),
+            ("basis", &mut field.basis),
+            ("mlp", &mut field.mlp.params),
+        ] {
+            let n = dst.len();
+            dst.copy_from_slice(t.values(name, n, path)?);
+        }
+        self.field = field;
+        self.step = num("step")? as usize;
+        self.upsamples_done = num("upsamples_done")? as usize;
+        self.masks_done = num("masks_done")? as usize;
+        self.rng = Rng::from_state(num("rng")?);
+        self.march_step = meta("march_step")?.parse().map_err(|_| bad("bad 'march_step'".into()))?;
+        let steps: Vec<usize> = serde_json::from_str(&meta("adam_steps")?).map_err(|e| bad(e.to_string()))?;
+        self.opt = adams(&self.field, &self.config, 0);
+        for (i, o) in self.opt.iter_mut().enumerate() {
+            let n = o.m.len();
+            o.m.copy_from_slice(t.values(&format!("adam{i}.m"), n, path)?);
+            o.v.copy_from_slice(t.values(&format!("adam{i}.v"), n, path)?);
+            o.step = *steps.get(i).ok_or_else(|| bad("bad 'adam_steps'".into()))?;
+        }
+        self.occupancy = match t.metadata.get("occupancy") {
+            Some(text) => Some(serde_json::from_str(text).map_err(|e| bad(format!("bad occupancy grid: {e}")))?),
+            None => None,
+        };
+        Ok(())
+    }
+}
+
+/// A rendered frame.
+#[derive(Debug, Clone)]
+pub struct FrameRender {
+    pub color: Vec<f32>,
+    /// z-depth in world units, 0 where the opacity is below 0.5.
+    pub depth: Vec<f32>,
+    pub opacity: Vec<f32>,
+    /// The frame's pixels, for comparison.
+    pub target: Vec<f32>,
+}

@@ -1,0 +1,79 @@
+//! The prior's training on a tiny built-in scene: the loss falls, held-out PSNR beats the
+//! first steps', and a run resumed from its checkpoint continues where it stopped.
+
+use prior::config::{Preset, PriorConfig};
+use prior::train::Trainer;
+
+fn tiny_room() -> data::Scene {
+    let mut cfg = synth::SynthConfig::room();
+    cfg.views = 8;
+    cfg.width = 40;
+    cfg.height = 30;
+    let mut scene = synth::generate(&cfg).to_scene();
+    scene.heldout = vec![0];
+    scene
+}
+
+fn tiny_config(iterations: usize) -> PriorConfig {
+    let mut c = PriorConfig::preset(Preset::Indoor);
+    c.iterations = iterations;
+    c.batch_rays = 512;
+    c.voxels_init = 32 * 32 * 32;
+    c.voxels_final = 48 * 48 * 48;
+    c.density_components = 4;
+    c.appearance_components = 8;
+    c.max_samples_per_ray = 128;
+    // Masks once the tiny field has density (an empty field keeps the whole box).
+    c.mask_update_at = vec![0.5, 0.75];
+    c
+}
+
+#[test]
+fn training_lowers_the_loss() {
+    let scene = tiny_room();
+    let mut t = Trainer::new(&scene, tiny_config(120), 1).unwrap();
+    let first: Vec<f32> = (0..5).map(|_| t.train_step().unwrap().psnr).collect();
+    let mut last = Vec::new();
+    while t.step < 120 {
+        let l = t.train_step().unwrap();
+        if t.step > 110 {
+            last.push(l.psnr);
+        }
+    }
+    let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
+    assert!(mean(&last) > mean(&first) + 6.0, "PSNR {:.2} → {:.2}", mean(&first), mean(&last));
+    assert!(t.occupancy.is_some(), "the mask was updated");
+    let fr = t.render_frame(0).unwrap();
+    assert_eq!(fr.color.len(), 40 * 30 * 3);
+    let mean_opacity = fr.opacity.iter().sum::<f32>() / fr.opacity.len() as f32;
+    let with_depth = fr.depth.iter().filter(|d| **d > 0.0).count();
+    assert!(mean_opacity > 0.3 && with_depth > 0, "opacity {mean_opacity}, {with_depth} pixels with depth");
+}
+
+#[test]
+fn resume_continues_where_it_stopped() {
+    let scene = tiny_room();
+    let cfg = tiny_config(40);
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("checkpoint.safetensors");
+    let mut a = Trainer::new(&scene, cfg.clone(), 2).unwrap();
+    for _ in 0..25 {
+        a.train_step().unwrap();
+    }
+    a.save_checkpoint(&ckpt).unwrap();
+    let cont: Vec<f32> = (0..5).map(|_| a.train_step().unwrap().loss).collect();
+    let mut b = Trainer::new(&scene, cfg.clone(), 99).unwrap();
+    b.load_checkpoint(&ckpt).unwrap();
+    assert_eq!(b.step, 25);
+    let resumed: Vec<f32> = (0..5).map(|_| b.train_step().unwrap().loss).collect();
+    for (x, y) in cont.iter().zip(&resumed) {
+        // Parallel reductions may sum in another order: equal up to rounding.
+        assert!((x - y).abs() <= 1e-3 * x.abs().max(1e-6), "{cont:?} vs {resumed:?}");
+    }
+    // A checkpoint of another configuration is refused with a message naming it.
+    let mut other = cfg.clone();
+    other.lr_grid *= 2.0;
+    let mut c = Trainer::new(&scene, other, 0).unwrap();
+    let e = c.load_checkpoint(&ckpt).expect_err("different configuration").to_string();
+    assert!(e.contains("checkpoint.safetensors") && e.contains("different configuration"), "{e}");
+}
