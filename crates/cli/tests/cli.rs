@@ -138,3 +138,61 @@ fn eval_prints_and_writes_the_documented_keys() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("no-such-protocol"), "{}", stderr(&o));
 }
+
+#[test]
+fn prior_resumes_after_a_kill_and_writes_its_run_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("room");
+    let o = synth(&scene, "room", 9, 32, 24);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = dir.path().join("prior");
+    let args = [
+        "prior",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--iters",
+        "60",
+        "--batch",
+        "256",
+        "--checkpoint-every",
+        "5",
+    ];
+    // Start a run, kill it once it has written a checkpoint.
+    let mut child =
+        Command::new(env!("CARGO_BIN_EXE_nerfprior")).args(args).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let ckpt = out.join("checkpoint.safetensors");
+    let start = std::time::Instant::now();
+    while !ckpt.is_file() && start.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(ckpt.is_file(), "a checkpoint was written before the kill");
+    // The same command with --resume continues from it and finishes.
+    let mut resumed = args.to_vec();
+    resumed.push("--resume");
+    let o = nerfprior(&resumed);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("resumed from"), "{}", stderr(&o));
+    for f in [
+        "prior.safetensors",
+        "checkpoint.safetensors",
+        "config.toml",
+        "metrics.json",
+        "log.jsonl",
+        "renders/0000_rgb.png",
+        "renders/0000_depth.png",
+    ] {
+        assert!(out.join(f).is_file(), "missing {f}");
+    }
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    for key in ["heldout_psnr", "heldout_ssim", "iterations", "train_seconds", "rays_per_s"] {
+        assert!(!m[key].is_null(), "missing {key}: {m}");
+    }
+    // The scene has metric depth, so the key is there (null while no pixel is opaque enough
+    // to have a rendered depth, as after these few iterations).
+    assert!(m.get("depth_median_abs_error").is_some(), "{m}");
+    assert_eq!(m["iterations"], 60);
+}
