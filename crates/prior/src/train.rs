@@ -5,9 +5,10 @@
 //! the planes, exponential learning-rate decay — and checkpoints that resume exactly.
 //!
 //! One step: draw rays → march them through the box (skipping empty cells) → in parallel
-//! chunks of rays: field forward, volume rendering, loss, rendering backward, field
-//! backward (basis and MLP gradients per thread, per-sample feature gradients in shared
-//! buffers) → scatter the feature gradients into the tensors for the sub-batch → add the
+//! chunks of rays: densities at every sample, rendering weights, appearance and colour only
+//! at samples whose weight is significant, volume rendering, loss, rendering backward,
+//! field backward (basis and MLP gradients per chunk, per-sample feature gradients) →
+//! scatter the feature gradients into the tensors for the sub-batch → add the
 //! regularisers → Adam on the four parameter groups. Samples are processed in sub-batches
 //! of at most [`SUB_BATCH_SAMPLES`] so the per-sample buffers stay small.
 
@@ -203,8 +204,7 @@ impl<'a> Trainer<'a> {
         n_total: usize,
         grads: &mut FieldGrads,
     ) -> f64 {
-        let c = &self.field.config;
-        let (dc, ac) = (3 * c.density_components, 3 * c.appearance_components);
+        let dc = 3 * self.field.config.density_components;
         let base = s.offsets[r0] as usize;
         let m = s.offsets[r1] as usize - base;
         if m == 0 {
@@ -261,7 +261,6 @@ impl<'a> Trainer<'a> {
             unit_app.extend(p.unit_app);
             d_app.extend(p.d_app);
         }
-        let _ = ac;
         let mut unit = vec![0.0f32; m * 3];
         self.field.to_unit(&s.positions[base * 3..(base + m) * 3], &mut unit);
         self.field.backward_tables_split(&unit, &d_dens, &unit_app, &d_app, grads);
