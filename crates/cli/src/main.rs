@@ -103,6 +103,9 @@ enum Command {
         /// indoor or object [default: from where the cameras are].
         #[arg(long)]
         preset: Option<String>,
+        /// A full configuration file (TOML, every field; see crates/prior/presets) used instead of the preset.
+        #[arg(long)]
+        config: Option<PathBuf>,
         /// Training iterations [default: the preset's].
         #[arg(long)]
         iters: Option<usize>,
@@ -212,14 +215,20 @@ fn run(cli: Cli) -> Result<()> {
                 println!("metrics written to {}", out.display());
             }
         }
-        Command::Prior { data: path, out, preset, iters, batch, downscale, resume, checkpoint_every, seed } => {
+        Command::Prior { data: path, out, preset, config: config_file, iters, batch, downscale, resume, checkpoint_every, seed } => {
             let scene = data::load(&path, &data::LoadOptions { downscale, ..Default::default() })?;
             let preset = match preset {
                 Some(p) => p.parse()?,
                 None if scene.kind == data::SceneKind::Indoor => prior::config::Preset::Indoor,
                 None => prior::config::Preset::Object,
             };
-            let mut config = prior::config::PriorConfig::preset(preset);
+            let mut config = match &config_file {
+                Some(f) => {
+                    let text = std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
+                    prior::config::PriorConfig::from_toml(&text, &f.display().to_string())?
+                }
+                None => prior::config::PriorConfig::preset(preset),
+            };
             if let Some(n) = iters {
                 config.iterations = n;
             }
