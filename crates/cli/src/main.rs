@@ -215,7 +215,18 @@ fn run(cli: Cli) -> Result<()> {
                 println!("metrics written to {}", out.display());
             }
         }
-        Command::Prior { data: path, out, preset, config: config_file, iters, batch, downscale, resume, checkpoint_every, seed } => {
+        Command::Prior {
+            data: path,
+            out,
+            preset,
+            config: config_file,
+            iters,
+            batch,
+            downscale,
+            resume,
+            checkpoint_every,
+            seed,
+        } => {
             let scene = data::load(&path, &data::LoadOptions { downscale, ..Default::default() })?;
             let preset = match preset {
                 Some(p) => p.parse()?,
