@@ -177,6 +177,34 @@ impl RadianceField {
         RadianceField { config, bbox, density, appearance, basis, mlp }
     }
 
+    /// Adds the field's parameters to a checkpoint as tensors `density`, `appearance`,
+    /// `basis` (app_features × 3·C_c) and `mlp`; [`RadianceField::read_tensors`] reads them.
+    pub fn write_tensors(&self, t: &mut engine::checkpoint::Tensors) {
+        t.insert("density", vec![self.density.params.len()], self.density.params.clone());
+        t.insert("appearance", vec![self.appearance.params.len()], self.appearance.params.clone());
+        t.insert("basis", vec![self.config.app_features, 3 * self.config.appearance_components], self.basis.clone());
+        t.insert("mlp", vec![self.mlp.params.len()], self.mlp.params.clone());
+    }
+
+    /// Reads the parameters written by [`RadianceField::write_tensors`] into a field of the
+    /// same configuration; a missing tensor or a size mismatch is an error naming `path`.
+    pub fn read_tensors(
+        &mut self,
+        t: &engine::checkpoint::Tensors,
+        path: &std::path::Path,
+    ) -> Result<(), engine::checkpoint::CheckpointError> {
+        for (name, dst) in [
+            ("density", &mut self.density.params),
+            ("appearance", &mut self.appearance.params),
+            ("basis", &mut self.basis),
+            ("mlp", &mut self.mlp.params),
+        ] {
+            let n = dst.len();
+            dst.copy_from_slice(t.values(name, n, path)?);
+        }
+        Ok(())
+    }
+
     /// Width of the colour MLP's input: features, direction and their encodings.
     pub fn mlp_input_dim(c: &FieldConfig) -> usize {
         c.app_features * (1 + 2 * c.feature_frequencies) + 3 * (1 + 2 * c.view_frequencies)

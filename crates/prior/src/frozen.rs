@@ -51,10 +51,7 @@ impl Prior {
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
         let f = &self.field;
         let mut t = Tensors::default();
-        t.insert("density", vec![f.density.params.len()], f.density.params.clone());
-        t.insert("appearance", vec![f.appearance.params.len()], f.appearance.params.clone());
-        t.insert("basis", vec![f.config.app_features, 3 * f.config.appearance_components], f.basis.clone());
-        t.insert("mlp", vec![f.mlp.params.len()], f.mlp.params.clone());
+        f.write_tensors(&mut t);
         t.metadata.insert("format".into(), FORMAT.into());
         t.metadata.insert("config".into(), json(&f.config));
         t.metadata.insert("bbox".into(), json(&f.bbox));
@@ -80,14 +77,7 @@ impl Prior {
             return Err(bad("step must be positive and the box non-empty".into()));
         }
         let mut field = RadianceField::new(config, bbox, 0);
-        let n = field.density.params.len();
-        field.density.params.copy_from_slice(t.values("density", n, path)?);
-        let n = field.appearance.params.len();
-        field.appearance.params.copy_from_slice(t.values("appearance", n, path)?);
-        let n = field.basis.len();
-        field.basis.copy_from_slice(t.values("basis", n, path)?);
-        let n = field.mlp.params.len();
-        field.mlp.params.copy_from_slice(t.values("mlp", n, path)?);
+        field.read_tensors(&t, path)?;
         Ok(Prior::new(field, step, normalization))
     }
 

@@ -461,10 +461,7 @@ impl<'a> Trainer<'a> {
     pub fn save_checkpoint(&self, path: &Path) -> Result<(), TrainError> {
         let mut t = Tensors::default();
         let f = &self.field;
-        t.insert("density", vec![f.density.params.len()], f.density.params.clone());
-        t.insert("appearance", vec![f.appearance.params.len()], f.appearance.params.clone());
-        t.insert("basis", vec![f.basis.len()], f.basis.clone());
-        t.insert("mlp", vec![f.mlp.params.len()], f.mlp.params.clone());
+        f.write_tensors(&mut t);
         for (i, o) in self.opt.iter().enumerate() {
             t.insert(&format!("adam{i}.m"), vec![o.m.len()], o.m.clone());
             t.insert(&format!("adam{i}.v"), vec![o.v.len()], o.v.clone());
@@ -512,15 +509,7 @@ impl<'a> Trainer<'a> {
         let fc: FieldConfig = serde_json::from_str(&meta("field_config")?).map_err(|e| bad(e.to_string()))?;
         let bbox: geom::Aabb = serde_json::from_str(&meta("bbox")?).map_err(|e| bad(e.to_string()))?;
         let mut field = RadianceField::new(fc, bbox, 0);
-        for (name, dst) in [
-            ("density", &mut field.density.params),
-            ("appearance", &mut field.appearance.params),
-            ("basis", &mut field.basis),
-            ("mlp", &mut field.mlp.params),
-        ] {
-            let n = dst.len();
-            dst.copy_from_slice(t.values(name, n, path)?);
-        }
+        field.read_tensors(&t, path)?;
         self.field = field;
         self.step = num("step")? as usize;
         self.upsamples_done = num("upsamples_done")? as usize;
