@@ -34,6 +34,10 @@ pub struct PriorConfig {
     pub tv_weight_density: f32,
     /// Total-variation weight on the appearance planes.
     pub tv_weight_app: f32,
+    /// Weight of the distortion loss on the rendering weights (Mip-NeRF 360), mean over
+    /// rays, with distances in the normalised frame; 0 turns it off.
+    #[serde(default)]
+    pub distortion_weight: f32,
     /// Ray-march step as a fraction of the voxel size.
     pub step_ratio: f32,
     /// Cells whose alpha (at the march step) is below this are empty in the mask.

@@ -34,6 +34,8 @@ pub const WEIGHT_THRESHOLD: f32 = 1e-4;
 /// What one chunk of rays produced.
 struct ChunkGrads {
     sse: f64,
+    /// Distortion loss of the chunk (weighted, mean over the batch's rays).
+    dist: f64,
     out: Option<render::RenderOutput>,
     grads: Option<FieldGrads>,
     unit_app: Vec<f32>,
@@ -59,6 +61,7 @@ pub struct StepLog {
     pub samples: usize,
     pub l1: f32,
     pub tv: f32,
+    pub distortion: f32,
 }
 
 /// The prior's training state.
@@ -147,9 +150,10 @@ impl<'a> Trainer<'a> {
 
     fn march(&self, rays: &RayBatch, jitter: bool, rng: &mut Rng) -> Result<render::Samples, TrainError> {
         let ss = self.step_sampler(jitter)?;
+        let near = 0.0;
         Ok(match &self.occupancy {
-            Some(g) => ss.sample_occupied(&rays.origins, &rays.directions, 0.0, f32::MAX, g, rng),
-            None => ss.sample(&rays.origins, &rays.directions, 0.0, f32::MAX, rng),
+            Some(g) => ss.sample_occupied(&rays.origins, &rays.directions, near, f32::MAX, g, rng),
+            None => ss.sample(&rays.origins, &rays.directions, near, f32::MAX, rng),
         })
     }
 
@@ -165,13 +169,16 @@ impl<'a> Trainer<'a> {
         let n_rays = rays.len();
         // Sub-batches of whole rays holding at most SUB_BATCH_SAMPLES samples.
         let mut sse = 0.0f64;
+        let mut dist = 0.0f64;
         let mut r0 = 0;
         while r0 < n_rays {
             let mut r1 = r0 + 1;
             while r1 < n_rays && (s.offsets[r1 + 1] - s.offsets[r0]) as usize <= SUB_BATCH_SAMPLES {
                 r1 += 1;
             }
-            sse += self.sub_batch(&w, &rays, &s, r0, r1, n_rays, &mut grads);
+            let (e, d) = self.sub_batch(&w, &rays, &s, r0, r1, n_rays, &mut grads);
+            sse += e;
+            dist += d;
             r0 = r1;
         }
         let l1_w = if self.masks_done == 0 { cfg.l1_weight_initial } else { cfg.l1_weight_rest };
@@ -189,10 +196,20 @@ impl<'a> Trainer<'a> {
         self.rays_done += n_rays as u64;
         self.apply_schedule()?;
         let mse = (sse / (3 * n_rays.max(1)) as f64) as f32;
-        Ok(StepLog { step: self.step, loss: mse + l1 + tv, psnr: render::losses::psnr(mse), samples: s.len(), l1, tv })
+        let distortion = dist as f32;
+        Ok(StepLog {
+            step: self.step,
+            loss: mse + l1 + tv + distortion,
+            psnr: render::losses::psnr(mse),
+            samples: s.len(),
+            l1,
+            tv,
+            distortion,
+        })
     }
 
-    /// Forward and backward of rays `r0..r1`; adds gradients, returns the summed squared error.
+    /// Forward and backward of rays `r0..r1`; adds gradients, returns the summed squared
+    /// error and the distortion loss.
     #[allow(clippy::too_many_arguments)]
     fn sub_batch(
         &self,
@@ -203,15 +220,16 @@ impl<'a> Trainer<'a> {
         r1: usize,
         n_total: usize,
         grads: &mut FieldGrads,
-    ) -> f64 {
+    ) -> (f64, f64) {
         let dc = 3 * self.field.config.density_components;
         let base = s.offsets[r0] as usize;
         let m = s.offsets[r1] as usize - base;
         if m == 0 {
             // Rays that miss the box or the occupied cells still see the background.
-            return (r0..r1)
+            let sse = (r0..r1)
                 .map(|r| (0..3).map(|k| ((self.background[k] - rays.colors[r * 3 + k]) as f64).powi(2)).sum::<f64>())
                 .sum();
+            return (sse, 0.0);
         }
         let mut d_dens = vec![0.0f32; m * dc];
         // Split the per-sample buffer at ray-chunk boundaries so tasks own disjoint slices.
@@ -227,6 +245,7 @@ impl<'a> Trainer<'a> {
             ra = rb;
         }
         let inv = 2.0 / (3 * n_total) as f32;
+        let dist_w = self.config.distortion_weight / n_total as f32;
         let parts: Vec<ChunkGrads> = tasks
             .into_par_iter()
             .map_init(FieldWorkspace::default, |ws, (ra, rb, dd)| {
@@ -247,31 +266,34 @@ impl<'a> Trainer<'a> {
                         }
                         sse
                     },
-                    Some(dd),
+                    Some((dd, dist_w)),
                 )
             })
             .collect();
         let mut sse = 0.0;
+        let mut dist = 0.0;
         let (mut unit_app, mut d_app) = (Vec::new(), Vec::new());
         for p in parts {
             let g = p.grads.expect("training chunks return gradients");
             engine::parallel::add_assign(&mut grads.basis, &g.basis);
             engine::parallel::add_assign(&mut grads.mlp, &g.mlp);
             sse += p.sse;
+            dist += p.dist;
             unit_app.extend(p.unit_app);
             d_app.extend(p.d_app);
         }
         let mut unit = vec![0.0f32; m * 3];
         self.field.to_unit(&s.positions[base * 3..(base + m) * 3], &mut unit);
         self.field.backward_tables_split(&unit, &d_dens, &unit_app, &d_app, grads);
-        sse
+        (sse, dist)
     }
 
     /// Forward (and, when `d_dens` is given, backward) of rays `ra..rb`. Densities are
     /// evaluated at every sample, appearance only where the rendering weight exceeds
     /// [`WEIGHT_THRESHOLD`] (TensoRF's `rayMarch_weight_thres`): the colour MLP is most of
     /// the cost and the other samples contribute nothing visible. `loss(color, d_color)`
-    /// fills the colour gradient and returns the summed squared error.
+    /// fills the colour gradient and returns the summed squared error. With
+    /// `backward = Some((d_dens, distortion_weight))` the gradients are computed too.
     #[allow(clippy::too_many_arguments)]
     fn chunk(
         &self,
@@ -282,7 +304,7 @@ impl<'a> Trainer<'a> {
         rb: usize,
         ws: &mut FieldWorkspace,
         loss: impl Fn(&[f32], &mut [f32]) -> f64,
-        d_dens: Option<&mut [f32]>,
+        backward: Option<(&mut [f32], f32)>,
     ) -> ChunkGrads {
         let opts = self.render_options();
         let ds = self.field.config.distance_scale;
@@ -315,10 +337,16 @@ impl<'a> Trainer<'a> {
         let out = render_density(&local, t, deltas, &sigma, &colors, &opts);
         let mut dcol = vec![0.0f32; (rb - ra) * 3];
         let sse = loss(&out.color, &mut dcol);
-        let Some(dd) = d_dens else {
-            return ChunkGrads { sse, out: Some(out), grads: None, unit_app: vec![], d_app: vec![] };
+        let Some((dd, dist_w)) = backward else {
+            return ChunkGrads { sse, dist: 0.0, out: Some(out), grads: None, unit_app: vec![], d_app: vec![] };
         };
-        let rg = RenderGrads { color: Some(&dcol), ..Default::default() };
+        let mut d_w = vec![0.0f32; m];
+        let dist = if dist_w > 0.0 {
+            render::losses::distortion(&local, t, deltas, &out.weights, dist_w, &mut d_w)
+        } else {
+            0.0
+        };
+        let rg = RenderGrads { color: Some(&dcol), weights: (dist_w > 0.0).then_some(&d_w[..]), ..Default::default() };
         let sg = render_density_backward(&local, t, deltas, &sigma, &colors, &opts, &rg);
         let d_sigma: Vec<f32> = sg.opacity.iter().map(|v| v * ds).collect();
         self.field.backward_density(&d_sigma, ws, dd);
@@ -335,7 +363,7 @@ impl<'a> Trainer<'a> {
             mlp: vec![0.0; self.field.mlp.grad_len()],
         };
         self.field.backward_color(w, &d_rgb_sel, ws, &mut g, &mut d_app);
-        ChunkGrads { sse, out: None, grads: Some(g), unit_app: unit_sel, d_app }
+        ChunkGrads { sse, dist, out: None, grads: Some(g), unit_app: unit_sel, d_app }
     }
 
     /// Upsampling and mask updates due at the current step.
