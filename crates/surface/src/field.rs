@@ -1,0 +1,377 @@
+//! The `grid` SDF field: a multi-resolution hash grid and a small MLP give the signed
+//! distance f(x) and a geometry feature; a colour MLP maps (feature, view direction,
+//! position) to RGB. Positions are in the scene's normalised frame; the hash grid sees
+//! them mapped to the unit cube of the field's box.
+//!
+//! Chunks of points go through [`SdfField::sdf_forward`] / [`SdfField::sdf_backward`] and
+//! [`SdfField::color_forward`] / [`SdfField::color_backward`] with a per-thread
+//! [`FieldWs`]; the hash grid's parameter gradient is not formed per chunk but from the
+//! per-point feature gradients of the whole batch at once
+//! ([`SdfField::grid_backward`], parallel over levels), so no thread holds a copy of the
+//! tables.
+
+use engine::checkpoint::{CheckpointError, Tensors};
+use engine::{Activation, Encoding, HashGrid, HashGridConfig, Mlp, MlpConfig, Workspace};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FieldConfig {
+    pub grid: HashGridConfig,
+    /// Hidden width of the SDF MLP (one hidden layer, softplus β = 100).
+    pub sdf_hidden: usize,
+    /// Geometry features passed from the SDF MLP to the colour MLP.
+    pub geo_features: usize,
+    /// Hidden width of the colour MLP (two hidden layers, ReLU, sigmoid output).
+    pub color_hidden: usize,
+    /// Radius of the initial sphere (normalised units).
+    pub init_radius: f32,
+    /// Inverted sphere (positive inside: cameras inside a room) or a plain one (objects).
+    pub inverted: bool,
+    /// Initial inverse deviation s (NeuS: e^{10·0.3} = 20).
+    pub init_s: f32,
+}
+
+impl Default for FieldConfig {
+    fn default() -> Self {
+        FieldConfig {
+            grid: HashGridConfig::default(),
+            sdf_hidden: 64,
+            geo_features: 15,
+            color_hidden: 64,
+            init_radius: 0.5,
+            inverted: false,
+            init_s: 20.0,
+        }
+    }
+}
+
+/// Per-thread scratch memory.
+#[derive(Default)]
+pub struct FieldWs {
+    unit: Vec<f32>,
+    feat: Vec<f32>,
+    sdf_in: Vec<f32>,
+    sdf_ws: Workspace,
+    col_in: Vec<f32>,
+    col_ws: Workspace,
+    d_in: Vec<f32>,
+}
+
+#[derive(Debug, Clone)]
+pub struct SdfField {
+    pub config: FieldConfig,
+    /// Box of the field in the normalised frame.
+    pub min: [f32; 3],
+    pub max: [f32; 3],
+    pub grid: HashGrid,
+    pub sdf_mlp: Mlp,
+    pub color_mlp: Mlp,
+    /// ln s (the inverse deviation is learned in log space).
+    pub log_s: f32,
+}
+
+/// Gradients of the small parameter groups for one chunk (the hash grid's come from
+/// [`SdfField::grid_backward`]).
+pub struct SmallGrads {
+    pub sdf_mlp: Vec<f32>,
+    pub color_mlp: Vec<f32>,
+    pub log_s: f64,
+}
+
+impl SdfField {
+    pub fn new(config: FieldConfig, min: [f32; 3], max: [f32; 3], seed: u64) -> Self {
+        let grid = HashGrid::new(config.grid, seed);
+        let feat = grid.output_dim();
+        let sdf_cfg = MlpConfig {
+            input: 3 + feat,
+            output: 1 + config.geo_features,
+            hidden: config.sdf_hidden,
+            hidden_layers: 1,
+            activation: Activation::Softplus { beta: 100.0 },
+            output_activation: Activation::None,
+            skips: vec![],
+            weight_norm: false,
+        };
+        let mut sdf_mlp = Mlp::new(sdf_cfg, seed ^ 1);
+        sdf_mlp.geometric_init(config.init_radius, config.inverted, 3, seed ^ 2);
+        let col_cfg = MlpConfig {
+            input: config.geo_features + 6,
+            output: 3,
+            hidden: config.color_hidden,
+            hidden_layers: 2,
+            activation: Activation::Relu,
+            output_activation: Activation::Sigmoid,
+            skips: vec![],
+            weight_norm: false,
+        };
+        let color_mlp = Mlp::new(col_cfg, seed ^ 3);
+        SdfField { log_s: config.init_s.ln(), config, min, max, grid, sdf_mlp, color_mlp }
+    }
+
+    pub fn s(&self) -> f32 {
+        self.log_s.exp()
+    }
+
+    pub fn small_grads(&self) -> SmallGrads {
+        SmallGrads {
+            sdf_mlp: vec![0.0; self.sdf_mlp.grad_len()],
+            color_mlp: vec![0.0; self.color_mlp.grad_len()],
+            log_s: 0.0,
+        }
+    }
+
+    /// Hash-grid coordinates (unit cube of the box, clamped) of normalised positions.
+    pub fn to_unit(&self, p: &[f32], out: &mut Vec<f32>) {
+        out.resize(p.len(), 0.0);
+        for (q, o) in p.chunks_exact(3).zip(out.chunks_exact_mut(3)) {
+            for a in 0..3 {
+                o[a] = ((q[a] - self.min[a]) / (self.max[a] - self.min[a])).clamp(0.0, 1.0);
+            }
+        }
+    }
+
+    /// SDF and geometry features of `n` points (n × 3, normalised frame): n × (1 + G), SDF
+    /// first. Keeps what [`SdfField::sdf_backward`] needs in `ws`.
+    pub fn sdf_forward<'w>(&self, w: &[f32], p: &[f32], ws: &'w mut FieldWs) -> &'w [f32] {
+        let n = p.len() / 3;
+        self.to_unit(p, &mut ws.unit);
+        let fd = self.grid.output_dim();
+        ws.feat.resize(n * fd, 0.0);
+        self.grid.forward(&ws.unit, &mut ws.feat);
+        let d = 3 + fd;
+        ws.sdf_in.resize(n * d, 0.0);
+        for i in 0..n {
+            ws.sdf_in[i * d..i * d + 3].copy_from_slice(&p[i * 3..i * 3 + 3]);
+            ws.sdf_in[i * d + 3..(i + 1) * d].copy_from_slice(&ws.feat[i * fd..(i + 1) * fd]);
+        }
+        self.sdf_mlp.forward(w, &ws.sdf_in, n, &mut ws.sdf_ws)
+    }
+
+    /// Backward of the last [`SdfField::sdf_forward`] on `ws`: adds the MLP's gradient into
+    /// `g` and writes ∂L/∂(hash features) (n × levels·features) into `d_feat`.
+    pub fn sdf_backward(&self, w: &[f32], d_out: &[f32], ws: &mut FieldWs, g: &mut [f32], d_feat: &mut [f32]) {
+        let n = ws.sdf_in.len() / (3 + self.grid.output_dim());
+        let d = 3 + self.grid.output_dim();
+        ws.d_in.resize(n * d, 0.0);
+        self.sdf_mlp.backward(w, &ws.sdf_in, d_out, &mut ws.sdf_ws, g, Some(&mut ws.d_in));
+        let fd = d - 3;
+        for i in 0..n {
+            d_feat[i * fd..(i + 1) * fd].copy_from_slice(&ws.d_in[i * d + 3..(i + 1) * d]);
+        }
+    }
+
+    /// Colours (n × 3) from geometry features (n × G), unit view directions and positions.
+    pub fn color_forward<'w>(&self, w: &[f32], geo: &[f32], dirs: &[f32], p: &[f32], ws: &'w mut FieldWs) -> &'w [f32] {
+        let g = self.config.geo_features;
+        let n = dirs.len() / 3;
+        let d = g + 6;
+        ws.col_in.resize(n * d, 0.0);
+        for i in 0..n {
+            let row = &mut ws.col_in[i * d..(i + 1) * d];
+            row[..g].copy_from_slice(&geo[i * g..(i + 1) * g]);
+            row[g..g + 3].copy_from_slice(&dirs[i * 3..i * 3 + 3]);
+            row[g + 3..].copy_from_slice(&p[i * 3..i * 3 + 3]);
+        }
+        self.color_mlp.forward(w, &ws.col_in, n, &mut ws.col_ws)
+    }
+
+    /// Backward of the last [`SdfField::color_forward`]: adds the MLP's gradient into `g`
+    /// and writes ∂L/∂geo (n × G) into `d_geo`.
+    pub fn color_backward(&self, w: &[f32], d_rgb: &[f32], ws: &mut FieldWs, g: &mut [f32], d_geo: &mut [f32]) {
+        let gf = self.config.geo_features;
+        let d = gf + 6;
+        let n = ws.col_in.len() / d;
+        ws.d_in.resize(n * d, 0.0);
+        self.color_mlp.backward(w, &ws.col_in, d_rgb, &mut ws.col_ws, g, Some(&mut ws.d_in));
+        for i in 0..n {
+            d_geo[i * gf..(i + 1) * gf].copy_from_slice(&ws.d_in[i * d..i * d + gf]);
+        }
+    }
+
+    /// The hash grid's parameter gradient from per-point feature gradients of a whole batch.
+    pub fn grid_backward(&self, positions: &[f32], d_feat: &[f32], d_params: &mut [f32]) {
+        let mut unit = Vec::new();
+        self.to_unit(positions, &mut unit);
+        self.grid.backward_levels(&unit, d_feat, d_params);
+    }
+
+    /// SDF only, for any number of points (parallel; for meshing and probes).
+    pub fn sdf(&self, p: &[f32], out: &mut [f32]) {
+        use rayon::prelude::*;
+        let w = self.sdf_mlp.effective_weights();
+        let od = 1 + self.config.geo_features;
+        out.par_chunks_mut(4096).zip(p.par_chunks(4096 * 3)).for_each_init(FieldWs::default, |ws, (o, q)| {
+            let r = self.sdf_forward(&w, q, ws);
+            for (k, v) in o.iter_mut().enumerate() {
+                *v = r[k * od];
+            }
+        });
+    }
+
+    /// Unit normals (∇f / |∇f| by central differences of step `h`) and colours seen along
+    /// −normal, for mesh vertices (parallel).
+    pub fn normals_and_colors(&self, p: &[f32], h: f32) -> (Vec<f32>, Vec<f32>) {
+        use rayon::prelude::*;
+        let n = p.len() / 3;
+        let mut probes = vec![0.0f32; n * 18];
+        for i in 0..n {
+            for a in 0..3 {
+                for (s, sign) in [(0, 1.0), (1, -1.0)] {
+                    let base = i * 18 + (a * 2 + s) * 3;
+                    probes[base..base + 3].copy_from_slice(&p[i * 3..i * 3 + 3]);
+                    probes[base + a] += sign * h;
+                }
+            }
+        }
+        let mut f = vec![0.0f32; n * 6];
+        self.sdf(&probes, &mut f);
+        let mut normals = vec![0.0f32; n * 3];
+        for i in 0..n {
+            let g = [0, 1, 2].map(|a| f[i * 6 + a * 2] - f[i * 6 + a * 2 + 1]);
+            let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt().max(1e-12);
+            normals[i * 3..i * 3 + 3].copy_from_slice(&g.map(|v| v / len));
+        }
+        let ws_sdf = self.sdf_mlp.effective_weights();
+        let ws_col = self.color_mlp.effective_weights();
+        let od = 1 + self.config.geo_features;
+        let gf = self.config.geo_features;
+        let mut colors = vec![0.0f32; n * 3];
+        colors.par_chunks_mut(4096 * 3).enumerate().for_each_init(FieldWs::default, |ws, (c, out)| {
+            let a = c * 4096;
+            let b = (a + 4096).min(n);
+            let q = &p[a * 3..b * 3];
+            let r = self.sdf_forward(&ws_sdf, q, ws).to_vec();
+            let geo: Vec<f32> = (0..b - a).flat_map(|k| r[k * od + 1..k * od + 1 + gf].to_vec()).collect();
+            let dirs: Vec<f32> = normals[a * 3..b * 3].iter().map(|v| -v).collect();
+            out.copy_from_slice(self.color_forward(&ws_col, &geo, &dirs, q, ws));
+        });
+        (normals, colors)
+    }
+
+    pub fn write_tensors(&self, t: &mut Tensors) {
+        t.insert("grid", vec![self.grid.params.len()], self.grid.params.clone());
+        t.insert("sdf_mlp", vec![self.sdf_mlp.params.len()], self.sdf_mlp.params.clone());
+        t.insert("color_mlp", vec![self.color_mlp.params.len()], self.color_mlp.params.clone());
+        t.insert("log_s", vec![1], vec![self.log_s]);
+        t.insert("box", vec![6], [self.min, self.max].concat());
+    }
+
+    pub fn read_tensors(&mut self, t: &Tensors, path: &Path) -> Result<(), CheckpointError> {
+        for (name, dst) in [
+            ("grid", &mut self.grid.params),
+            ("sdf_mlp", &mut self.sdf_mlp.params),
+            ("color_mlp", &mut self.color_mlp.params),
+        ] {
+            let n = dst.len();
+            dst.copy_from_slice(t.values(name, n, path)?);
+        }
+        self.log_s = t.values("log_s", 1, path)?[0];
+        let b = t.values("box", 6, path)?;
+        self.min = [b[0], b[1], b[2]];
+        self.max = [b[3], b[4], b[5]];
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use engine::gradcheck::{check, Tolerance};
+
+    fn small() -> SdfField {
+        let cfg = FieldConfig {
+            grid: HashGridConfig { levels: 4, features: 2, log2_table_size: 10, base_res: 4, max_res: 32 },
+            sdf_hidden: 16,
+            geo_features: 3,
+            color_hidden: 16,
+            ..Default::default()
+        };
+        let mut f = SdfField::new(cfg, [-1.0; 3], [1.0; 3], 5);
+        let mut rng = engine::encodings::Rng::new(9);
+        for v in f.grid.params.iter_mut() {
+            *v = rng.range(-0.3, 0.3);
+        }
+        f
+    }
+
+    #[test]
+    fn geometric_init_is_a_sphere() {
+        let f = SdfField::new(FieldConfig { init_radius: 0.5, ..Default::default() }, [-1.0; 3], [1.0; 3], 1);
+        let mut out = [0.0f32; 2];
+        f.sdf(&[0.0, 0.0, 0.0, 0.9, 0.0, 0.0], &mut out);
+        // One hidden layer of softplus(100) units approximates ‖x‖ − r up to a small offset
+        // (softplus(0) = ln 2 / β per unit): inside negative, outside positive, slope ≈ 1.
+        assert!(out[0] < -0.3 && out[1] > 0.3 && (out[1] - out[0] - 0.9).abs() < 0.1, "{out:?}");
+        let inv = SdfField::new(FieldConfig { inverted: true, ..Default::default() }, [-1.0; 3], [1.0; 3], 1);
+        inv.sdf(&[0.0, 0.0, 0.0, 0.9, 0.0, 0.0], &mut out);
+        assert!(out[0] > 0.4 && out[1] < -0.3, "{out:?}");
+    }
+
+    /// The SDF and colour chain (hash grid → SDF MLP → colour MLP) against finite
+    /// differences, in the hash-grid parameters and in both MLPs.
+    #[test]
+    fn sdf_and_color_backward_match_finite_differences() {
+        let f = small();
+        let n = 7;
+        let mut rng = engine::encodings::Rng::new(4);
+        let p: Vec<f32> = (0..n * 3).map(|_| rng.range(-0.9, 0.9)).collect();
+        let dirs: Vec<f32> = (0..n).flat_map(|_| [0.6f32, 0.0, 0.8]).collect();
+        let g = f.config.geo_features;
+        let run = |field: &SdfField| {
+            let mut ws = FieldWs::default();
+            let ws_s = field.sdf_mlp.effective_weights();
+            let ws_c = field.color_mlp.effective_weights();
+            let out = field.sdf_forward(&ws_s, &p, &mut ws).to_vec();
+            let geo: Vec<f32> = (0..n).flat_map(|k| out[k * (1 + g) + 1..(k + 1) * (1 + g)].to_vec()).collect();
+            let rgb = field.color_forward(&ws_c, &geo, &dirs, &p, &mut ws).to_vec();
+            let mut o: Vec<f32> = (0..n).map(|k| out[k * (1 + g)]).collect();
+            o.extend(rgb);
+            o
+        };
+        let (ng, ns) = (f.grid.params.len(), f.sdf_mlp.params.len());
+        let mut params = f.grid.params.clone();
+        params.extend(&f.sdf_mlp.params);
+        params.extend(&f.color_mlp.params);
+        let with = |pr: &[f32]| {
+            let mut q = f.clone();
+            q.grid.params.copy_from_slice(&pr[..ng]);
+            q.sdf_mlp.params.copy_from_slice(&pr[ng..ng + ns]);
+            q.color_mlp.params.copy_from_slice(&pr[ng + ns..]);
+            q
+        };
+        check(
+            "sdf field",
+            &params,
+            &[],
+            |pr, _| run(&with(pr)),
+            |pr, _, r| {
+                let q = with(pr);
+                let mut ws = FieldWs::default();
+                let ws_s = q.sdf_mlp.effective_weights();
+                let ws_c = q.color_mlp.effective_weights();
+                let out = q.sdf_forward(&ws_s, &p, &mut ws).to_vec();
+                let geo: Vec<f32> = (0..n).flat_map(|k| out[k * (1 + g) + 1..(k + 1) * (1 + g)].to_vec()).collect();
+                q.color_forward(&ws_c, &geo, &dirs, &p, &mut ws);
+                let mut gr = q.small_grads();
+                let mut d_geo = vec![0.0; n * g];
+                q.color_backward(&ws_c, &r[n..], &mut ws, &mut gr.color_mlp, &mut d_geo);
+                let mut d_out = vec![0.0; n * (1 + g)];
+                for k in 0..n {
+                    d_out[k * (1 + g)] = r[k];
+                    d_out[k * (1 + g) + 1..(k + 1) * (1 + g)].copy_from_slice(&d_geo[k * g..(k + 1) * g]);
+                }
+                let fd = q.grid.output_dim();
+                let mut d_feat = vec![0.0; n * fd];
+                q.sdf_backward(&ws_s, &d_out, &mut ws, &mut gr.sdf_mlp, &mut d_feat);
+                let mut d_grid = vec![0.0; ng];
+                q.grid_backward(&p, &d_feat, &mut d_grid);
+                d_grid.extend(q.sdf_mlp.param_gradient(&gr.sdf_mlp));
+                d_grid.extend(q.color_mlp.param_gradient(&gr.color_mlp));
+                (d_grid, vec![])
+            },
+            Tolerance { max_params: 120, ..Default::default() },
+        )
+        .unwrap();
+    }
+}
