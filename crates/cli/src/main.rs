@@ -125,6 +125,79 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Train the surface (SDF by NeuS volume rendering) with the prior's density and colour
+    /// as supervision; writes the model, checkpoints, held-out renders, mesh.ply (world
+    /// frame, vertex colours) and metrics.json into the output folder.
+    Surface {
+        /// The dataset (any supported format).
+        data: PathBuf,
+        /// A prior run folder (from `nerfprior prior`); without it the prior terms are off.
+        #[arg(long)]
+        prior: Option<PathBuf>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// indoor or object [default: from where the cameras are].
+        #[arg(long)]
+        preset: Option<String>,
+        /// A full configuration file (TOML, every field; see crates/surface/presets) used instead of the preset.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Training iterations [default: the preset's].
+        #[arg(long)]
+        iters: Option<usize>,
+        /// Rays per batch [default: the preset's].
+        #[arg(long)]
+        batch: Option<usize>,
+        /// Integer image downscale factor.
+        #[arg(long, default_value_t = 1)]
+        downscale: u32,
+        /// Continue from the checkpoint in the output folder.
+        #[arg(long)]
+        resume: bool,
+        /// Steps between checkpoints.
+        #[arg(long, default_value_t = 250)]
+        checkpoint_every: usize,
+        /// Random seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+    /// Extract a mesh from a surface run folder by marching cubes (block-wise, so large
+    /// resolutions need memory only for the output), in the dataset's world frame.
+    Mesh {
+        /// A surface run folder (holding model.safetensors).
+        run: PathBuf,
+        /// Grid points along the longest side of the scene box.
+        #[arg(long, default_value_t = 512)]
+        res: usize,
+        /// Vertex colours from the colour field (seen along the inward normal).
+        #[arg(long)]
+        colors: bool,
+        /// Drop connected pieces with fewer faces than this fraction of the largest (0 keeps all).
+        #[arg(long, default_value_t = 0.0)]
+        min_piece: f64,
+        /// Output PLY [default: RUN/mesh_RES.ply].
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Picture a mesh from a dataset's cameras (PNG per view; normals as colours, or vertex
+    /// colours with --colors), to look at a reconstruction beside the photographs.
+    View {
+        /// The mesh (PLY or OBJ, world frame of the dataset).
+        mesh: PathBuf,
+        /// The dataset whose cameras to use.
+        #[arg(long)]
+        scene: PathBuf,
+        /// Frame indices (comma-separated) [default: the held-out views].
+        #[arg(long, value_delimiter = ',')]
+        frames: Vec<usize>,
+        /// Shade with the mesh's vertex colours instead of its normals.
+        #[arg(long)]
+        colors: bool,
+        /// Output folder for NAME_mesh.png files.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Benchmarks, each figure next to a reference measured in the same run.
     Bench {
         #[command(subcommand)]
@@ -258,6 +331,97 @@ fn run(cli: Cli) -> Result<()> {
             let m = prior::run::run(&scene, &opts)?;
             println!("{}", serde_json::to_string_pretty(&m)?);
             println!("prior written to {}", out.join("prior.safetensors").display());
+        }
+        Command::Surface {
+            data: path,
+            prior: prior_dir,
+            out,
+            preset,
+            config: config_file,
+            iters,
+            batch,
+            downscale,
+            resume,
+            checkpoint_every,
+            seed,
+        } => {
+            let scene = data::load(&path, &data::LoadOptions { downscale, ..Default::default() })?;
+            let preset: surface::Preset = match preset {
+                Some(p) => p.parse().map_err(anyhow::Error::msg)?,
+                None if scene.kind == data::SceneKind::Indoor => surface::Preset::Indoor,
+                None => surface::Preset::Object,
+            };
+            let mut config = match &config_file {
+                Some(f) => {
+                    let text = std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
+                    surface::SurfaceConfig::from_toml(&text, &f.display().to_string()).map_err(anyhow::Error::msg)?
+                }
+                None => surface::SurfaceConfig::preset(preset),
+            };
+            if let Some(n) = iters {
+                config.iterations = n;
+            }
+            if let Some(b) = batch {
+                config.batch_rays = b;
+            }
+            let prior = match &prior_dir {
+                Some(d) => {
+                    let p = d.join("prior.safetensors");
+                    Some(prior::Prior::load(&p).with_context(|| format!("loading the prior {}", p.display()))?)
+                }
+                None => None,
+            };
+            let opts = surface::RunOptions {
+                out: out.clone(),
+                config,
+                seed,
+                resume,
+                checkpoint_every,
+                renders: true,
+                quiet: false,
+            };
+            let m = surface::run(&scene, prior.as_ref(), &opts)?;
+            println!("{}", serde_json::to_string_pretty(&m)?);
+            println!("mesh written to {}", out.join("mesh.ply").display());
+        }
+        Command::Mesh { run: dir, res, colors, min_piece, out } => {
+            let model = dir.join("model.safetensors");
+            let (field, norm) = surface::load_model(&model).with_context(|| format!("loading {}", model.display()))?;
+            let t = std::time::Instant::now();
+            let mut m = surface::extract_mesh(&field, &norm, res, colors)?;
+            if min_piece > 0.0 {
+                let (clean, removed) = mesh::remove_small_components(&m, min_piece);
+                println!("removed {removed} small pieces");
+                m = clean;
+            }
+            let out = out.unwrap_or_else(|| dir.join(format!("mesh_{res}.ply")));
+            geom::ply::write(&out, &m)?;
+            println!(
+                "{} vertices, {} faces in {:.1} s -> {}",
+                m.vertices.len(),
+                m.faces.len(),
+                t.elapsed().as_secs_f64(),
+                out.display()
+            );
+        }
+        Command::View { mesh: mesh_path, scene: scene_path, frames, colors, out } => {
+            let m = geom::read_mesh(&mesh_path)?;
+            let scene = data::load(&scene_path, &data::LoadOptions { decode: false, ..Default::default() })?;
+            let bvh = geom::Bvh::build(&m);
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            let frames = if frames.is_empty() { scene.heldout.clone() } else { frames };
+            let shading = if colors { eval::view::Shading::Colors } else { eval::view::Shading::Normals };
+            for i in frames {
+                let f = scene
+                    .frames
+                    .get(i)
+                    .with_context(|| format!("frame {i}: the scene has {} frames", scene.frames.len()))?;
+                let px = eval::view::render(&m, &bvh, &f.intrinsics, &f.pose, shading);
+                let img = data::image::Image8 { width: f.intrinsics.width, height: f.intrinsics.height, data: px };
+                let p = out.join(format!("{}_mesh.png", f.name));
+                geom::write_atomic(&p, &img.to_png()).with_context(|| format!("writing {}", p.display()))?;
+                println!("{}", p.display());
+            }
         }
         Command::Bench { what: BenchWhat::Engine { threads, json, scale } } => {
             let counts = match threads {

@@ -39,6 +39,7 @@ pub mod protocols;
 mod rng;
 pub mod sample;
 pub mod subdivide;
+pub mod view;
 pub mod voxel;
 
 pub use cull::View;

@@ -1,6 +1,218 @@
 //! The surface stage (paper §3.1, §3.4; DESIGN §2.2): a signed distance field trained by
 //! NeuS volume rendering, supervised by the images and by the frozen prior's density
 //! (L_σ) and colour (L_c), with the eikonal regulariser; and the mesh of its zero level set.
+//!
+//! A run folder (`nerfprior surface DATA --prior DIR --out DIR`) holds `config.toml`,
+//! `checkpoint.safetensors` (full state, written atomically every so often; `--resume`
+//! continues from it), `model.safetensors` (the trained field, with the normalisation),
+//! `log.jsonl`, `renders/` of the held-out views, `mesh.ply` (world frame, vertex colours)
+//! and `metrics.json`.
 
+pub mod config;
 pub mod field;
 pub mod neus;
+pub mod train;
+
+pub use config::{Preset, SurfaceConfig};
+pub use field::{FieldConfig, SdfField};
+pub use train::{StepLog, TrainError, Trainer};
+
+use data::Scene;
+use engine::checkpoint::Tensors;
+use engine::progress::Progress;
+use geom::Normalization;
+use serde::Serialize;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// A rendered frame.
+#[derive(Debug, Clone, Default)]
+pub struct FrameRender {
+    pub color: Vec<f32>,
+    pub depth: Vec<f32>,
+    pub opacity: Vec<f32>,
+    pub target: Vec<f32>,
+}
+
+/// Marching cubes of `field` over its box with `res` points along the longest side, in
+/// blocks; the mesh is mapped back to the world frame and optionally coloured by the colour
+/// field seen head-on (along −normal).
+pub fn extract_mesh(
+    field: &SdfField,
+    norm: &Normalization,
+    res: usize,
+    colors: bool,
+) -> Result<geom::TriMesh, mesh::MeshError> {
+    let min = field.min.map(|v| v as f64);
+    let max = field.max.map(|v| v as f64);
+    let grid = mesh::Grid::over(min, max, res);
+    let mut m = mesh::extract(&grid, mesh::Options::default(), |p, v| {
+        let flat: Vec<f32> = p.iter().flatten().copied().collect();
+        field.sdf(&flat, v);
+    })?;
+    if colors && !m.vertices.is_empty() {
+        let flat: Vec<f32> = m.vertices.iter().flatten().copied().collect();
+        let h = (0..3).map(|a| (max[a] - min[a]) as f32).fold(0.0, f32::max) / res as f32 * 0.5;
+        let (_, c) = field.normals_and_colors(&flat, h);
+        m.colors = Some(c.chunks(3).map(|c| [0, 1, 2].map(|k| (c[k].clamp(0.0, 1.0) * 255.0).round() as u8)).collect());
+    }
+    for v in m.vertices.iter_mut() {
+        let w = norm.to_world(glam_vec(*v));
+        *v = [w.x as f32, w.y as f32, w.z as f32];
+    }
+    // Inverted fields (rooms) give normals towards the free space already; an object's
+    // SDF is negative inside, so its normals point outwards. Nothing to flip.
+    Ok(m)
+}
+
+fn glam_vec(v: [f32; 3]) -> glam::DVec3 {
+    glam::DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64)
+}
+
+/// Saves the trained field with the scene's normalisation (for `nerfprior mesh`).
+pub fn save_model(field: &SdfField, norm: &Normalization, path: &Path) -> Result<(), TrainError> {
+    let mut t = Tensors::default();
+    field.write_tensors(&mut t);
+    t.metadata.insert("field_config".into(), serde_json::to_string(&field.config).unwrap_or_default());
+    t.metadata.insert("normalization".into(), serde_json::to_string(norm).unwrap_or_default());
+    t.save(path)?;
+    Ok(())
+}
+
+/// Loads a field written by [`save_model`].
+pub fn load_model(path: &Path) -> Result<(SdfField, Normalization), TrainError> {
+    let t = Tensors::load(path)?;
+    let bad = |k: &str| TrainError::Invalid(format!("{}: model lacks a valid '{k}'", path.display()));
+    let cfg: FieldConfig = serde_json::from_str(t.metadata.get("field_config").ok_or_else(|| bad("field_config"))?)
+        .map_err(|_| bad("field_config"))?;
+    let norm: Normalization =
+        serde_json::from_str(t.metadata.get("normalization").ok_or_else(|| bad("normalization"))?)
+            .map_err(|_| bad("normalization"))?;
+    let mut f = SdfField::new(cfg, [-1.0; 3], [1.0; 3], 0);
+    f.read_tensors(&t, path)?;
+    Ok((f, norm))
+}
+
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    pub out: PathBuf,
+    pub config: SurfaceConfig,
+    pub seed: u64,
+    pub resume: bool,
+    pub checkpoint_every: usize,
+    pub renders: bool,
+    pub quiet: bool,
+}
+
+/// What `metrics.json` holds.
+#[derive(Debug, Clone, Serialize)]
+pub struct SurfaceMetrics {
+    pub heldout_psnr: f64,
+    pub iterations: usize,
+    pub train_seconds: f64,
+    pub rays_per_s: f64,
+    pub with_prior: bool,
+    /// The loss terms of the last step.
+    pub final_terms: StepLog,
+    pub mesh_vertices: usize,
+    pub mesh_faces: usize,
+}
+
+fn io_err(path: &Path, e: std::io::Error) -> TrainError {
+    TrainError::Invalid(format!("{}: {e}", path.display()))
+}
+
+/// Trains (or resumes) the surface on `scene` with an optional prior and writes the run folder.
+pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Result<SurfaceMetrics, TrainError> {
+    std::fs::create_dir_all(&opts.out).map_err(|e| io_err(&opts.out, e))?;
+    let cfg_path = opts.out.join("config.toml");
+    geom::write_atomic(&cfg_path, opts.config.to_toml().as_bytes()).map_err(|e| io_err(&cfg_path, e))?;
+    let ckpt = opts.out.join("checkpoint.safetensors");
+    let mut trainer = Trainer::new(scene, opts.config.clone(), prior, opts.seed)?;
+    if opts.resume && ckpt.exists() {
+        trainer.load_checkpoint(&ckpt)?;
+    }
+    let log_path = opts.out.join("log.jsonl");
+    let mut log =
+        std::fs::OpenOptions::new().create(true).append(true).open(&log_path).map_err(|e| io_err(&log_path, e))?;
+    let total = opts.config.iterations;
+    let mut bar = Progress::new("surface", total, trainer.step, "rays");
+    if opts.quiet {
+        bar = bar.quiet();
+    }
+    let start = Instant::now();
+    let start_rays = trainer.rays_done;
+    let mut last = StepLog::default();
+    while trainer.step < total {
+        last = trainer.train_step()?;
+        bar.update(
+            trainer.step,
+            (trainer.rays_done - start_rays) as f64,
+            &[
+                ("loss", last.loss as f64),
+                ("PSNR", last.psnr as f64),
+                ("eik", last.eikonal as f64),
+                ("s", last.s as f64),
+            ],
+        );
+        if trainer.step % 25 == 0 || trainer.step == total || last.rolled_back {
+            let line = serde_json::to_string(&last).unwrap_or_default();
+            writeln!(log, "{line}").map_err(|e| io_err(&log_path, e))?;
+        }
+        if trainer.step % opts.checkpoint_every.max(1) == 0 && trainer.step < total {
+            trainer.save_checkpoint(&ckpt)?;
+        }
+    }
+    let train_seconds = start.elapsed().as_secs_f64();
+    trainer.save_checkpoint(&ckpt)?;
+    let model = opts.out.join("model.safetensors");
+    save_model(&trainer.field, &scene.normalization, &model)?;
+    let heldout_psnr = evaluate(scene, &trainer, opts)?;
+    let m = trainer.mesh(opts.config.mesh_resolution, true).map_err(|e| TrainError::Invalid(e.to_string()))?;
+    let mesh_path = opts.out.join("mesh.ply");
+    geom::ply::write(&mesh_path, &m).map_err(|e| TrainError::Invalid(e.to_string()))?;
+    let metrics = SurfaceMetrics {
+        heldout_psnr,
+        iterations: trainer.step,
+        train_seconds,
+        rays_per_s: (trainer.rays_done - start_rays) as f64 / train_seconds.max(1e-9),
+        with_prior: prior.is_some(),
+        final_terms: last,
+        mesh_vertices: m.vertices.len(),
+        mesh_faces: m.faces.len(),
+    };
+    let mpath = opts.out.join("metrics.json");
+    let text = serde_json::to_string_pretty(&metrics).unwrap_or_default();
+    geom::write_atomic(&mpath, text.as_bytes()).map_err(|e| io_err(&mpath, e))?;
+    Ok(metrics)
+}
+
+/// Mean held-out PSNR; writes renders when asked.
+fn evaluate(scene: &Scene, t: &Trainer, opts: &RunOptions) -> Result<f64, TrainError> {
+    let renders = opts.out.join("renders");
+    if opts.renders {
+        std::fs::create_dir_all(&renders).map_err(|e| io_err(&renders, e))?;
+    }
+    let mut psnrs = Vec::new();
+    for &i in &scene.heldout {
+        let fr = t.render_frame(i)?;
+        let mse = fr.color.iter().zip(&fr.target).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>()
+            / fr.color.len().max(1) as f64;
+        psnrs.push(-10.0 * mse.max(1e-12).log10());
+        if opts.renders {
+            let k = &scene.frames[i].intrinsics;
+            let to8 = |v: &[f32]| v.iter().map(|x| (x.clamp(0.0, 1.0) * 255.0).round() as u8).collect::<Vec<u8>>();
+            let name = &scene.frames[i].name;
+            let p = renders.join(format!("{name}_rgb.png"));
+            let img = data::image::Image8 { width: k.width, height: k.height, data: to8(&fr.color) };
+            geom::write_atomic(&p, &img.to_png()).map_err(|e| io_err(&p, e))?;
+            let dmax = fr.depth.iter().cloned().fold(0.0f32, f32::max).max(1e-6);
+            let gray: Vec<f32> = fr.depth.iter().flat_map(|x| [x / dmax; 3]).collect();
+            let p = renders.join(format!("{name}_depth.png"));
+            let img = data::image::Image8 { width: k.width, height: k.height, data: to8(&gray) };
+            geom::write_atomic(&p, &img.to_png()).map_err(|e| io_err(&p, e))?;
+        }
+    }
+    Ok(if psnrs.is_empty() { f64::NAN } else { psnrs.iter().sum::<f64>() / psnrs.len() as f64 })
+}

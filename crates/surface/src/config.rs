@@ -1,0 +1,98 @@
+//! The surface stage's configuration; presets as TOML (`presets/*.toml`) compiled in.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SurfaceConfig {
+    pub iterations: usize,
+    pub batch_rays: usize,
+    /// Sections per ray (the SDF is evaluated at sections + 1 points).
+    pub sections: usize,
+    pub lr_grid: f32,
+    pub lr_mlp: f32,
+    /// Learning rate of ln s.
+    pub lr_s: f32,
+    /// Warm-up as a fraction of the run, then cosine decay to `lr_min_factor`.
+    pub warmup: f64,
+    pub lr_min_factor: f32,
+    /// Hash-grid levels active at the start; all are active from `coarse_to_fine_until`
+    /// (a fraction of the run).
+    pub initial_levels: usize,
+    pub coarse_to_fine_until: f64,
+    /// λ1 of L_σ (prior density) and λ2 of L_c (prior colour) at the start; both decay
+    /// exponentially to `prior_final_factor` of their start value at the end.
+    pub lambda_sigma: f32,
+    pub lambda_color: f32,
+    pub prior_final_factor: f32,
+    /// λ3 of the eikonal term.
+    pub lambda_eikonal: f32,
+    /// L_σ supervises a sample where the prior's alpha at its own march step is above
+    /// `sigma_occupied_alpha` (weight 1) or below `sigma_empty_alpha` (weight 0.5).
+    pub sigma_occupied_alpha: f32,
+    pub sigma_empty_alpha: f32,
+    /// Initial sphere: radius (normalised units) and whether it is inverted (rooms).
+    pub init_radius: f32,
+    pub inverted: bool,
+    /// Marching-cubes resolution of the final mesh (points along the longest side).
+    pub mesh_resolution: usize,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Preset {
+    Indoor,
+    Object,
+}
+
+impl std::str::FromStr for Preset {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "indoor" => Ok(Preset::Indoor),
+            "object" => Ok(Preset::Object),
+            _ => Err(format!("unknown surface preset '{s}' (expected indoor or object)")),
+        }
+    }
+}
+
+impl SurfaceConfig {
+    pub fn preset(p: Preset) -> Self {
+        let text = match p {
+            Preset::Indoor => include_str!("../presets/indoor.toml"),
+            Preset::Object => include_str!("../presets/object.toml"),
+        };
+        Self::from_toml(text, "built-in preset").expect("built-in presets parse")
+    }
+
+    pub fn from_toml(text: &str, what: &str) -> Result<Self, String> {
+        let c: SurfaceConfig = toml::from_str(text).map_err(|e| format!("{what}: {e}"))?;
+        c.validate().map_err(|e| format!("{what}: {e}"))?;
+        Ok(c)
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("the configuration serialises")
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if self.iterations == 0 || self.batch_rays == 0 || self.sections < 2 {
+            return Err("iterations and batch_rays must be ≥ 1 and sections ≥ 2".into());
+        }
+        let rates = [self.lr_grid, self.lr_mlp, self.lr_s, self.lambda_sigma, self.lambda_color, self.lambda_eikonal];
+        if rates.iter().any(|v| !v.is_finite() || *v < 0.0) {
+            return Err("learning rates and loss weights must be finite and ≥ 0".into());
+        }
+        if !(0.0..=1.0).contains(&self.warmup) || !(0.0..=1.0).contains(&self.coarse_to_fine_until) {
+            return Err("warmup and coarse_to_fine_until are fractions of the run (0–1)".into());
+        }
+        if self.mesh_resolution < 8 {
+            return Err("mesh_resolution must be at least 8".into());
+        }
+        Ok(())
+    }
+
+    /// λ(progress) of the prior terms: exponential decay from λ to λ·final_factor.
+    pub fn prior_weight(&self, lambda: f32, progress: f64) -> f32 {
+        lambda * self.prior_final_factor.max(1e-12).powf(progress.clamp(0.0, 1.0) as f32)
+    }
+}

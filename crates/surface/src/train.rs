@@ -1,0 +1,645 @@
+//! Training the SDF (paper Eq. 11 without the multi-view and depth terms):
+//!
+//!   L = L_rgb (L1) + λ1(t)·L_σ + λ2(t)·L_c + λ3·L_eik.
+//!
+//! One step: draw rays → K + 1 stratified points per ray inside the scene box (one jitter
+//! per ray, so the K sections have equal length) → the frozen prior's density at the
+//! section midpoints (for L_σ) and its colour where it is confidently occupied (for L_c)
+//! → in parallel chunks of rays: SDF and features at the points, NeuS section opacities,
+//! colour at each section's first point, volume rendering, the loss gradients, and the
+//! backward pass down to per-point hash-feature gradients → the eikonal term on central
+//! finite-difference gradients at one random point per ray and one random point of the box
+//! per ray (six extra SDF evaluations each; the loss's gradient flows through them, so no
+//! second derivatives are needed) → one level-parallel scatter into the hash tables →
+//! Adam on the four groups.
+//!
+//! A step whose loss or gradients are not finite is not applied: the trainer restores the
+//! last good state (kept every [`GOOD_EVERY`] steps), halves the learning rates and goes on.
+
+use crate::config::SurfaceConfig;
+use crate::field::{FieldConfig, FieldWs, SdfField};
+use crate::neus;
+use data::Scene;
+use engine::checkpoint::{CheckpointError, Tensors};
+use engine::{Adam, AdamConfig, Encoding, Schedule};
+use prior::Prior;
+use rayon::prelude::*;
+use render::volume::{render_alpha, render_alpha_backward};
+use render::{ray_box, Aabb32, RaySampler, RenderGrads, RenderOptions, Rng};
+use std::path::Path;
+
+/// Rays per parallel task.
+const RAY_CHUNK: usize = 64;
+/// Steps between snapshots of the last good state.
+pub const GOOD_EVERY: usize = 50;
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error(transparent)]
+    Render(#[from] render::RenderError),
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// Loss terms of one step (unweighted means, and the weights in force).
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct StepLog {
+    pub step: usize,
+    pub loss: f32,
+    pub rgb: f32,
+    pub psnr: f32,
+    pub sigma: f32,
+    pub color: f32,
+    pub eikonal: f32,
+    pub lambda_sigma: f32,
+    pub lambda_color: f32,
+    pub s: f32,
+    /// Whether the step was rejected (non-finite) and the state rolled back.
+    pub rolled_back: bool,
+}
+
+pub struct Trainer<'a> {
+    pub config: SurfaceConfig,
+    pub field: SdfField,
+    opt: [Adam; 4],
+    sampler: RaySampler<'a>,
+    prior: Option<&'a Prior>,
+    bbox: Aabb32,
+    pub step: usize,
+    rng: Rng,
+    background: [f32; 3],
+    pub rays_done: u64,
+    /// Learning-rate multiplier (halved at each roll-back).
+    pub lr_scale: f32,
+    good: Option<(SdfField, [Adam; 4])>,
+}
+
+/// Per-chunk results.
+#[derive(Default)]
+struct Chunk {
+    rgb_l1: f64,
+    sse: f64,
+    sigma: f64,
+    color: f64,
+    d_feat: Vec<f32>,
+    g_sdf: Vec<f32>,
+    g_col: Vec<f32>,
+    d_log_s: f64,
+}
+
+fn adams(field: &SdfField, cfg: &SurfaceConfig, step: usize, lr_scale: f32) -> [Adam; 4] {
+    let total = cfg.iterations;
+    let warmup = (cfg.warmup * total as f64) as usize;
+    let schedule = Schedule::WarmupCosine { warmup, total, min_factor: cfg.lr_min_factor };
+    let grid = AdamConfig { beta1: 0.9, beta2: 0.99, eps: 1e-15 };
+    let mlp = AdamConfig { beta1: 0.9, beta2: 0.99, eps: 1e-8 };
+    let mk = |n, lr: f32, c| {
+        let mut a = Adam::new(n, lr * lr_scale, schedule, c);
+        a.step = step;
+        a
+    };
+    [
+        mk(field.grid.params.len(), cfg.lr_grid, grid),
+        mk(field.sdf_mlp.params.len(), cfg.lr_mlp, mlp),
+        mk(field.color_mlp.params.len(), cfg.lr_mlp, mlp),
+        mk(1, cfg.lr_s, mlp),
+    ]
+}
+
+impl<'a> Trainer<'a> {
+    pub fn new(
+        scene: &'a Scene,
+        config: SurfaceConfig,
+        prior: Option<&'a Prior>,
+        seed: u64,
+    ) -> Result<Self, TrainError> {
+        config.validate().map_err(TrainError::Invalid)?;
+        let sampler = RaySampler::new(scene)?;
+        let b = scene.normalization.box_to_normalized(&scene.bounds);
+        let bbox = Aabb32::from_aabb(&b);
+        let fc = FieldConfig { init_radius: config.init_radius, inverted: config.inverted, ..FieldConfig::default() };
+        let field = SdfField::new(fc, bbox.min, bbox.max, seed);
+        let opt = adams(&field, &config, 0, 1.0);
+        let good = Some((field.clone(), opt.clone()));
+        Ok(Trainer {
+            opt,
+            field,
+            sampler,
+            prior,
+            bbox,
+            step: 0,
+            rng: Rng::new(seed ^ 0x5DF),
+            background: RenderOptions::background_of(scene.background),
+            rays_done: 0,
+            lr_scale: 1.0,
+            good,
+            config,
+        })
+    }
+
+    pub fn scene(&self) -> &'a Scene {
+        self.sampler.scene()
+    }
+
+    fn progress(&self) -> f64 {
+        self.step as f64 / self.config.iterations.max(1) as f64
+    }
+
+    fn set_active_levels(&mut self) {
+        let total = self.field.config.grid.levels;
+        let init = self.config.initial_levels.clamp(1, total);
+        let f = if self.config.coarse_to_fine_until > 0.0 {
+            (self.progress() / self.config.coarse_to_fine_until).min(1.0)
+        } else {
+            1.0
+        };
+        self.field.grid.active_levels = init + ((total - init) as f64 * f).round() as usize;
+    }
+
+    /// Finite-difference step: one cell of the finest active level.
+    fn fd_step(&self) -> f32 {
+        let l = self.field.grid.active_levels.max(1) - 1;
+        let ext = (0..3).map(|a| self.bbox.max[a] - self.bbox.min[a]).fold(0.0f32, f32::max);
+        ext / self.field.grid.resolutions[l] as f32
+    }
+
+    /// Section-end parameters of each ray (K + 1 per ray hitting the box), stratified.
+    fn ray_points(&self, origins: &[f32], dirs: &[f32], jitter: &[f32]) -> (Vec<u32>, Vec<f32>) {
+        let k = self.config.sections;
+        let mut ends = vec![0u32];
+        let mut ts = Vec::new();
+        for r in 0..origins.len() / 3 {
+            let o = [origins[3 * r], origins[3 * r + 1], origins[3 * r + 2]];
+            let d = [dirs[3 * r], dirs[3 * r + 1], dirs[3 * r + 2]];
+            if let Some((t0, t1)) = ray_box(o, d, &self.bbox) {
+                let t0 = t0.max(0.0);
+                if t1 > t0 {
+                    let len = (t1 - t0) / (k as f32 + 1.0);
+                    for i in 0..=k {
+                        ts.push(t0 + (i as f32 + jitter[r]) * len);
+                    }
+                }
+            }
+            ends.push(ts.len() as u32);
+        }
+        (ends, ts)
+    }
+
+    /// One training step.
+    pub fn train_step(&mut self) -> Result<StepLog, TrainError> {
+        self.set_active_levels();
+        let cfg = self.config.clone();
+        let mut rng = Rng::from_state(self.rng.state());
+        let rays = self.sampler.sample(cfg.batch_rays, &mut rng);
+        let n_rays = rays.len();
+        let jitter: Vec<f32> = (0..n_rays).map(|_| rng.uniform()).collect();
+        let eik_pick: Vec<f32> = (0..n_rays).map(|_| rng.uniform()).collect();
+        let eik_box: Vec<f32> = (0..n_rays * 3).map(|_| rng.uniform()).collect();
+        self.rng = rng;
+        let (ends, ts) = self.ray_points(&rays.origins, &rays.directions, &jitter);
+        let ray_of_end: Vec<usize> =
+            (0..n_rays).flat_map(|r| std::iter::repeat_n(r, (ends[r + 1] - ends[r]) as usize)).collect();
+        let (ro, rd) = (&rays.origins, &rays.directions);
+        let pos: Vec<f32> = ts
+            .iter()
+            .zip(&ray_of_end)
+            .flat_map(|(&t, &r)| (0..3).map(move |a| ro[3 * r + a] + t * rd[3 * r + a]))
+            .collect();
+        // Prior queries for all sections up front (each call is parallel inside).
+        let progress = self.progress();
+        let lam_s = cfg.prior_weight(cfg.lambda_sigma, progress);
+        let lam_c = cfg.prior_weight(cfg.lambda_color, progress);
+        let sec_count: usize = (0..n_rays).map(|r| ((ends[r + 1] - ends[r]) as usize).saturating_sub(1)).sum();
+        let mut sec_first = Vec::with_capacity(sec_count); // index of the section's first point
+        for r in 0..n_rays {
+            for e in ends[r] as usize..(ends[r + 1] as usize).saturating_sub(1) {
+                sec_first.push(e);
+            }
+        }
+        let (prior_alpha, prior_w, prior_rgb) =
+            self.prior_targets(&pos, &ts, &sec_first, &ray_of_end, &rays.directions, lam_s, lam_c);
+        let n_sup: f32 = prior_w.iter().filter(|w| **w > 0.0).count().max(1) as f32;
+        let n_occ = prior_rgb.iter().filter(|c| c.is_some()).count().max(1) as f32;
+        let w_sdf = self.field.sdf_mlp.effective_weights();
+        let w_col = self.field.color_mlp.effective_weights();
+        let s = self.field.s();
+        let opts = RenderOptions::default().with_background(self.background);
+        let field = &self.field;
+        let g_dim = field.config.geo_features;
+        let fd_dim = field.grid.output_dim();
+        // Section offsets per ray (K per ray with K + 1 points).
+        let mut sec_off = vec![0usize];
+        for r in 0..n_rays {
+            sec_off.push(sec_off[r] + ((ends[r + 1] - ends[r]) as usize).saturating_sub(1));
+        }
+        let chunks: Vec<(usize, usize)> =
+            (0..n_rays).step_by(RAY_CHUNK).map(|a| (a, (a + RAY_CHUNK).min(n_rays))).collect();
+        let parts: Vec<Chunk> = chunks
+            .par_iter()
+            .map_init(FieldWs::default, |ws, &(ra, rb)| {
+                let (ea, eb) = (ends[ra] as usize, ends[rb] as usize);
+                let (sa, sb) = (sec_off[ra], sec_off[rb]);
+                let mut ch = Chunk {
+                    g_sdf: vec![0.0; field.sdf_mlp.grad_len()],
+                    g_col: vec![0.0; field.color_mlp.grad_len()],
+                    ..Default::default()
+                };
+                ch.d_feat = vec![0.0; (eb - ea) * fd_dim];
+                if eb == ea {
+                    return ch;
+                }
+                let out = field.sdf_forward(&w_sdf, &pos[ea * 3..eb * 3], ws).to_vec();
+                let od = 1 + g_dim;
+                let sdf: Vec<f32> = (0..eb - ea).map(|i| out[i * od]).collect();
+                let local_ends: Vec<u32> = ends[ra..=rb].iter().map(|e| e - ea as u32).collect();
+                let alpha = neus::alphas(&local_ends, &sdf, s);
+                // Colour inputs: each section's first point.
+                let firsts: Vec<usize> = sec_first[sa..sb].iter().map(|e| e - ea).collect();
+                let geo: Vec<f32> =
+                    firsts.iter().flat_map(|&i| out[i * od + 1..(i + 1) * od].iter().copied()).collect();
+                let dirs: Vec<f32> = firsts
+                    .iter()
+                    .flat_map(|&i| rays.directions[ray_of_end[ea + i] * 3..ray_of_end[ea + i] * 3 + 3].iter().copied())
+                    .collect();
+                let p_col: Vec<f32> =
+                    firsts.iter().flat_map(|&i| pos[(ea + i) * 3..(ea + i) * 3 + 3].iter().copied()).collect();
+                let rgb = field.color_forward(&w_col, &geo, &dirs, &p_col, ws).to_vec();
+                let t_mid: Vec<f32> = firsts.iter().map(|&i| 0.5 * (ts[ea + i] + ts[ea + i + 1])).collect();
+                let sec_local: Vec<u32> = sec_off[ra..=rb].iter().map(|o| (o - sa) as u32).collect();
+                let r_out = render_alpha(&sec_local, &t_mid, &alpha, &rgb, &opts);
+                // L1 on colour (mean over the batch's values).
+                let inv = 1.0 / (3 * n_rays) as f32;
+                let mut dcol = vec![0.0f32; (rb - ra) * 3];
+                for (k, d) in dcol.iter_mut().enumerate() {
+                    let e = r_out.color[k] - rays.colors[ra * 3 + k];
+                    ch.rgb_l1 += e.abs() as f64;
+                    ch.sse += (e * e) as f64;
+                    *d = inv * e.signum();
+                }
+                let rg = RenderGrads { color: Some(&dcol), ..Default::default() };
+                let sg = render_alpha_backward(&sec_local, &t_mid, &alpha, &rgb, &opts, &rg);
+                let mut d_alpha = sg.opacity;
+                let mut d_rgb = sg.color;
+                // L_σ: L1 between SDF and prior alphas where the prior is convincing.
+                for j in 0..sb - sa {
+                    let w = prior_w[sa + j];
+                    if w > 0.0 {
+                        let e = alpha[j] - prior_alpha[sa + j];
+                        ch.sigma += (w * e.abs()) as f64;
+                        d_alpha[j] += lam_s * w * e.signum() / n_sup;
+                    }
+                    if let Some(c) = prior_rgb[sa + j] {
+                        for a in 0..3 {
+                            let e = rgb[j * 3 + a] - c[a];
+                            ch.color += e.abs() as f64;
+                            d_rgb[j * 3 + a] += lam_c * e.signum() / (3.0 * n_occ);
+                        }
+                    }
+                }
+                let mut d_sdf = vec![0.0f32; eb - ea];
+                let ds = neus::alphas_backward(&local_ends, &sdf, s, &d_alpha, &mut d_sdf);
+                ch.d_log_s = (ds * s) as f64;
+                let mut d_geo = vec![0.0f32; (sb - sa) * g_dim];
+                field.color_backward(&w_col, &d_rgb, ws, &mut ch.g_col, &mut d_geo);
+                let mut d_out = vec![0.0f32; (eb - ea) * od];
+                for i in 0..eb - ea {
+                    d_out[i * od] = d_sdf[i];
+                }
+                for (j, &i) in firsts.iter().enumerate() {
+                    for g in 0..g_dim {
+                        d_out[i * od + 1 + g] += d_geo[j * g_dim + g];
+                    }
+                }
+                // The colour pass used its own workspace, so the SDF pass's is still intact.
+                field.sdf_backward(&w_sdf, &d_out, ws, &mut ch.g_sdf, &mut ch.d_feat);
+                ch
+            })
+            .collect();
+        // Eikonal: one random point per ray and one random point of the box per ray.
+        let h = self.fd_step();
+        let mut eik_pts = Vec::with_capacity(n_rays * 6);
+        for r in 0..n_rays {
+            let (a, b) = (ends[r] as usize, ends[r + 1] as usize);
+            if b > a {
+                let i = a + ((eik_pick[r] * (b - a) as f32) as usize).min(b - a - 1);
+                eik_pts.extend_from_slice(&pos[i * 3..i * 3 + 3]);
+            }
+            for a in 0..3 {
+                eik_pts.push(self.bbox.min[a] + eik_box[r * 3 + a] * (self.bbox.max[a] - self.bbox.min[a]));
+            }
+        }
+        let (eik_loss, eik_probes, eik_feat, eik_g) = self.eikonal(&w_sdf, &eik_pts, h);
+        // Reduce.
+        let mut g_sdf = eik_g;
+        let mut g_col = vec![0.0f32; self.field.color_mlp.grad_len()];
+        let (mut l1, mut sse, mut sig, mut col, mut dls) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        let mut d_feat = Vec::with_capacity(pos.len() / 3 * fd_dim + eik_feat.len());
+        for p in parts {
+            engine::parallel::add_assign(&mut g_sdf, &p.g_sdf);
+            engine::parallel::add_assign(&mut g_col, &p.g_col);
+            l1 += p.rgb_l1;
+            sse += p.sse;
+            sig += p.sigma;
+            col += p.color;
+            dls += p.d_log_s;
+            d_feat.extend(p.d_feat);
+        }
+        d_feat.extend(eik_feat);
+        let mut all_pos = pos;
+        all_pos.extend(eik_probes);
+        let mut g_grid = vec![0.0f32; self.field.grid.params.len()];
+        self.field.grid_backward(&all_pos, &d_feat, &mut g_grid);
+        let g_sdf_p = self.field.sdf_mlp.param_gradient(&g_sdf);
+        let g_col_p = self.field.color_mlp.param_gradient(&g_col);
+        let rgb = (l1 / (3 * n_rays.max(1)) as f64) as f32;
+        let sigma = (sig / n_sup as f64) as f32;
+        let color = (col / (3.0 * n_occ as f64)) as f32;
+        let loss = rgb + lam_s * sigma + lam_c * color + cfg.lambda_eikonal * eik_loss;
+        let finite =
+            loss.is_finite() && dls.is_finite() && g_grid.iter().chain(&g_sdf_p).chain(&g_col_p).all(|v| v.is_finite());
+        let mut log = StepLog {
+            step: self.step + 1,
+            loss,
+            rgb,
+            psnr: render::losses::psnr((sse / (3 * n_rays.max(1)) as f64) as f32),
+            sigma,
+            color,
+            eikonal: eik_loss,
+            lambda_sigma: lam_s,
+            lambda_color: lam_c,
+            s,
+            rolled_back: false,
+        };
+        if !finite {
+            self.roll_back();
+            log.rolled_back = true;
+            self.step += 1;
+            return Ok(log);
+        }
+        let f = &mut self.field;
+        let [o0, o1, o2, o3] = &mut self.opt;
+        o0.step(&mut f.grid.params, &g_grid);
+        o1.step(&mut f.sdf_mlp.params, &g_sdf_p);
+        o2.step(&mut f.color_mlp.params, &g_col_p);
+        let mut ls = [f.log_s];
+        o3.step(&mut ls, &[dls as f32]);
+        f.log_s = ls[0].clamp(0.0, 12.0);
+        self.step += 1;
+        self.rays_done += n_rays as u64;
+        if self.step.is_multiple_of(GOOD_EVERY) {
+            self.good = Some((self.field.clone(), self.opt.clone()));
+        }
+        Ok(log)
+    }
+
+    fn roll_back(&mut self) {
+        self.lr_scale *= 0.5;
+        if let Some((f, o)) = self.good.clone() {
+            self.field = f;
+            self.opt = o;
+        }
+        // The restored optimisers carry the rates of their time: scale them to the new rate.
+        let fresh = adams(&self.field, &self.config, 0, self.lr_scale);
+        for (o, f) in self.opt.iter_mut().zip(&fresh) {
+            o.lr = f.lr;
+        }
+    }
+
+    /// Prior targets per section: alpha at the section's length, supervision weight of
+    /// L_σ, and the prior colour where the prior is confidently occupied (L_c).
+    #[allow(clippy::too_many_arguments)]
+    fn prior_targets(
+        &self,
+        pos: &[f32],
+        ts: &[f32],
+        sec_first: &[usize],
+        ray_of_end: &[usize],
+        dirs: &[f32],
+        lam_s: f32,
+        lam_c: f32,
+    ) -> (Vec<f32>, Vec<f32>, Vec<Option<[f32; 3]>>) {
+        let n = sec_first.len();
+        let Some(prior) = self.prior.filter(|_| lam_s > 0.0 || lam_c > 0.0) else {
+            return (vec![0.0; n], vec![0.0; n], vec![None; n]);
+        };
+        let mids: Vec<f32> = sec_first
+            .iter()
+            .flat_map(|&e| (0..3).map(move |a| 0.5 * (pos[e * 3 + a] + pos[(e + 1) * 3 + a])))
+            .collect();
+        let sigma = prior.density(&mids);
+        let ds = prior.field.config.distance_scale;
+        let mut alpha = Vec::with_capacity(n);
+        let mut w = Vec::with_capacity(n);
+        let mut occupied = Vec::new();
+        for (j, &e) in sec_first.iter().enumerate() {
+            let delta = ts[e + 1] - ts[e];
+            alpha.push(1.0 - (-sigma[j] * ds * delta).exp());
+            let a_ref = 1.0 - (-sigma[j] * ds * prior.step).exp();
+            w.push(if a_ref > self.config.sigma_occupied_alpha {
+                occupied.push(j);
+                1.0
+            } else if a_ref < self.config.sigma_empty_alpha {
+                0.5
+            } else {
+                0.0
+            });
+        }
+        let mut rgb = vec![None; n];
+        if lam_c > 0.0 && !occupied.is_empty() {
+            let p: Vec<f32> = occupied.iter().flat_map(|&j| mids[j * 3..j * 3 + 3].to_vec()).collect();
+            let d: Vec<f32> = occupied
+                .iter()
+                .flat_map(|&j| {
+                    let r = ray_of_end[sec_first[j]];
+                    dirs[r * 3..r * 3 + 3].to_vec()
+                })
+                .collect();
+            let c = prior.color(&p, &d);
+            for (k, &j) in occupied.iter().enumerate() {
+                rgb[j] = Some([c[k * 3], c[k * 3 + 1], c[k * 3 + 2]]);
+            }
+        }
+        if lam_s <= 0.0 {
+            w.iter_mut().for_each(|v| *v = 0.0);
+        }
+        (alpha, w, rgb)
+    }
+
+    /// Eikonal loss mean (|∇f| − 1)² over `pts` with central differences of step `h`;
+    /// returns the loss, the probe positions, their feature gradients and the SDF MLP's
+    /// (effective-weight) gradient, all already multiplied by λ3.
+    fn eikonal(&self, w: &[f32], pts: &[f32], h: f32) -> (f32, Vec<f32>, Vec<f32>, Vec<f32>) {
+        let n = pts.len() / 3;
+        let lam = self.config.lambda_eikonal;
+        let mut probes = vec![0.0f32; n * 18];
+        for i in 0..n {
+            for a in 0..3 {
+                for (s, sign) in [(0usize, 1.0f32), (1, -1.0)] {
+                    let b = i * 18 + (a * 2 + s) * 3;
+                    probes[b..b + 3].copy_from_slice(&pts[i * 3..i * 3 + 3]);
+                    probes[b + a] += sign * h;
+                }
+            }
+        }
+        let fd_dim = self.field.grid.output_dim();
+        let od = 1 + self.field.config.geo_features;
+        let field = &self.field;
+        let chunk = 128; // points (× 6 probes) per task
+        let parts: Vec<(f64, Vec<f32>, Vec<f32>)> = probes
+            .par_chunks(chunk * 18)
+            .map_init(FieldWs::default, |ws, pr| {
+                let m = pr.len() / 18;
+                let out = field.sdf_forward(w, pr, ws).to_vec();
+                let mut loss = 0.0f64;
+                let mut d_out = vec![0.0f32; m * 6 * od];
+                for i in 0..m {
+                    let f = |k: usize| out[(i * 6 + k) * od];
+                    let g = [0, 1, 2].map(|a| (f(2 * a) - f(2 * a + 1)) / (2.0 * h));
+                    let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt().max(1e-12);
+                    loss += ((len - 1.0) * (len - 1.0)) as f64;
+                    let c = lam * 2.0 * (len - 1.0) / len / n as f32;
+                    for a in 0..3 {
+                        let dg = c * g[a] / (2.0 * h);
+                        d_out[(i * 6 + 2 * a) * od] = dg;
+                        d_out[(i * 6 + 2 * a + 1) * od] = -dg;
+                    }
+                }
+                let mut gm = vec![0.0f32; field.sdf_mlp.grad_len()];
+                let mut d_feat = vec![0.0f32; m * 6 * fd_dim];
+                field.sdf_backward(w, &d_out, ws, &mut gm, &mut d_feat);
+                (loss, d_feat, gm)
+            })
+            .collect();
+        let mut g = vec![0.0f32; field.sdf_mlp.grad_len()];
+        let mut loss = 0.0;
+        let mut d_feat = Vec::with_capacity(n * 6 * fd_dim);
+        for (l, d, gm) in parts {
+            loss += l;
+            d_feat.extend(d);
+            engine::parallel::add_assign(&mut g, &gm);
+        }
+        ((loss / n.max(1) as f64) as f32, probes, d_feat, g)
+    }
+
+    /// Renders one frame (any index): colour (H·W × 3), z-depth in world units where the
+    /// opacity is above 0.5 (else 0), opacity, and the target colours.
+    pub fn render_frame(&self, index: usize) -> Result<crate::FrameRender, TrainError> {
+        let rays = self.sampler.frame_rays(index)?;
+        let n = rays.len();
+        let jitter = vec![0.5f32; n];
+        let (ends, ts) = self.ray_points(&rays.origins, &rays.directions, &jitter);
+        let w_sdf = self.field.sdf_mlp.effective_weights();
+        let w_col = self.field.color_mlp.effective_weights();
+        let s = self.field.s();
+        let opts = RenderOptions::default().with_background(self.background);
+        let scale = self.scene().normalization.scale as f32;
+        let g_dim = self.field.config.geo_features;
+        let od = 1 + g_dim;
+        let chunks: Vec<(usize, usize)> = (0..n).step_by(RAY_CHUNK).map(|a| (a, (a + RAY_CHUNK).min(n))).collect();
+        let parts: Vec<(Vec<f32>, Vec<f32>, Vec<f32>)> = chunks
+            .par_iter()
+            .map_init(FieldWs::default, |ws, &(ra, rb)| {
+                let (ea, eb) = (ends[ra] as usize, ends[rb] as usize);
+                let mut pos = Vec::with_capacity((eb - ea) * 3);
+                let mut firsts = Vec::new();
+                let mut sec_local = vec![0u32];
+                let mut dirs = Vec::new();
+                let mut t_mid = Vec::new();
+                for r in ra..rb {
+                    let (a, b) = (ends[r] as usize, ends[r + 1] as usize);
+                    for e in a..b {
+                        for k in 0..3 {
+                            pos.push(rays.origins[3 * r + k] + ts[e] * rays.directions[3 * r + k]);
+                        }
+                        if e + 1 < b {
+                            firsts.push(e - ea);
+                            dirs.extend_from_slice(&rays.directions[3 * r..3 * r + 3]);
+                            t_mid.push(0.5 * (ts[e] + ts[e + 1]));
+                        }
+                    }
+                    sec_local.push(firsts.len() as u32);
+                }
+                if pos.is_empty() {
+                    let c: Vec<f32> = (ra..rb).flat_map(|_| self.background).collect();
+                    return (c, vec![0.0; rb - ra], vec![0.0; rb - ra]);
+                }
+                let out = self.field.sdf_forward(&w_sdf, &pos, ws).to_vec();
+                let sdf: Vec<f32> = (0..eb - ea).map(|i| out[i * od]).collect();
+                let local_ends: Vec<u32> = ends[ra..=rb].iter().map(|e| e - ea as u32).collect();
+                let alpha = neus::alphas(&local_ends, &sdf, s);
+                let geo: Vec<f32> =
+                    firsts.iter().flat_map(|&i| out[i * od + 1..(i + 1) * od].iter().copied()).collect();
+                let p_col: Vec<f32> = firsts.iter().flat_map(|&i| pos[i * 3..i * 3 + 3].iter().copied()).collect();
+                let rgb = self.field.color_forward(&w_col, &geo, &dirs, &p_col, ws).to_vec();
+                let r_out = render_alpha(&sec_local, &t_mid, &alpha, &rgb, &opts);
+                let depth = (0..rb - ra)
+                    .map(|k| {
+                        let o = r_out.opacity[k];
+                        if o > 0.5 {
+                            r_out.depth[k] / o / scale * rays.z_scales[ra + k]
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect();
+                (r_out.color, depth, r_out.opacity)
+            })
+            .collect();
+        let mut fr = crate::FrameRender { target: rays.colors.clone(), ..Default::default() };
+        for (c, d, o) in parts {
+            fr.color.extend(c);
+            fr.depth.extend(d);
+            fr.opacity.extend(o);
+        }
+        Ok(fr)
+    }
+
+    /// Marching cubes of the SDF over the scene box at `res` points along its longest side;
+    /// vertices in the world frame, optionally coloured.
+    pub fn mesh(&self, res: usize, colors: bool) -> Result<geom::TriMesh, mesh::MeshError> {
+        crate::extract_mesh(&self.field, &self.scene().normalization, res, colors)
+    }
+
+    /// Writes the full training state atomically.
+    pub fn save_checkpoint(&self, path: &Path) -> Result<(), TrainError> {
+        let mut t = Tensors::default();
+        self.field.write_tensors(&mut t);
+        for (i, o) in self.opt.iter().enumerate() {
+            t.insert(&format!("adam{i}.m"), vec![o.m.len()], o.m.clone());
+            t.insert(&format!("adam{i}.v"), vec![o.v.len()], o.v.clone());
+        }
+        t.metadata.insert("step".into(), self.step.to_string());
+        t.metadata.insert("rng".into(), self.rng.state().to_string());
+        t.metadata.insert("lr_scale".into(), self.lr_scale.to_string());
+        t.metadata.insert("config".into(), self.config.to_toml());
+        t.save(path)?;
+        Ok(())
+    }
+
+    /// Restores a state written by [`Trainer::save_checkpoint`].
+    pub fn load_checkpoint(&mut self, path: &Path) -> Result<(), TrainError> {
+        let t = Tensors::load(path)?;
+        self.field.read_tensors(&t, path)?;
+        let meta = |k: &str| {
+            t.metadata
+                .get(k)
+                .cloned()
+                .ok_or_else(|| TrainError::Invalid(format!("{}: checkpoint lacks '{k}'", path.display())))
+        };
+        let bad = |k: &str| TrainError::Invalid(format!("{}: checkpoint field '{k}' is not a number", path.display()));
+        self.step = meta("step")?.parse().map_err(|_| bad("step"))?;
+        self.rng = Rng::from_state(meta("rng")?.parse().map_err(|_| bad("rng"))?);
+        self.lr_scale = meta("lr_scale")?.parse().map_err(|_| bad("lr_scale"))?;
+        self.opt = adams(&self.field, &self.config, self.step, self.lr_scale);
+        for (i, o) in self.opt.iter_mut().enumerate() {
+            let n = o.m.len();
+            o.m.copy_from_slice(t.values(&format!("adam{i}.m"), n, path)?);
+            o.v.copy_from_slice(t.values(&format!("adam{i}.v"), n, path)?);
+        }
+        self.set_active_levels();
+        self.good = Some((self.field.clone(), self.opt.clone()));
+        Ok(())
+    }
+}

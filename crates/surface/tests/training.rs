@@ -1,0 +1,116 @@
+//! The surface stage on a tiny built-in room with a briefly trained prior: every loss term
+//! falls, a resumed run continues exactly, a broken step rolls back, and the mesh closes.
+
+use surface::{Preset, SurfaceConfig, Trainer};
+
+fn tiny_room() -> data::Scene {
+    let mut cfg = synth::SynthConfig::room();
+    cfg.views = 10;
+    cfg.width = 48;
+    cfg.height = 36;
+    let mut scene = synth::generate(&cfg).to_scene();
+    scene.heldout = vec![0];
+    scene
+}
+
+fn tiny_prior(scene: &data::Scene) -> prior::Prior {
+    let mut c = prior::config::PriorConfig::preset(prior::config::Preset::Indoor);
+    c.iterations = 200;
+    c.batch_rays = 512;
+    c.density_components = 4;
+    c.appearance_components = 8;
+    c.max_samples_per_ray = 128;
+    let mut t = prior::train::Trainer::new(scene, c, 3).unwrap();
+    while t.step < 200 {
+        t.train_step().unwrap();
+    }
+    t.prior()
+}
+
+fn tiny_config(iterations: usize) -> SurfaceConfig {
+    let mut c = SurfaceConfig::preset(Preset::Indoor);
+    c.iterations = iterations;
+    c.batch_rays = 256;
+    c.sections = 32;
+    c.mesh_resolution = 48;
+    c
+}
+
+#[test]
+fn training_lowers_every_loss_term() {
+    let scene = tiny_room();
+    let prior = tiny_prior(&scene);
+    let mut cfg = tiny_config(150);
+    // Hold the prior weights for the measurement (the preset decays them to 1 %).
+    cfg.prior_final_factor = 1.0;
+    // The 200-step prior is faint (its walls reach alpha ~0.05 at its step): call a sample
+    // occupied from alpha 0.01 so that L_c has samples to act on.
+    cfg.sigma_occupied_alpha = 0.01;
+    let mut t = Trainer::new(&scene, cfg, Some(&prior), 1).unwrap();
+    let logs: Vec<surface::StepLog> = (0..150).map(|_| t.train_step().unwrap()).collect();
+    let mean = |r: std::ops::Range<usize>, f: fn(&surface::StepLog) -> f32| {
+        let n = r.len() as f32;
+        logs[r].iter().map(f).sum::<f32>() / n
+    };
+    for (name, f) in [
+        ("rgb", (|l: &surface::StepLog| l.rgb) as fn(&surface::StepLog) -> f32),
+        ("sigma", |l| l.sigma),
+        ("color", |l| l.color),
+        ("total", |l| l.loss),
+    ] {
+        let (a, b) = (mean(0..10, f), mean(140..150, f));
+        println!("{name}: {a:.4} → {b:.4}");
+        assert!(a > 0.0, "{name} is zero from the start: nothing to measure");
+        assert!(b < a, "{name} did not fall: {a} → {b}");
+    }
+    let (e0, e1) = (mean(0..10, |l| l.eikonal), mean(140..150, |l| l.eikonal));
+    println!("eikonal: {e0:.4} → {e1:.4}");
+    assert!(e1 < e0 && e1 < 0.1, "the eikonal term falls and keeps |∇f| near 1: {e0} → {e1}");
+    assert!(logs.iter().all(|l| !l.rolled_back));
+    let m = t.mesh(48, true).unwrap();
+    assert!(m.faces.len() > 100, "a surface was extracted");
+    assert_eq!(m.colors.as_ref().map(|c| c.len()), Some(m.vertices.len()));
+    // Vertices are in the world frame: inside the room's box (5 × 4 × 2.6 m) with margin.
+    let b = m.bounds();
+    assert!(b.min.x > -0.5 && b.max.x < 5.5 && b.max.z < 3.2, "{b:?}");
+}
+
+#[test]
+fn resume_continues_exactly() {
+    let scene = tiny_room();
+    let cfg = tiny_config(20);
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("checkpoint.safetensors");
+    let mut a = Trainer::new(&scene, cfg.clone(), None, 2).unwrap();
+    for _ in 0..10 {
+        a.train_step().unwrap();
+    }
+    a.save_checkpoint(&ckpt).unwrap();
+    for _ in 0..10 {
+        a.train_step().unwrap();
+    }
+    let mut b = Trainer::new(&scene, cfg, None, 2).unwrap();
+    b.load_checkpoint(&ckpt).unwrap();
+    assert_eq!(b.step, 10);
+    for _ in 0..10 {
+        b.train_step().unwrap();
+    }
+    assert_eq!(a.field.grid.params, b.field.grid.params);
+    assert_eq!(a.field.sdf_mlp.params, b.field.sdf_mlp.params);
+    assert_eq!(a.field.log_s, b.field.log_s);
+}
+
+#[test]
+fn a_non_finite_step_is_rolled_back() {
+    let scene = tiny_room();
+    let mut t = Trainer::new(&scene, tiny_config(10), None, 4).unwrap();
+    t.train_step().unwrap();
+    t.field.sdf_mlp.params[0] = f32::NAN;
+    let l = t.train_step().unwrap();
+    assert!(l.rolled_back);
+    assert!(t.lr_scale < 1.0);
+    // The last good state (here the initial one) is back, and training goes on.
+    assert!(t.field.sdf_mlp.params.iter().all(|v| v.is_finite()));
+    let l = t.train_step().unwrap();
+    assert!(!l.rolled_back && l.loss.is_finite());
+}
