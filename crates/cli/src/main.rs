@@ -203,12 +203,38 @@ enum Command {
         #[command(subcommand)]
         what: BenchWhat,
     },
-    /// The main job on the built-in room: generate it and reconstruct it (for now: generate
-    /// the scene, load it back and print its summary).
+    /// The main job on the built-in room: generate it (with its exact ground truth), train
+    /// the prior, train the surface, extract the mesh and score it (neural-rgbd protocol).
+    /// Running it again after an interruption resumes where it stopped.
     Demo {
-        /// Output folder.
+        /// Output folder (scene/, prior/, surface/, metrics.json).
         #[arg(long, default_value = "runs/demo")]
         out: PathBuf,
+    },
+    /// Reconstruct a dataset end to end: prior, surface, mesh (OUT/surface/mesh.ply, world
+    /// frame, vertex colours), and the evaluation when --gt is given. Each stage is skipped
+    /// when its finished output exists, so the same command resumes an interrupted run.
+    Reconstruct {
+        /// The dataset (any supported format).
+        data: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// indoor or object [default: from where the cameras are].
+        #[arg(long)]
+        preset: Option<String>,
+        /// Ground-truth mesh (world frame) to evaluate against.
+        #[arg(long)]
+        gt: Option<PathBuf>,
+        /// Evaluation protocol for --gt: neural-rgbd, replica, scannet, dtu-like.
+        #[arg(long, default_value = "neural-rgbd")]
+        protocol: String,
+        /// Integer image downscale factor.
+        #[arg(long, default_value_t = 1)]
+        downscale: u32,
+        /// Random seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
     },
 }
 
@@ -441,14 +467,56 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::Demo { out } => {
-            let cfg = synth::SynthConfig::room();
+            let scene_dir = out.join("scene");
             let t = std::time::Instant::now();
-            let summary = synth::write(&synth::generate(&cfg), &out)
-                .with_context(|| format!("writing the scene to {}", out.display()))?;
-            println!("{summary}");
-            println!("generated in {:.1} s; loading it back:\n", t.elapsed().as_secs_f64());
-            let report = inspect(&out, &data::LoadOptions { decode: true, ..Default::default() })?;
-            print!("{report}");
+            if !scene_dir.join("transforms.json").exists() {
+                let summary = synth::write(&synth::generate(&synth::SynthConfig::room()), &scene_dir)
+                    .with_context(|| format!("writing the scene to {}", scene_dir.display()))?;
+                println!("{summary}");
+                println!("generated in {:.1} s\n", t.elapsed().as_secs_f64());
+            }
+            let opts = pipeline::Options {
+                out: out.clone(),
+                prior: prior::config::PriorConfig::preset(prior::config::Preset::Indoor),
+                surface: surface::SurfaceConfig::preset(surface::Preset::Indoor),
+                gt: Some(scene_dir.join("mesh_gt.ply")),
+                protocol: "neural-rgbd".parse()?,
+                downscale: 1,
+                seed: 0,
+                quiet: false,
+            };
+            let report = pipeline::reconstruct(&scene_dir, &opts)?;
+            println!("{report}");
+            println!("total {:.0} s; figures in {}", t.elapsed().as_secs_f64(), out.join("metrics.json").display());
+        }
+        Command::Reconstruct { data: path, out, preset, gt, protocol, downscale, seed } => {
+            let kind = data::load(&path, &data::LoadOptions { decode: false, downscale, ..Default::default() })?.kind;
+            let indoor = match preset.as_deref() {
+                Some("indoor") => true,
+                Some("object") => false,
+                Some(p) => anyhow::bail!("unknown preset '{p}' (expected indoor or object)"),
+                None => kind == data::SceneKind::Indoor,
+            };
+            let opts = pipeline::Options {
+                out: out.clone(),
+                prior: prior::config::PriorConfig::preset(if indoor {
+                    prior::config::Preset::Indoor
+                } else {
+                    prior::config::Preset::Object
+                }),
+                surface: surface::SurfaceConfig::preset(if indoor {
+                    surface::Preset::Indoor
+                } else {
+                    surface::Preset::Object
+                }),
+                gt,
+                protocol: protocol.parse()?,
+                downscale,
+                seed,
+                quiet: false,
+            };
+            let report = pipeline::reconstruct(&path, &opts)?;
+            println!("{report}");
         }
     }
     Ok(())

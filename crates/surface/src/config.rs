@@ -7,8 +7,11 @@ use serde::{Deserialize, Serialize};
 pub struct SurfaceConfig {
     pub iterations: usize,
     pub batch_rays: usize,
-    /// Sections per ray (the SDF is evaluated at sections + 1 points).
+    /// Stratified sections per ray (the SDF is evaluated at sections + 1 points).
     pub sections: usize,
+    /// Points added per ray by hierarchical up-sampling (0: none).
+    #[serde(default)]
+    pub fine_samples: usize,
     pub lr_grid: f32,
     pub lr_mlp: f32,
     /// Learning rate of ln s.
@@ -36,6 +39,10 @@ pub struct SurfaceConfig {
     pub inverted: bool,
     /// Marching-cubes resolution of the final mesh (points along the longest side).
     pub mesh_resolution: usize,
+    /// Floor of the inverse deviation s, growing log-linearly from the initial s to this
+    /// value over the run (0: no floor, s is only learned).
+    #[serde(default)]
+    pub s_floor_final: f32,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

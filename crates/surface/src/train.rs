@@ -30,6 +30,8 @@ use std::path::Path;
 
 /// Rays per parallel task.
 const RAY_CHUNK: usize = 64;
+/// Fixed inverse deviation of the up-sampling pass (NeuS's first round uses 64).
+pub const UPSAMPLE_S: f32 = 64.0;
 /// Steps between snapshots of the last good state.
 pub const GOOD_EVERY: usize = 50;
 
@@ -165,8 +167,102 @@ impl<'a> Trainer<'a> {
         ext / self.field.grid.resolutions[l] as f32
     }
 
-    /// Section-end parameters of each ray (K + 1 per ray hitting the box), stratified.
+    /// Section ends of each ray: K + 1 stratified points inside the box, then (when
+    /// `fine_samples` > 0) NeuS's hierarchical up-sampling: the current SDF at those points
+    /// (forward only) gives section weights with a fixed inverse deviation
+    /// [`UPSAMPLE_S`], and `fine_samples` more points are drawn from them by inverse CDF
+    /// (stratified with the ray's jitter) and merged in order.
     fn ray_points(&self, origins: &[f32], dirs: &[f32], jitter: &[f32]) -> (Vec<u32>, Vec<f32>) {
+        let (ends, ts) = self.coarse_points(origins, dirs, jitter);
+        let nf = self.config.fine_samples;
+        if nf == 0 {
+            return (ends, ts);
+        }
+        let n = origins.len() / 3;
+        let w = self.field.sdf_mlp.effective_weights();
+        let od = 1 + self.field.config.geo_features;
+        let field = &self.field;
+        let chunks: Vec<(usize, usize)> = (0..n).step_by(RAY_CHUNK).map(|a| (a, (a + RAY_CHUNK).min(n))).collect();
+        let parts: Vec<(Vec<u32>, Vec<f32>)> = chunks
+            .par_iter()
+            .map_init(FieldWs::default, |ws, &(ra, rb)| {
+                let (ea, eb) = (ends[ra] as usize, ends[rb] as usize);
+                let mut pos = Vec::with_capacity((eb - ea) * 3);
+                for r in ra..rb {
+                    for e in ends[r] as usize..ends[r + 1] as usize {
+                        for a in 0..3 {
+                            pos.push(origins[3 * r + a] + ts[e] * dirs[3 * r + a]);
+                        }
+                    }
+                }
+                let mut counts = Vec::with_capacity(rb - ra);
+                let mut out_t = Vec::with_capacity((eb - ea) + (rb - ra) * nf);
+                let sdf: Vec<f32> = if pos.is_empty() {
+                    vec![]
+                } else {
+                    let o = field.sdf_forward(&w, &pos, ws);
+                    (0..eb - ea).map(|i| o[i * od]).collect()
+                };
+                for r in ra..rb {
+                    let (a, b) = (ends[r] as usize, ends[r + 1] as usize);
+                    if b - a < 2 {
+                        counts.push((b - a) as u32);
+                        out_t.extend_from_slice(&ts[a..b]);
+                        continue;
+                    }
+                    let f = &sdf[a - ea..b - ea];
+                    let mut cdf = Vec::with_capacity(b - a);
+                    let mut trans = 1.0f32;
+                    let mut acc = 0.0f32;
+                    cdf.push(0.0);
+                    for k in 0..b - a - 1 {
+                        let al = neus::alpha(f[k], f[k + 1], UPSAMPLE_S);
+                        acc += trans * al + 1e-5;
+                        trans *= 1.0 - al;
+                        cdf.push(acc);
+                    }
+                    let total = acc.max(1e-12);
+                    let mut fine = Vec::with_capacity(nf);
+                    let mut j = 0;
+                    for k in 0..nf {
+                        let u = (k as f32 + jitter[r]) / nf as f32 * total;
+                        while j + 1 < cdf.len() - 1 && cdf[j + 1] < u {
+                            j += 1;
+                        }
+                        let span = (cdf[j + 1] - cdf[j]).max(1e-12);
+                        let frac = ((u - cdf[j]) / span).clamp(0.0, 1.0);
+                        fine.push(ts[a + j] + frac * (ts[a + j + 1] - ts[a + j]));
+                    }
+                    // Merge two sorted lists.
+                    let coarse = &ts[a..b];
+                    let (mut i, mut k) = (0, 0);
+                    while i < coarse.len() || k < fine.len() {
+                        if k == fine.len() || (i < coarse.len() && coarse[i] <= fine[k]) {
+                            out_t.push(coarse[i]);
+                            i += 1;
+                        } else {
+                            out_t.push(fine[k]);
+                            k += 1;
+                        }
+                    }
+                    counts.push((coarse.len() + fine.len()) as u32);
+                }
+                (counts, out_t)
+            })
+            .collect();
+        let mut new_ends = vec![0u32];
+        let mut new_ts = Vec::with_capacity(ts.len() + n * nf);
+        for (counts, t) in parts {
+            for c in counts {
+                new_ends.push(new_ends.last().copied().unwrap_or(0) + c);
+            }
+            new_ts.extend(t);
+        }
+        (new_ends, new_ts)
+    }
+
+    /// K + 1 stratified section ends per ray hitting the box (one jitter per ray).
+    fn coarse_points(&self, origins: &[f32], dirs: &[f32], jitter: &[f32]) -> (Vec<u32>, Vec<f32>) {
         let k = self.config.sections;
         let mut ends = vec![0u32];
         let mut ts = Vec::new();
@@ -386,6 +482,11 @@ impl<'a> Trainer<'a> {
         let mut ls = [f.log_s];
         o3.step(&mut ls, &[dls as f32]);
         f.log_s = ls[0].clamp(0.0, 12.0);
+        if cfg.s_floor_final > 0.0 {
+            let s0 = f.config.init_s.max(1e-3).ln();
+            let floor = s0 + (cfg.s_floor_final.max(1e-3).ln() - s0) * progress as f32;
+            f.log_s = f.log_s.max(floor.min(12.0));
+        }
         self.step += 1;
         self.rays_done += n_rays as u64;
         if self.step.is_multiple_of(GOOD_EVERY) {

@@ -43,6 +43,9 @@ fn training_lowers_every_loss_term() {
     let mut cfg = tiny_config(150);
     // Hold the prior weights for the measurement (the preset decays them to 1 %).
     cfg.prior_final_factor = 1.0;
+    // A learned s only: the preset's rising floor on s sharpens the SDF's alphas on purpose,
+    // and the L1 distance to the prior's soft alphas then grows with it.
+    cfg.s_floor_final = 0.0;
     // The 200-step prior is faint (its walls reach alpha ~0.05 at its step): call a sample
     // occupied from alpha 0.01 so that L_c has samples to act on.
     cfg.sigma_occupied_alpha = 0.01;

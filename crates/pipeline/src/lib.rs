@@ -1,0 +1,131 @@
+//! The whole reconstruction in one call ([`reconstruct`]): load the dataset (any format),
+//! train the prior (`OUT/prior`), train the surface with it (`OUT/surface`, whose
+//! `mesh.ply` is the result, in the dataset's world frame), evaluate against a ground-truth
+//! mesh when one is given (`OUT/surface/mesh.eval.json`), and gather every stage's figures
+//! in `OUT/metrics.json`.
+//!
+//! A stage whose finished output is already in its folder (`prior/metrics.json`,
+//! `surface/metrics.json`) is not run again, and an interrupted stage continues from its
+//! last checkpoint, so the same command after a kill resumes where it stopped.
+
+use anyhow::{Context, Result};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// What [`reconstruct`] does.
+#[derive(Debug, Clone)]
+pub struct Options {
+    pub out: PathBuf,
+    pub prior: prior::config::PriorConfig,
+    pub surface: surface::SurfaceConfig,
+    /// Ground-truth mesh to evaluate against (world frame of the dataset).
+    pub gt: Option<PathBuf>,
+    pub protocol: eval::Protocol,
+    pub downscale: u32,
+    pub seed: u64,
+    pub quiet: bool,
+}
+
+/// `OUT/metrics.json`: the prior's, the surface's and (with a ground truth) the evaluation's figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub prior: serde_json::Value,
+    pub surface: serde_json::Value,
+    pub evaluation: Option<serde_json::Value>,
+    pub mesh: PathBuf,
+}
+
+fn read_json(path: &Path) -> Result<serde_json::Value> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))
+}
+
+/// Runs (or resumes) the pipeline on the dataset at `data`.
+pub fn reconstruct(data: &Path, opts: &Options) -> Result<Report> {
+    let scene = data::load(data, &data::LoadOptions { downscale: opts.downscale, ..Default::default() })?;
+    std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
+    let prior_dir = opts.out.join("prior");
+    let prior_metrics = prior_dir.join("metrics.json");
+    if !prior_metrics.exists() {
+        let ro = prior::run::RunOptions {
+            out: prior_dir.clone(),
+            config: opts.prior.clone(),
+            seed: opts.seed,
+            resume: true,
+            checkpoint_every: 100,
+            renders: true,
+            quiet: opts.quiet,
+        };
+        prior::run::run(&scene, &ro)?;
+    } else if !opts.quiet {
+        eprintln!("prior: finished output found in {}, not trained again", prior_dir.display());
+    }
+    let prior_file = prior_dir.join("prior.safetensors");
+    let frozen = prior::Prior::load(&prior_file).with_context(|| format!("loading {}", prior_file.display()))?;
+    let surf_dir = opts.out.join("surface");
+    let surf_metrics = surf_dir.join("metrics.json");
+    if !surf_metrics.exists() {
+        let so = surface::RunOptions {
+            out: surf_dir.clone(),
+            config: opts.surface.clone(),
+            seed: opts.seed,
+            resume: true,
+            checkpoint_every: 200,
+            renders: true,
+            quiet: opts.quiet,
+        };
+        surface::run(&scene, Some(&frozen), &so)?;
+    } else if !opts.quiet {
+        eprintln!("surface: finished output found in {}, not trained again", surf_dir.display());
+    }
+    let mesh = surf_dir.join("mesh.ply");
+    let evaluation = match &opts.gt {
+        Some(gt) => {
+            let views: Vec<eval::View> = scene.frames.iter().map(|f| eval::View::new(f.intrinsics, f.pose)).collect();
+            let m = eval::evaluate_files(&mesh, gt, &views, Some(scene.bounds), &opts.protocol, opts.seed)?;
+            let text = serde_json::to_string_pretty(&m)?;
+            let p = surf_dir.join("mesh.eval.json");
+            geom::write_atomic(&p, text.as_bytes()).with_context(|| format!("writing {}", p.display()))?;
+            Some(serde_json::to_value(&m)?)
+        }
+        None => None,
+    };
+    let report = Report { prior: read_json(&prior_metrics)?, surface: read_json(&surf_metrics)?, evaluation, mesh };
+    let p = opts.out.join("metrics.json");
+    geom::write_atomic(&p, serde_json::to_string_pretty(&report)?.as_bytes())
+        .with_context(|| format!("writing {}", p.display()))?;
+    Ok(report)
+}
+
+impl std::fmt::Display for Report {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let num = |v: &serde_json::Value, k: &str| v.get(k).and_then(|x| x.as_f64()).unwrap_or(f64::NAN);
+        writeln!(
+            f,
+            "prior    held-out PSNR {:.2} dB, SSIM {:.3}, {:.0} s",
+            num(&self.prior, "heldout_psnr"),
+            num(&self.prior, "heldout_ssim"),
+            num(&self.prior, "train_seconds")
+        )?;
+        writeln!(
+            f,
+            "surface  held-out PSNR {:.2} dB, {:.0} s, {} faces",
+            num(&self.surface, "heldout_psnr"),
+            num(&self.surface, "train_seconds"),
+            num(&self.surface, "mesh_faces")
+        )?;
+        if let Some(e) = &self.evaluation {
+            writeln!(
+                f,
+                "mesh     accuracy {:.3}, completeness {:.3}, normal consistency {:.3}, F-score {:.3} (2 cm: {:.3}), objects F-score {:.3}",
+                num(e, "accuracy"),
+                num(e, "completeness"),
+                num(e, "normal_consistency"),
+                num(e, "fscore"),
+                num(e, "fscore_2cm"),
+                num(e, "objects_fscore")
+            )?;
+        }
+        write!(f, "mesh     {}", self.mesh.display())
+    }
+}
