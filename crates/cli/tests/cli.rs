@@ -196,3 +196,60 @@ fn prior_resumes_after_a_kill_and_writes_its_run_folder() {
     assert!(m.get("depth_median_abs_error").is_some(), "{m}");
     assert_eq!(m["iterations"], 60);
 }
+
+#[test]
+fn surface_mesh_and_view_run_and_reject_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("room");
+    assert!(synth(&data, "room", 4, 40, 30).status.success());
+    let run = dir.path().join("surf");
+    let o = nerfprior(&[
+        "surface",
+        data.to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+        "--iters",
+        "15",
+        "--batch",
+        "128",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("metrics.json")).unwrap()).unwrap();
+    for k in ["heldout_psnr", "iterations", "train_seconds", "rays_per_s", "final_terms"] {
+        assert!(!m[k].is_null(), "metrics.json lacks {k}");
+    }
+    assert!(run.join("mesh.ply").is_file() && run.join("model.safetensors").is_file());
+    let out = run.join("m32.ply");
+    let o = nerfprior(&["mesh", run.to_str().unwrap(), "--res", "32", "--colors", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.is_file());
+    let views = dir.path().join("views");
+    let o = nerfprior(&[
+        "view",
+        run.join("mesh.ply").to_str().unwrap(),
+        "--scene",
+        data.to_str().unwrap(),
+        "--frames",
+        "0",
+        "--out",
+        views.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(views.join("0000_mesh.png").is_file());
+    // Bad input: a missing run folder and a missing prior are errors naming the path.
+    let missing = dir.path().join("no-run");
+    let o = nerfprior(&["mesh", missing.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("no-run") && !stderr(&o).contains("panicked"), "{}", stderr(&o));
+    let o = nerfprior(&[
+        "surface",
+        data.to_str().unwrap(),
+        "--prior",
+        missing.to_str().unwrap(),
+        "--out",
+        dir.path().join("x").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("no-run") && !stderr(&o).contains("panicked"), "{}", stderr(&o));
+}
