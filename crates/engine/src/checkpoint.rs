@@ -42,6 +42,24 @@ impl Tensors {
         self.tensors.insert(name.to_string(), Tensor { shape, data });
     }
 
+    /// Stores the first and second moments of optimisers as `adam{i}.m` / `adam{i}.v`.
+    pub fn insert_adam_moments(&mut self, opts: &[crate::Adam]) {
+        for (i, o) in opts.iter().enumerate() {
+            self.insert(&format!("adam{i}.m"), vec![o.m.len()], o.m.clone());
+            self.insert(&format!("adam{i}.v"), vec![o.v.len()], o.v.clone());
+        }
+    }
+
+    /// Reads moments written by [`Tensors::insert_adam_moments`] into optimisers of the same sizes.
+    pub fn read_adam_moments(&self, opts: &mut [crate::Adam], path: &Path) -> Result<(), CheckpointError> {
+        for (i, o) in opts.iter_mut().enumerate() {
+            let n = o.m.len();
+            o.m.copy_from_slice(self.values(&format!("adam{i}.m"), n, path)?);
+            o.v.copy_from_slice(self.values(&format!("adam{i}.v"), n, path)?);
+        }
+        Ok(())
+    }
+
     /// The tensor `name`, or an error naming the file and the missing entry.
     pub fn get(&self, name: &str, path: &Path) -> Result<&Tensor, CheckpointError> {
         self.tensors

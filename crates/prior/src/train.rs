@@ -490,10 +490,7 @@ impl<'a> Trainer<'a> {
         let mut t = Tensors::default();
         let f = &self.field;
         f.write_tensors(&mut t);
-        for (i, o) in self.opt.iter().enumerate() {
-            t.insert(&format!("adam{i}.m"), vec![o.m.len()], o.m.clone());
-            t.insert(&format!("adam{i}.v"), vec![o.v.len()], o.v.clone());
-        }
+        t.insert_adam_moments(&self.opt);
         let meta = [
             ("step", self.step.to_string()),
             ("upsamples_done", self.upsamples_done.to_string()),
@@ -546,10 +543,8 @@ impl<'a> Trainer<'a> {
         self.march_step = meta("march_step")?.parse().map_err(|_| bad("bad 'march_step'".into()))?;
         let steps: Vec<usize> = serde_json::from_str(&meta("adam_steps")?).map_err(|e| bad(e.to_string()))?;
         self.opt = adams(&self.field, &self.config, 0);
+        t.read_adam_moments(&mut self.opt, path)?;
         for (i, o) in self.opt.iter_mut().enumerate() {
-            let n = o.m.len();
-            o.m.copy_from_slice(t.values(&format!("adam{i}.m"), n, path)?);
-            o.v.copy_from_slice(t.values(&format!("adam{i}.v"), n, path)?);
             o.step = *steps.get(i).ok_or_else(|| bad("bad 'adam_steps'".into()))?;
         }
         self.occupancy = match t.metadata.get("occupancy") {

@@ -214,16 +214,7 @@ impl SdfField {
     pub fn normals_and_colors(&self, p: &[f32], h: f32) -> (Vec<f32>, Vec<f32>) {
         use rayon::prelude::*;
         let n = p.len() / 3;
-        let mut probes = vec![0.0f32; n * 18];
-        for i in 0..n {
-            for a in 0..3 {
-                for (s, sign) in [(0, 1.0), (1, -1.0)] {
-                    let base = i * 18 + (a * 2 + s) * 3;
-                    probes[base..base + 3].copy_from_slice(&p[i * 3..i * 3 + 3]);
-                    probes[base + a] += sign * h;
-                }
-            }
-        }
+        let probes = central_difference_probes(p, h);
         let mut f = vec![0.0f32; n * 6];
         self.sdf(&probes, &mut f);
         let mut normals = vec![0.0f32; n * 3];
@@ -272,6 +263,23 @@ impl SdfField {
         self.max = [b[3], b[4], b[5]];
         Ok(())
     }
+}
+
+/// The six central-difference probes of each point (n × 3): x + h·e_a, then x − h·e_a,
+/// for a = 0, 1, 2, so the gradient along `a` is (f[6i + 2a] − f[6i + 2a + 1]) / 2h.
+pub fn central_difference_probes(p: &[f32], h: f32) -> Vec<f32> {
+    let n = p.len() / 3;
+    let mut probes = vec![0.0f32; n * 18];
+    for i in 0..n {
+        for a in 0..3 {
+            for (s, sign) in [(0usize, 1.0f32), (1, -1.0)] {
+                let b = i * 18 + (a * 2 + s) * 3;
+                probes[b..b + 3].copy_from_slice(&p[i * 3..i * 3 + 3]);
+                probes[b + a] += sign * h;
+            }
+        }
+    }
+    probes
 }
 
 #[cfg(test)]

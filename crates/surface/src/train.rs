@@ -574,16 +574,7 @@ impl<'a> Trainer<'a> {
     fn eikonal(&self, w: &[f32], pts: &[f32], h: f32) -> (f32, Vec<f32>, Vec<f32>, Vec<f32>) {
         let n = pts.len() / 3;
         let lam = self.config.lambda_eikonal;
-        let mut probes = vec![0.0f32; n * 18];
-        for i in 0..n {
-            for a in 0..3 {
-                for (s, sign) in [(0usize, 1.0f32), (1, -1.0)] {
-                    let b = i * 18 + (a * 2 + s) * 3;
-                    probes[b..b + 3].copy_from_slice(&pts[i * 3..i * 3 + 3]);
-                    probes[b + a] += sign * h;
-                }
-            }
-        }
+        let probes = crate::field::central_difference_probes(pts, h);
         let fd_dim = self.field.grid.output_dim();
         let od = 1 + self.field.config.geo_features;
         let field = &self.field;
@@ -707,10 +698,7 @@ impl<'a> Trainer<'a> {
     pub fn save_checkpoint(&self, path: &Path) -> Result<(), TrainError> {
         let mut t = Tensors::default();
         self.field.write_tensors(&mut t);
-        for (i, o) in self.opt.iter().enumerate() {
-            t.insert(&format!("adam{i}.m"), vec![o.m.len()], o.m.clone());
-            t.insert(&format!("adam{i}.v"), vec![o.v.len()], o.v.clone());
-        }
+        t.insert_adam_moments(&self.opt);
         t.metadata.insert("step".into(), self.step.to_string());
         t.metadata.insert("rng".into(), self.rng.state().to_string());
         t.metadata.insert("lr_scale".into(), self.lr_scale.to_string());
@@ -734,11 +722,7 @@ impl<'a> Trainer<'a> {
         self.rng = Rng::from_state(meta("rng")?.parse().map_err(|_| bad("rng"))?);
         self.lr_scale = meta("lr_scale")?.parse().map_err(|_| bad("lr_scale"))?;
         self.opt = adams(&self.field, &self.config, self.step, self.lr_scale);
-        for (i, o) in self.opt.iter_mut().enumerate() {
-            let n = o.m.len();
-            o.m.copy_from_slice(t.values(&format!("adam{i}.m"), n, path)?);
-            o.v.copy_from_slice(t.values(&format!("adam{i}.v"), n, path)?);
-        }
+        t.read_adam_moments(&mut self.opt, path)?;
         self.set_active_levels();
         self.good = Some((self.field.clone(), self.opt.clone()));
         Ok(())
