@@ -207,9 +207,20 @@ enum Command {
     /// the prior, train the surface, extract the mesh and score it (neural-rgbd protocol).
     /// Running it again after an interruption resumes where it stopped.
     Demo {
-        /// Output folder (scene/, prior/, surface/, metrics.json).
+        /// Output folder (scene/, prior/, surface/, metrics.json, report.html).
         #[arg(long, default_value = "runs/demo")]
         out: PathBuf,
+        /// fast (≈ 9 min on 2 cores), balanced (2× surface iterations) or best (4×).
+        #[arg(long, default_value = "fast")]
+        quality: String,
+    },
+    /// Build (again) the self-contained report.html of a reconstruct or demo run folder.
+    Report {
+        /// The run folder (the --out of reconstruct or demo).
+        run: PathBuf,
+        /// The dataset, to orient the 3D view with its cameras' up [default: +z up].
+        #[arg(long)]
+        scene: Option<PathBuf>,
     },
     /// Reconstruct a dataset end to end: prior, surface, mesh (OUT/surface/mesh.ply, world
     /// frame, vertex colours), and the evaluation when --gt is given. Each stage is skipped
@@ -235,6 +246,18 @@ enum Command {
         /// Random seed.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// fast, balanced (2× surface iterations, 384³ mesh) or best (4×, 512³).
+        #[arg(long, default_value = "fast")]
+        quality: String,
+        /// Prior iterations [default: the preset's, scaled by --quality].
+        #[arg(long)]
+        prior_iters: Option<usize>,
+        /// Surface iterations [default: the preset's, scaled by --quality].
+        #[arg(long)]
+        surface_iters: Option<usize>,
+        /// Marching-cubes resolution (points along the longest side) [default: 256, more with --quality].
+        #[arg(long)]
+        mesh_res: Option<usize>,
     },
 }
 
@@ -466,7 +489,20 @@ fn run(cli: Cli) -> Result<()> {
                 println!("{}", serde_json::to_string_pretty(&engine::bench::BenchReport { results })?);
             }
         }
-        Command::Demo { out } => {
+        Command::Report { run, scene } => {
+            let up = match &scene {
+                Some(p) => Some(pipeline::camera_up(&data::load(
+                    p,
+                    &data::LoadOptions { decode: false, ..Default::default() },
+                )?)),
+                None => None,
+            };
+            let title = format!("nerfprior: {}", run.file_name().map(|n| n.to_string_lossy()).unwrap_or_default());
+            let page = report::write(&run, &report::Options { up, title, ..Default::default() })?;
+            println!("{}", page.display());
+        }
+        Command::Demo { out, quality } => {
+            let quality: pipeline::Quality = quality.parse()?;
             let scene_dir = out.join("scene");
             let t = std::time::Instant::now();
             if !scene_dir.join("transforms.json").exists() {
@@ -475,7 +511,7 @@ fn run(cli: Cli) -> Result<()> {
                 println!("{summary}");
                 println!("generated in {:.1} s\n", t.elapsed().as_secs_f64());
             }
-            let opts = pipeline::Options {
+            let mut opts = pipeline::Options {
                 out: out.clone(),
                 prior: prior::config::PriorConfig::preset(prior::config::Preset::Indoor),
                 surface: surface::SurfaceConfig::preset(surface::Preset::Indoor),
@@ -485,11 +521,25 @@ fn run(cli: Cli) -> Result<()> {
                 seed: 0,
                 quiet: false,
             };
+            quality.apply(&mut opts.prior, &mut opts.surface);
             let report = pipeline::reconstruct(&scene_dir, &opts)?;
             println!("{report}");
             println!("total {:.0} s; figures in {}", t.elapsed().as_secs_f64(), out.join("metrics.json").display());
         }
-        Command::Reconstruct { data: path, out, preset, gt, protocol, downscale, seed } => {
+        Command::Reconstruct {
+            data: path,
+            out,
+            preset,
+            gt,
+            protocol,
+            downscale,
+            seed,
+            quality,
+            prior_iters,
+            surface_iters,
+            mesh_res,
+        } => {
+            let quality: pipeline::Quality = quality.parse()?;
             let kind = data::load(&path, &data::LoadOptions { decode: false, downscale, ..Default::default() })?.kind;
             let indoor = match preset.as_deref() {
                 Some("indoor") => true,
@@ -497,7 +547,7 @@ fn run(cli: Cli) -> Result<()> {
                 Some(p) => anyhow::bail!("unknown preset '{p}' (expected indoor or object)"),
                 None => kind == data::SceneKind::Indoor,
             };
-            let opts = pipeline::Options {
+            let mut opts = pipeline::Options {
                 out: out.clone(),
                 prior: prior::config::PriorConfig::preset(if indoor {
                     prior::config::Preset::Indoor
@@ -515,6 +565,16 @@ fn run(cli: Cli) -> Result<()> {
                 seed,
                 quiet: false,
             };
+            quality.apply(&mut opts.prior, &mut opts.surface);
+            if let Some(n) = prior_iters {
+                opts.prior.iterations = n;
+            }
+            if let Some(n) = surface_iters {
+                opts.surface.iterations = n;
+            }
+            if let Some(n) = mesh_res {
+                opts.surface.mesh_resolution = n;
+            }
             let report = pipeline::reconstruct(&path, &opts)?;
             println!("{report}");
         }

@@ -253,3 +253,68 @@ fn surface_mesh_and_view_run_and_reject_bad_input() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("no-run") && !stderr(&o).contains("panicked"), "{}", stderr(&o));
 }
+
+#[test]
+fn reconstruct_resumes_after_a_kill_and_writes_metrics_and_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("room");
+    assert!(synth(&data, "room", 9, 40, 30).status.success());
+    let out = dir.path().join("run");
+    let gt = data.join("mesh_gt.ply");
+    let args = [
+        "reconstruct",
+        data.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--gt",
+        gt.to_str().unwrap(),
+        "--prior-iters",
+        "40",
+        "--surface-iters",
+        "300",
+        "--mesh-res",
+        "48",
+    ];
+    // Kill it once the prior has finished and the surface has started.
+    let mut child =
+        Command::new(env!("CARGO_BIN_EXE_nerfprior")).args(args).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let prior_done = out.join("prior/metrics.json");
+    let start = std::time::Instant::now();
+    while !prior_done.is_file() && start.elapsed().as_secs() < 300 {
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    child.kill().ok();
+    child.wait().unwrap();
+    assert!(prior_done.is_file(), "the prior finished before the kill");
+    assert!(!out.join("metrics.json").exists(), "killed before the end");
+    // The same command again: the prior is not trained again, the rest finishes.
+    let o = nerfprior(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("prior: finished output found"), "{}", stderr(&o));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(m["prior"]["iterations"], 40);
+    assert_eq!(m["surface"]["iterations"], 300);
+    for k in ["fscore", "chamfer", "normal_consistency", "objects_fscore"] {
+        assert!(m["evaluation"][k].is_number(), "evaluation lacks {k}: {m}");
+    }
+    assert!(out.join("surface/mesh.ply").is_file());
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(html.contains("id=\"mesh-data\"") && html.contains("data-key=\"evaluation.fscore\""));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("report.html"));
+    // Normal maps of the mesh from the held-out cameras, for the report.
+    let normals = std::fs::read_dir(out.join("surface/renders"))
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with("_normals.png"))
+        .count();
+    assert!(normals > 0);
+    // `report` rebuilds the page; a bad quality is a usage error naming the value.
+    let o = nerfprior(&["report", out.to_str().unwrap(), "--scene", data.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = nerfprior(&["reconstruct", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quality", "ultra"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("ultra"), "{}", stderr(&o));
+}

@@ -102,3 +102,28 @@ fn bad_grids_and_broken_fields_are_errors() {
     assert!(e.to_string().contains("non-finite"), "{e}");
     assert!(extract(&g, Options { block: 0, iso: 0.0 }, |_, _| {}).is_err());
 }
+
+#[test]
+fn clustering_meets_a_face_budget_and_keeps_the_shape() {
+    let mut m = run(sphere, 64);
+    m.colors = Some(m.vertices.iter().map(|v| if v[0] > 0.0 { [200, 10, 10] } else { [10, 10, 200] }).collect());
+    let full = m.faces.len();
+    let small = mesh::simplify::to_face_budget(&m, full / 10);
+    let r = 0.7f64;
+    let (a, v) = (small.area(), small.signed_volume());
+    println!("{full} → {} faces, area {a:.4}, volume {v:.4}", small.faces.len());
+    assert!(small.faces.len() <= full / 10 && small.faces.len() > full / 40, "{} faces", small.faces.len());
+    assert!((a / (4.0 * PI * r * r) - 1.0).abs() < 0.03, "area {a}");
+    assert!((v / (4.0 / 3.0 * PI * r.powi(3)) - 1.0).abs() < 0.03, "volume {v} (negative: flipped)");
+    let cols = small.colors.as_ref().unwrap();
+    assert_eq!(cols.len(), small.vertices.len());
+    // Colours follow positions: far from the seam they are the side's colour.
+    for (p, c) in small.vertices.iter().zip(cols) {
+        if p[0] > 0.1 {
+            assert_eq!(*c, [200, 10, 10]);
+        }
+    }
+    assert!(small.faces.iter().flatten().all(|&i| (i as usize) < small.vertices.len()));
+    // Within budget already: unchanged.
+    assert_eq!(mesh::simplify::to_face_budget(&m, full), m);
+}

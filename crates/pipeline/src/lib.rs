@@ -33,6 +33,8 @@ pub struct Report {
     pub surface: serde_json::Value,
     pub evaluation: Option<serde_json::Value>,
     pub mesh: PathBuf,
+    /// The run's `report.html`.
+    pub report: PathBuf,
 }
 
 fn read_json(path: &Path) -> Result<serde_json::Value> {
@@ -90,11 +92,56 @@ pub fn reconstruct(data: &Path, opts: &Options) -> Result<Report> {
         }
         None => None,
     };
-    let report = Report { prior: read_json(&prior_metrics)?, surface: read_json(&surf_metrics)?, evaluation, mesh };
+    let page = opts.out.join("report.html");
+    let report = Report {
+        prior: read_json(&prior_metrics)?,
+        surface: read_json(&surf_metrics)?,
+        evaluation,
+        mesh,
+        report: page,
+    };
     let p = opts.out.join("metrics.json");
     geom::write_atomic(&p, serde_json::to_string_pretty(&report)?.as_bytes())
         .with_context(|| format!("writing {}", p.display()))?;
+    mesh_normal_views(&scene, &report.mesh, &surf_dir.join("renders"))?;
+    let title = format!("nerfprior: {}", data.file_name().map(|n| n.to_string_lossy()).unwrap_or_default());
+    report::write(&opts.out, &report::Options { up: Some(camera_up(&scene)), title, ..Default::default() })?;
     Ok(report)
+}
+
+/// The world "up" the cameras agree on: the mean of their up axes (camera −y).
+pub fn camera_up(scene: &data::Scene) -> [f64; 3] {
+    let sum = scene.frames.iter().fold(glam::DVec3::ZERO, |acc, f| acc - f.pose.rotation.y_axis);
+    let up = sum.normalize_or_zero();
+    if up == glam::DVec3::ZERO {
+        [0.0, 0.0, 1.0]
+    } else {
+        up.to_array()
+    }
+}
+
+/// `RENDERS/NAME_normals.png`: the mesh's normals seen from each held-out camera, for the
+/// report (views already there are kept).
+fn mesh_normal_views(scene: &data::Scene, mesh: &Path, renders: &Path) -> Result<()> {
+    let todo: Vec<usize> = scene
+        .heldout
+        .iter()
+        .copied()
+        .filter(|&i| !renders.join(format!("{}_normals.png", scene.frames[i].name)).exists())
+        .collect();
+    if todo.is_empty() || !renders.is_dir() {
+        return Ok(());
+    }
+    let m = geom::read_mesh(mesh)?;
+    let bvh = geom::Bvh::build(&m);
+    for i in todo {
+        let f = &scene.frames[i];
+        let px = eval::view::render(&m, &bvh, &f.intrinsics, &f.pose, eval::view::Shading::Normals);
+        let img = data::image::Image8 { width: f.intrinsics.width, height: f.intrinsics.height, data: px };
+        let p = renders.join(format!("{}_normals.png", f.name));
+        geom::write_atomic(&p, &img.to_png()).with_context(|| format!("writing {}", p.display()))?;
+    }
+    Ok(())
 }
 
 impl std::fmt::Display for Report {
@@ -126,6 +173,51 @@ impl std::fmt::Display for Report {
                 num(e, "objects_fscore")
             )?;
         }
-        write!(f, "mesh     {}", self.mesh.display())
+        writeln!(f, "mesh     {}", self.mesh.display())?;
+        write!(f, "report   {}", self.report.display())
+    }
+}
+
+/// The quality/time trade-off of `reconstruct --quality`: scales the presets' iteration
+/// counts and the mesh resolution. Every schedule is a fraction of its run, so a longer run
+/// keeps the same shape of schedule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quality {
+    /// The presets as measured in BENCHMARKS.md (the demo: about 9 minutes on 2 cores).
+    Fast,
+    /// Twice the surface iterations, 1.5× the prior's, a 384³ mesh.
+    Balanced,
+    /// Four times the surface iterations, twice the prior's, a 512³ mesh.
+    Best,
+}
+
+impl Quality {
+    /// (prior iteration factor, surface iteration factor, mesh resolution at least).
+    fn factors(self) -> (f64, f64, usize) {
+        match self {
+            Quality::Fast => (1.0, 1.0, 0),
+            Quality::Balanced => (1.5, 2.0, 384),
+            Quality::Best => (2.0, 4.0, 512),
+        }
+    }
+
+    /// Applies the trade-off to resolved stage configurations.
+    pub fn apply(self, prior: &mut prior::config::PriorConfig, surface: &mut surface::SurfaceConfig) {
+        let (fp, fs, res) = self.factors();
+        prior.iterations = (prior.iterations as f64 * fp).round() as usize;
+        surface.iterations = (surface.iterations as f64 * fs).round() as usize;
+        surface.mesh_resolution = surface.mesh_resolution.max(res);
+    }
+}
+
+impl std::str::FromStr for Quality {
+    type Err = anyhow::Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "fast" => Ok(Quality::Fast),
+            "balanced" => Ok(Quality::Balanced),
+            "best" => Ok(Quality::Best),
+            _ => anyhow::bail!("unknown quality '{s}' (expected fast, balanced or best)"),
+        }
     }
 }
