@@ -214,6 +214,41 @@ enum Command {
         #[arg(long, default_value = "fast")]
         quality: String,
     },
+    /// How well visibility checks tell whether a surface point is seen from a source view,
+    /// against the truth from the scene's metric depth (the paper's Fig. 5): the prior's
+    /// local rendering (Eq. 5–6), the projection-colour comparison and patch NCC.
+    VisibilityCheck {
+        /// A dataset with metric depth maps (e.g. the built-in room).
+        data: PathBuf,
+        /// The prior's run folder (or its prior.safetensors).
+        #[arg(long)]
+        prior: PathBuf,
+        /// Reference points (random training pixels with depth).
+        #[arg(long, default_value_t = 4000)]
+        points: usize,
+        /// Source views per reference view.
+        #[arg(long, default_value_t = 3)]
+        k: usize,
+        /// nearest (the K views training uses) or random (K random training views: wider
+        /// baselines, more occlusion).
+        #[arg(long, default_value = "random")]
+        sources: String,
+        /// Half-length Δ of the prior's rendered interval (normalised units).
+        #[arg(long, default_value_t = 0.1)]
+        delta: f32,
+        /// Samples M in the interval.
+        #[arg(long, default_value_t = 64)]
+        samples: usize,
+        /// Colour threshold t0 (mean absolute RGB difference in [0, 1]).
+        #[arg(long, default_value_t = 0.02)]
+        t0: f32,
+        /// Random seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Print JSON instead of a Markdown table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Build (again) the self-contained report.html of a reconstruct or demo run folder.
     Report {
         /// The run folder (the --out of reconstruct or demo).
@@ -487,6 +522,35 @@ fn run(cli: Cli) -> Result<()> {
             }
             if json {
                 println!("{}", serde_json::to_string_pretty(&engine::bench::BenchReport { results })?);
+            }
+        }
+        Command::VisibilityCheck {
+            data: path,
+            prior: prior_path,
+            points,
+            k,
+            sources,
+            delta,
+            samples,
+            t0,
+            seed,
+            json,
+        } => {
+            let spread = match sources.as_str() {
+                "nearest" => surface::multiview::Sources::Nearest,
+                "random" => surface::multiview::Sources::Random,
+                other => anyhow::bail!("unknown --sources '{other}' (expected nearest or random)"),
+            };
+            let scene = data::load(&path, &data::LoadOptions::default())?;
+            let file = if prior_path.is_dir() { prior_path.join("prior.safetensors") } else { prior_path.clone() };
+            let frozen = prior::Prior::load(&file).with_context(|| format!("loading {}", file.display()))?;
+            let check = surface::multiview::Check { delta, samples, t0 };
+            let r = surface::multiview::evaluate_visibility(&scene, &frozen, &check, k, spread, points, seed)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                print!("{r}");
             }
         }
         Command::Report { run, scene } => {

@@ -43,6 +43,58 @@ pub struct SurfaceConfig {
     /// value over the run (0: no floor, s is only learned).
     #[serde(default)]
     pub s_floor_final: f32,
+    /// Multi-view consistency (paper §3.2): rays from source views towards each reference
+    /// ray's surface crossing join the batch when the visibility check passes.
+    #[serde(default)]
+    pub multiview: MultiviewConfig,
+}
+
+/// How a point's visibility from a source view is decided.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum VisibilityMethod {
+    /// The paper's check (Eq. 5–6): the prior rendered in [d* − Δ, d* + Δ] along the
+    /// source ray against the source pixel.
+    Prior,
+    /// The same rendering divided by its opacity (robust to a prior whose density is
+    /// spread over more than 2Δ).
+    PriorNormalized,
+    /// The reference pixel's colour against the source pixel's (as MVS does); also what
+    /// runs without a prior.
+    Projection,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MultiviewConfig {
+    pub enabled: bool,
+    /// Fraction of the run from which it applies (paper: 0.5).
+    pub from: f64,
+    /// Reference rays per step whose crossing is looked for (the first ones of the batch).
+    pub rays: usize,
+    /// Source views per reference view (K).
+    pub k: usize,
+    pub visibility: VisibilityMethod,
+    /// Half-length Δ (normalised units) and samples M of the local rendering, threshold t0
+    /// on the mean absolute RGB difference.
+    pub delta: f32,
+    pub samples: usize,
+    pub t0: f32,
+}
+
+impl Default for MultiviewConfig {
+    fn default() -> Self {
+        MultiviewConfig {
+            enabled: false,
+            from: 0.5,
+            rays: 128,
+            k: 3,
+            visibility: VisibilityMethod::Prior,
+            delta: 0.1,
+            samples: 64,
+            t0: 0.02,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -91,6 +143,10 @@ impl SurfaceConfig {
         }
         if !(0.0..=1.0).contains(&self.warmup) || !(0.0..=1.0).contains(&self.coarse_to_fine_until) {
             return Err("warmup and coarse_to_fine_until are fractions of the run (0–1)".into());
+        }
+        let mv = &self.multiview;
+        if !(0.0..=1.0).contains(&mv.from) || mv.samples == 0 || !(mv.delta > 0.0) || !(mv.t0 > 0.0) {
+            return Err("multiview: from is a fraction of the run (0–1); samples, delta and t0 must be > 0".into());
         }
         if self.mesh_resolution < 8 {
             return Err("mesh_resolution must be at least 8".into());

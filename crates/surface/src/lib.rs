@@ -10,6 +10,7 @@
 
 pub mod config;
 pub mod field;
+pub mod multiview;
 pub mod neus;
 pub mod train;
 

@@ -60,6 +60,10 @@ pub struct StepLog {
     pub s: f32,
     /// Whether the step was rejected (non-finite) and the state rolled back.
     pub rolled_back: bool,
+    /// Source-view rays added by the multi-view constraint (of `multiview_candidates`
+    /// projections that passed the visibility check).
+    pub multiview_rays: usize,
+    pub multiview_candidates: usize,
 }
 
 pub struct Trainer<'a> {
@@ -76,6 +80,7 @@ pub struct Trainer<'a> {
     /// Learning-rate multiplier (halved at each roll-back).
     pub lr_scale: f32,
     good: Option<(SdfField, [Adam; 4])>,
+    sources: crate::multiview::SourceViews,
 }
 
 /// Per-chunk results.
@@ -125,7 +130,10 @@ impl<'a> Trainer<'a> {
         let field = SdfField::new(fc, bbox.min, bbox.max, seed);
         let opt = adams(&field, &config, 0, 1.0);
         let good = Some((field.clone(), opt.clone()));
+        let poses: Vec<geom::Pose> = scene.frames.iter().map(|f| f.pose).collect();
+        let sources = crate::multiview::SourceViews::new(&poses, sampler.train_frames(), config.multiview.k, 60.0);
         Ok(Trainer {
+            sources,
             opt,
             field,
             sampler,
@@ -262,6 +270,99 @@ impl<'a> Trainer<'a> {
     }
 
     /// K + 1 stratified section ends per ray hitting the box (one jitter per ray).
+    /// The multi-view constraint's extra rays for this batch (paper §3.2): for the first
+    /// `multiview.rays` reference rays, the first SDF crossing p* (coarse samples, then four
+    /// regula-falsi steps), its projection into each of the reference frame's K source
+    /// views, the visibility check, and for each visible pair a ray from the source camera
+    /// through p* with the source pixel's (bilinear) colour as target. Also returns how
+    /// many projections were checked.
+    fn multiview_rays(&self, rays: &render::RayBatch) -> (render::RayBatch, usize) {
+        use crate::config::VisibilityMethod;
+        use crate::multiview::{bilinear, color_difference, first_crossings, project, Check};
+        let mv = &self.config.multiview;
+        let n = mv.rays.min(rays.len());
+        let mut out = render::RayBatch::with_capacity(n * mv.k);
+        if n == 0 {
+            return (out, 0);
+        }
+        let (o, d) = (&rays.origins[..3 * n], &rays.directions[..3 * n]);
+        let (ends, ts) = self.coarse_points(o, d, &vec![0.5; n]);
+        let mut pos = Vec::with_capacity(ts.len() * 3);
+        for r in 0..n {
+            for &t in &ts[ends[r] as usize..ends[r + 1] as usize] {
+                pos.extend((0..3).map(|a| o[3 * r + a] + t * d[3 * r + a]));
+            }
+        }
+        let mut vals = vec![0.0f32; ts.len()];
+        self.field.sdf(&pos, &mut vals);
+        let per_ray: Vec<(&[f32], &[f32])> = (0..n)
+            .map(|r| {
+                let (a, b) = (ends[r] as usize, ends[r + 1] as usize);
+                (&ts[a..b], &vals[a..b])
+            })
+            .collect();
+        let hits = first_crossings(
+            &per_ray,
+            |q| {
+                let p: Vec<f32> =
+                    q.iter().flat_map(|&(r, t)| (0..3).map(move |a| o[3 * r + a] + t * d[3 * r + a])).collect();
+                let mut v = vec![0.0f32; q.len()];
+                self.field.sdf(&p, &mut v);
+                v
+            },
+            4,
+            1e-4,
+        );
+        let scene = self.scene();
+        let norm = &scene.normalization;
+        // (reference ray, source frame, pixel position, source centre and p* in the normalised frame)
+        let mut cand = Vec::new();
+        for (r, hit) in hits.iter().enumerate() {
+            let Some(t) = *hit else { continue };
+            let p = [0, 1, 2].map(|a| o[3 * r + a] + t * d[3 * r + a]);
+            let pw = norm.to_world(glam::DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+            for &s in &self.sources.of_frame[rays.frames[r] as usize] {
+                let fs = &scene.frames[s];
+                let Some((px, _)) = project(&fs.intrinsics, &fs.pose, pw) else { continue };
+                let on = norm.to_normalized(fs.pose.center()).as_vec3().to_array();
+                cand.push((r, s, px, on, p));
+            }
+        }
+        let src: Vec<[f32; 3]> = cand.iter().map(|c| bilinear(&scene.images[c.1], c.2)).collect();
+        let method = if self.prior.is_none() { VisibilityMethod::Projection } else { mv.visibility };
+        let visible: Vec<bool> = match (method, self.prior) {
+            (VisibilityMethod::Prior | VisibilityMethod::PriorNormalized, Some(prior)) => {
+                let check = Check { delta: mv.delta, samples: mv.samples, t0: mv.t0 };
+                let pairs: Vec<([f32; 3], [f32; 3])> = cand.iter().map(|c| (c.3, c.4)).collect();
+                check
+                    .prior_colors(prior, &pairs)
+                    .into_iter()
+                    .zip(&src)
+                    .map(|((c, acc), sc)| {
+                        let c =
+                            if method == VisibilityMethod::PriorNormalized { c.map(|x| x / acc.max(1e-4)) } else { c };
+                        color_difference(c, *sc) < mv.t0
+                    })
+                    .collect()
+            }
+            _ => cand.iter().zip(&src).map(|(c, sc)| color_difference(rays.color(c.0), *sc) < mv.t0).collect(),
+        };
+        for ((c, sc), vis) in cand.iter().zip(&src).zip(&visible) {
+            if !vis {
+                continue;
+            }
+            let dv = glam::Vec3::from_array(c.4) - glam::Vec3::from_array(c.3);
+            let dir = dv.normalize_or_zero();
+            if dir == glam::Vec3::ZERO {
+                continue;
+            }
+            let fwd = scene.frames[c.1].pose.forward().as_vec3();
+            let pixel = [c.2.x as u32, c.2.y as u32];
+            out.push(c.3, dir.to_array(), *sc, dir.dot(fwd), c.1 as u32, pixel);
+        }
+        (out, cand.len())
+    }
+
     fn coarse_points(&self, origins: &[f32], dirs: &[f32], jitter: &[f32]) -> (Vec<u32>, Vec<f32>) {
         let k = self.config.sections;
         let mut ends = vec![0u32];
@@ -288,7 +389,14 @@ impl<'a> Trainer<'a> {
         self.set_active_levels();
         let cfg = self.config.clone();
         let mut rng = Rng::from_state(self.rng.state());
-        let rays = self.sampler.sample(cfg.batch_rays, &mut rng);
+        let mut rays = self.sampler.sample(cfg.batch_rays, &mut rng);
+        let (mut mv_added, mut mv_cand) = (0, 0);
+        if cfg.multiview.enabled && self.progress() >= cfg.multiview.from {
+            let (extra, cand) = self.multiview_rays(&rays);
+            mv_added = extra.len();
+            mv_cand = cand;
+            rays.append(&extra);
+        }
         let n_rays = rays.len();
         let jitter: Vec<f32> = (0..n_rays).map(|_| rng.uniform()).collect();
         let eik_pick: Vec<f32> = (0..n_rays).map(|_| rng.uniform()).collect();
@@ -467,6 +575,8 @@ impl<'a> Trainer<'a> {
             lambda_color: lam_c,
             s,
             rolled_back: false,
+            multiview_rays: mv_added,
+            multiview_candidates: mv_cand,
         };
         if !finite {
             self.roll_back();

@@ -117,3 +117,29 @@ fn a_non_finite_step_is_rolled_back() {
     let l = t.train_step().unwrap();
     assert!(!l.rolled_back && l.loss.is_finite());
 }
+
+#[test]
+fn multiview_rays_join_the_batch_once_a_surface_exists() {
+    let scene = tiny_room();
+    let prior = tiny_prior(&scene);
+    let mut cfg = tiny_config(60);
+    cfg.multiview.enabled = true;
+    cfg.multiview.from = 0.5;
+    cfg.multiview.rays = 64;
+    // A generous threshold: this faint prior and a 30-step surface are far from exact.
+    cfg.multiview.t0 = 0.2;
+    for method in [surface::config::VisibilityMethod::Projection, surface::config::VisibilityMethod::PriorNormalized] {
+        cfg.multiview.visibility = method;
+        let mut t = Trainer::new(&scene, cfg.clone(), Some(&prior), 5).unwrap();
+        let logs: Vec<surface::StepLog> = (0..60).map(|_| t.train_step().unwrap()).collect();
+        assert!(logs[..30].iter().all(|l| l.multiview_candidates == 0), "{method:?}: off before `from`");
+        let cand: usize = logs[30..].iter().map(|l| l.multiview_candidates).sum();
+        let added: usize = logs[30..].iter().map(|l| l.multiview_rays).sum();
+        println!("{method:?}: {cand} projections checked, {added} rays added");
+        // The inverted sphere has shrunk onto the walls by then: most reference rays cross it
+        // and project into a neighbour view.
+        assert!(cand > 30 * 64 / 4, "{method:?}: {cand} candidates");
+        assert!(added > 0 && added <= cand, "{method:?}: some, not all, pass the check");
+        assert!(logs.iter().all(|l| l.loss.is_finite() && !l.rolled_back));
+    }
+}
