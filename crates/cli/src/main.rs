@@ -249,6 +249,39 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The rows of the paper's Table 5 at one budget (base; base+mv+depth; prior; base+prior;
+    /// base+prior+mv; full-no-eikonal; full), each scored against the ground truth.
+    Ablate {
+        /// The dataset.
+        data: PathBuf,
+        /// Output folder (prior/, rows/NAME/, ablation.json); finished rows are kept.
+        #[arg(long)]
+        out: PathBuf,
+        /// Ground-truth mesh [default: DATA/mesh_gt.ply, as the built-in scenes write it].
+        #[arg(long)]
+        gt: Option<PathBuf>,
+        /// Surface iterations of every row [default: the preset's].
+        #[arg(long)]
+        budget: Option<usize>,
+        /// indoor or object [default: from where the cameras are].
+        #[arg(long)]
+        preset: Option<String>,
+        /// A surface configuration (TOML) to start every row from, instead of the preset.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Only these rows (comma-separated).
+        #[arg(long, value_delimiter = ',')]
+        rows: Vec<String>,
+        /// Evaluation protocol.
+        #[arg(long, default_value = "neural-rgbd")]
+        protocol: String,
+        /// Random seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Print {"rows": [...]} as JSON instead of Markdown.
+        #[arg(long)]
+        json: bool,
+    },
     /// Build (again) the self-contained report.html of a reconstruct or demo run folder.
     Report {
         /// The run folder (the --out of reconstruct or demo).
@@ -551,6 +584,54 @@ fn run(cli: Cli) -> Result<()> {
                 println!("{}", serde_json::to_string_pretty(&r)?);
             } else {
                 print!("{r}");
+            }
+        }
+        Command::Ablate { data: path, out, gt, budget, preset, config, rows, protocol, seed, json } => {
+            let kind = data::load(&path, &data::LoadOptions { decode: false, ..Default::default() })?.kind;
+            let indoor = match preset.as_deref() {
+                Some("indoor") => true,
+                Some("object") => false,
+                Some(p) => anyhow::bail!("unknown preset '{p}' (expected indoor or object)"),
+                None => kind == data::SceneKind::Indoor,
+            };
+            let gt = gt.unwrap_or_else(|| path.join("mesh_gt.ply"));
+            if !gt.is_file() {
+                anyhow::bail!("{}: no ground-truth mesh (give one with --gt)", gt.display());
+            }
+            let mut surf = match &config {
+                Some(p) => {
+                    let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+                    surface::SurfaceConfig::from_toml(&text, &p.display().to_string()).map_err(anyhow::Error::msg)?
+                }
+                None => surface::SurfaceConfig::preset(if indoor {
+                    surface::Preset::Indoor
+                } else {
+                    surface::Preset::Object
+                }),
+            };
+            if let Some(n) = budget {
+                surf.iterations = n;
+            }
+            let opts = pipeline::ablate::AblateOptions {
+                out,
+                prior: prior::config::PriorConfig::preset(if indoor {
+                    prior::config::Preset::Indoor
+                } else {
+                    prior::config::Preset::Object
+                }),
+                surface: surf,
+                gt,
+                protocol: protocol.parse()?,
+                downscale: 1,
+                seed,
+                rows,
+                quiet: false,
+            };
+            let table = pipeline::ablate::ablate(&path, &opts)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "rows": table }))?);
+            } else {
+                print!("{}", pipeline::ablate::markdown(&table));
             }
         }
         Command::Report { run, scene } => {

@@ -8,6 +8,8 @@
 //! `surface/metrics.json`) is not run again, and an interrupted stage continues from its
 //! last checkpoint, so the same command after a kill resumes where it stopped.
 
+pub mod ablate;
+
 use anyhow::{Context, Result};
 use serde::Serialize;
 use std::path::{Path, PathBuf};

@@ -47,6 +47,9 @@ pub struct SurfaceConfig {
     /// ray's surface crossing join the batch when the visibility check passes.
     #[serde(default)]
     pub multiview: MultiviewConfig,
+    /// Depth consistency (paper §3.3).
+    #[serde(default)]
+    pub depth: crate::depth::DepthConfig,
 }
 
 /// How a point's visibility from a source view is decided.
@@ -65,7 +68,7 @@ pub enum VisibilityMethod {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct MultiviewConfig {
     pub enabled: bool,
     /// Fraction of the run from which it applies (paper: 0.5).
@@ -147,6 +150,12 @@ impl SurfaceConfig {
         let mv = &self.multiview;
         if !(0.0..=1.0).contains(&mv.from) || mv.samples == 0 || !(mv.delta > 0.0) || !(mv.t0 > 0.0) {
             return Err("multiview: from is a fraction of the run (0–1); samples, delta and t0 must be > 0".into());
+        }
+        let dc = &self.depth;
+        if !(0.0..=1.0).contains(&dc.from) || dc.size < 2 || dc.stride == 0 || dc.patches == 0 || !(dc.weight >= 0.0) {
+            return Err(
+                "depth: from is a fraction of the run (0–1); size ≥ 2, stride ≥ 1, patches ≥ 1, weight ≥ 0".into()
+            );
         }
         if self.mesh_resolution < 8 {
             return Err("mesh_resolution must be at least 8".into());

@@ -9,6 +9,7 @@
 //! and `metrics.json`.
 
 pub mod config;
+pub mod depth;
 pub mod field;
 pub mod multiview;
 pub mod neus;

@@ -64,6 +64,10 @@ pub struct StepLog {
     /// projections that passed the visibility check).
     pub multiview_rays: usize,
     pub multiview_candidates: usize,
+    /// Depth-consistency loss (mean over the patches that passed both confidence signs)
+    /// and how many did.
+    pub depth: f32,
+    pub depth_patches: usize,
 }
 
 pub struct Trainer<'a> {
@@ -90,6 +94,7 @@ struct Chunk {
     sse: f64,
     sigma: f64,
     color: f64,
+    depth: f64,
     d_feat: Vec<f32>,
     g_sdf: Vec<f32>,
     g_col: Vec<f32>,
@@ -270,22 +275,10 @@ impl<'a> Trainer<'a> {
     }
 
     /// K + 1 stratified section ends per ray hitting the box (one jitter per ray).
-    /// The multi-view constraint's extra rays for this batch (paper §3.2): for the first
-    /// `multiview.rays` reference rays, the first SDF crossing p* (coarse samples, then four
-    /// regula-falsi steps), its projection into each of the reference frame's K source
-    /// views, the visibility check, and for each visible pair a ray from the source camera
-    /// through p* with the source pixel's (bilinear) colour as target. Also returns how
-    /// many projections were checked.
-    fn multiview_rays(&self, rays: &render::RayBatch) -> (render::RayBatch, usize) {
-        use crate::config::VisibilityMethod;
-        use crate::multiview::{bilinear, color_difference, first_crossings, project, Check};
-        let mv = &self.config.multiview;
-        let n = mv.rays.min(rays.len());
-        let mut out = render::RayBatch::with_capacity(n * mv.k);
-        if n == 0 {
-            return (out, 0);
-        }
-        let (o, d) = (&rays.origins[..3 * n], &rays.directions[..3 * n]);
+    /// Distance to the first surface crossing of each ray (no gradient): the SDF at the
+    /// coarse section ends, then four regula-falsi steps, each one batched evaluation.
+    fn crossings(&self, o: &[f32], d: &[f32]) -> Vec<Option<f32>> {
+        let n = o.len() / 3;
         let (ends, ts) = self.coarse_points(o, d, &vec![0.5; n]);
         let mut pos = Vec::with_capacity(ts.len() * 3);
         for r in 0..n {
@@ -301,7 +294,7 @@ impl<'a> Trainer<'a> {
                 (&ts[a..b], &vals[a..b])
             })
             .collect();
-        let hits = first_crossings(
+        crate::multiview::first_crossings(
             &per_ray,
             |q| {
                 let p: Vec<f32> =
@@ -312,7 +305,76 @@ impl<'a> Trainer<'a> {
             },
             4,
             1e-4,
+        )
+    }
+
+    /// Per depth-consistency patch (rays `k·n..(k+1)·n` of `pb`), |cos⟨n, d_i⟩| of each
+    /// ray when the patch counts: its centre ray crosses the surface, the patch's colours
+    /// are flat (sgn_c) and the prior's density around the crossing on the tangent plane
+    /// varies little (sgn_σ; always 1 without a prior). The normal n is the SDF's
+    /// central-difference gradient at the centre's crossing.
+    fn depth_patches(&self, pb: &render::RayBatch) -> Vec<Option<Vec<f32>>> {
+        let dc = &self.config.depth;
+        let p2 = (dc.size * dc.size) as usize;
+        let np = pb.len() / p2;
+        let centre = p2 / 2;
+        let (co, cd): (Vec<f32>, Vec<f32>) = (
+            (0..np).flat_map(|k| pb.origin(k * p2 + centre)).collect(),
+            (0..np).flat_map(|k| pb.direction(k * p2 + centre)).collect(),
         );
+        let hits = self.crossings(&co, &cd);
+        let mut pts = Vec::with_capacity(np * 3);
+        for k in 0..np {
+            let t = hits[k].unwrap_or(0.0);
+            pts.extend((0..3).map(|a| co[3 * k + a] + t * cd[3 * k + a]));
+        }
+        let h = self.fd_step();
+        let probes = crate::field::central_difference_probes(&pts, h);
+        let mut f = vec![0.0f32; probes.len() / 3];
+        self.field.sdf(&probes, &mut f);
+        let normals: Vec<f32> = (0..np)
+            .flat_map(|k| {
+                let g =
+                    glam::Vec3::new(f[6 * k] - f[6 * k + 1], f[6 * k + 2] - f[6 * k + 3], f[6 * k + 4] - f[6 * k + 5]);
+                g.normalize_or_zero().to_array()
+            })
+            .collect();
+        let flat_density: Vec<bool> = match self.prior {
+            Some(prior) => {
+                prior.density_variance(&pts, &normals, dc.probe_radius, dc.probes).iter().map(|v| *v < dc.t2).collect()
+            }
+            None => vec![true; np],
+        };
+        (0..np)
+            .map(|k| {
+                let n = glam::Vec3::from_slice(&normals[3 * k..3 * k + 3]);
+                let rays = k * p2..(k + 1) * p2;
+                let ok = hits[k].is_some()
+                    && n != glam::Vec3::ZERO
+                    && flat_density[k]
+                    && crate::depth::flat_color(&pb.colors[rays.start * 3..rays.end * 3], dc.t1);
+                ok.then(|| rays.map(|i| glam::Vec3::from_array(pb.direction(i)).dot(n).abs()).collect())
+            })
+            .collect()
+    }
+
+    /// The multi-view constraint's extra rays for this batch (paper §3.2): for the first
+    /// `multiview.rays` reference rays, the first SDF crossing p* (coarse samples, then four
+    /// regula-falsi steps), its projection into each of the reference frame's K source
+    /// views, the visibility check, and for each visible pair a ray from the source camera
+    /// through p* with the source pixel's (bilinear) colour as target. Also returns how
+    /// many projections were checked.
+    fn multiview_rays(&self, rays: &render::RayBatch) -> (render::RayBatch, usize) {
+        use crate::config::VisibilityMethod;
+        use crate::multiview::{bilinear, color_difference, project, Check};
+        let mv = &self.config.multiview;
+        let n = mv.rays.min(rays.len());
+        let mut out = render::RayBatch::with_capacity(n * mv.k);
+        if n == 0 {
+            return (out, 0);
+        }
+        let (o, d) = (&rays.origins[..3 * n], &rays.directions[..3 * n]);
+        let hits = self.crossings(o, d);
         let scene = self.scene();
         let norm = &scene.normalization;
         // (reference ray, source frame, pixel position, source centre and p* in the normalised frame)
@@ -397,6 +459,17 @@ impl<'a> Trainer<'a> {
             mv_cand = cand;
             rays.append(&extra);
         }
+        // Depth-consistency patches go last, each whole inside one chunk.
+        let n_plain = rays.len();
+        let p2 = (cfg.depth.size * cfg.depth.size) as usize;
+        let mut patch_cos: Vec<Option<Vec<f32>>> = Vec::new();
+        if cfg.depth.enabled && self.progress() >= cfg.depth.from {
+            let pb = self.sampler.sample_patches(cfg.depth.patches, cfg.depth.size, cfg.depth.stride, &mut rng)?;
+            patch_cos = self.depth_patches(&pb);
+            rays.append(&pb);
+        }
+        let n_active = patch_cos.iter().filter(|c| c.is_some()).count();
+        let lam_d = cfg.depth.weight / n_active.max(1) as f32;
         let n_rays = rays.len();
         let jitter: Vec<f32> = (0..n_rays).map(|_| rng.uniform()).collect();
         let eik_pick: Vec<f32> = (0..n_rays).map(|_| rng.uniform()).collect();
@@ -438,8 +511,12 @@ impl<'a> Trainer<'a> {
         for r in 0..n_rays {
             sec_off.push(sec_off[r] + ((ends[r + 1] - ends[r]) as usize).saturating_sub(1));
         }
-        let chunks: Vec<(usize, usize)> =
-            (0..n_rays).step_by(RAY_CHUNK).map(|a| (a, (a + RAY_CHUNK).min(n_rays))).collect();
+        let per = (RAY_CHUNK / p2.max(1)).max(1) * p2.max(1);
+        let chunks: Vec<(usize, usize)> = (0..n_plain)
+            .step_by(RAY_CHUNK)
+            .map(|a| (a, (a + RAY_CHUNK).min(n_plain)))
+            .chain((n_plain..n_rays).step_by(per).map(|a| (a, (a + per).min(n_rays))))
+            .collect();
         let parts: Vec<Chunk> = chunks
             .par_iter()
             .map_init(FieldWs::default, |ws, &(ra, rb)| {
@@ -482,7 +559,20 @@ impl<'a> Trainer<'a> {
                     ch.sse += (e * e) as f64;
                     *d = inv * e.signum();
                 }
-                let rg = RenderGrads { color: Some(&dcol), ..Default::default() };
+                // Depth consistency on the patches in this chunk.
+                let mut ddepth = vec![0.0f32; rb - ra];
+                if rb > n_plain && n_active > 0 {
+                    for start in (ra.max(n_plain)..rb).step_by(p2) {
+                        let Some(cos) = &patch_cos[(start - n_plain) / p2] else { continue };
+                        let local = start - ra..start - ra + p2;
+                        let (l, g) = crate::depth::patch_loss(cfg.depth.variant, &r_out.depth[local.clone()], cos);
+                        ch.depth += l as f64;
+                        for (d, gi) in ddepth[local].iter_mut().zip(g) {
+                            *d = lam_d * gi;
+                        }
+                    }
+                }
+                let rg = RenderGrads { color: Some(&dcol), depth: Some(&ddepth), ..Default::default() };
                 let sg = render_alpha_backward(&sec_local, &t_mid, &alpha, &rgb, &opts, &rg);
                 let mut d_alpha = sg.opacity;
                 let mut d_rgb = sg.color;
@@ -538,7 +628,7 @@ impl<'a> Trainer<'a> {
         // Reduce.
         let mut g_sdf = eik_g;
         let mut g_col = vec![0.0f32; self.field.color_mlp.grad_len()];
-        let (mut l1, mut sse, mut sig, mut col, mut dls) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut l1, mut sse, mut sig, mut col, mut dls, mut dep) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         let mut d_feat = Vec::with_capacity(pos.len() / 3 * fd_dim + eik_feat.len());
         for p in parts {
             engine::parallel::add_assign(&mut g_sdf, &p.g_sdf);
@@ -548,6 +638,7 @@ impl<'a> Trainer<'a> {
             sig += p.sigma;
             col += p.color;
             dls += p.d_log_s;
+            dep += p.depth;
             d_feat.extend(p.d_feat);
         }
         d_feat.extend(eik_feat);
@@ -560,7 +651,8 @@ impl<'a> Trainer<'a> {
         let rgb = (l1 / (3 * n_rays.max(1)) as f64) as f32;
         let sigma = (sig / n_sup as f64) as f32;
         let color = (col / (3.0 * n_occ as f64)) as f32;
-        let loss = rgb + lam_s * sigma + lam_c * color + cfg.lambda_eikonal * eik_loss;
+        let depth = (dep / n_active.max(1) as f64) as f32;
+        let loss = rgb + lam_s * sigma + lam_c * color + cfg.lambda_eikonal * eik_loss + cfg.depth.weight * depth;
         let finite =
             loss.is_finite() && dls.is_finite() && g_grid.iter().chain(&g_sdf_p).chain(&g_col_p).all(|v| v.is_finite());
         let mut log = StepLog {
@@ -577,6 +669,8 @@ impl<'a> Trainer<'a> {
             rolled_back: false,
             multiview_rays: mv_added,
             multiview_candidates: mv_cand,
+            depth,
+            depth_patches: n_active,
         };
         if !finite {
             self.roll_back();

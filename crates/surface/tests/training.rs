@@ -119,7 +119,7 @@ fn a_non_finite_step_is_rolled_back() {
 }
 
 #[test]
-fn multiview_rays_join_the_batch_once_a_surface_exists() {
+fn multiview_rays_and_depth_patches_join_the_batch_once_a_surface_exists() {
     let scene = tiny_room();
     let prior = tiny_prior(&scene);
     let mut cfg = tiny_config(60);
@@ -130,6 +130,11 @@ fn multiview_rays_join_the_batch_once_a_surface_exists() {
     cfg.multiview.t0 = 0.2;
     for method in [surface::config::VisibilityMethod::Projection, surface::config::VisibilityMethod::PriorNormalized] {
         cfg.multiview.visibility = method;
+        // Depth consistency alongside, in the first run (the prior's density varies a lot
+        // after 200 steps, so sgn_σ is relaxed).
+        cfg.depth.enabled = method == surface::config::VisibilityMethod::Projection;
+        cfg.depth.from = 0.5;
+        cfg.depth.t2 = 1e3;
         let mut t = Trainer::new(&scene, cfg.clone(), Some(&prior), 5).unwrap();
         let logs: Vec<surface::StepLog> = (0..60).map(|_| t.train_step().unwrap()).collect();
         assert!(logs[..30].iter().all(|l| l.multiview_candidates == 0), "{method:?}: off before `from`");
@@ -141,5 +146,14 @@ fn multiview_rays_join_the_batch_once_a_surface_exists() {
         assert!(cand > 30 * 64 / 4, "{method:?}: {cand} candidates");
         assert!(added > 0 && added <= cand, "{method:?}: some, not all, pass the check");
         assert!(logs.iter().all(|l| l.loss.is_finite() && !l.rolled_back));
+        let patches: usize = logs.iter().map(|l| l.depth_patches).sum();
+        if cfg.depth.enabled {
+            println!("depth: {patches} patches counted, last term {:.2e}", logs[59].depth);
+            assert!(logs[..30].iter().all(|l| l.depth_patches == 0));
+            assert!(patches > 30, "flat patches on walls and floor count: {patches}");
+            assert!(logs.iter().all(|l| l.depth.is_finite() && l.depth >= 0.0));
+        } else {
+            assert_eq!(patches, 0);
+        }
     }
 }

@@ -1,0 +1,175 @@
+//! Depth consistency (paper §3.3, Eq. 7–8): within a small patch of neighbouring pixels on
+//! a textureless, confidently flat part of the scene, the rendered depths must describe
+//! one plane.
+//!
+//! Two forms of the per-ray quantity q_i compared across the patch (n the surface normal
+//! at the patch centre's crossing, d_i the unit ray directions, D̂_i the rendered depths
+//! along the rays):
+//! * [`Variant::Plane`] (default): q_i = D̂_i·|d_i·n|, the distance of the ray's surface
+//!   point from the plane through the camera centre orthogonal to n. It is the same for
+//!   every ray exactly when the points lie on one plane with normal n, whatever the plane's
+//!   tilt: zero on any plane, positive on a bump.
+//! * [`Variant::Cosine`]: q_i = (D̂_i − D̄)·cos⟨n, d_i⟩, Eq. 7 as printed. Distances along
+//!   diverging rays differ across a patch even on a plane, the more so the more the plane
+//!   is tilted, so it is not zero there and pulls tilted planes towards fronto-parallel
+//!   ones; kept for comparison.
+//!
+//! The loss of a patch is the mean of (q_i − q̄)² (Cosine: of q_i², q already centred), and
+//! each patch counts only when both confidence signs are 1: the colour spread of the patch
+//! in the image below t1 (sgn_c) and the variance of the prior's density around the
+//! crossing on its tangent plane below t2 (sgn_σ).
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Variant {
+    Plane,
+    Cosine,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DepthConfig {
+    pub enabled: bool,
+    /// Fraction of the run from which it applies (paper: 0.75).
+    pub from: f64,
+    /// λ4 (paper: 0.5).
+    pub weight: f32,
+    /// Patches per step, their side in rays and the pixel stride between rays.
+    pub patches: usize,
+    pub size: u32,
+    pub stride: u32,
+    /// sgn_c: the patch's colour standard deviation (mean over R, G, B, in [0, 1]) must be
+    /// below t1 (0.04 ≈ the 10/255 of the authors' draft).
+    pub t1: f32,
+    /// sgn_σ: the prior density's variance over `probes` points on a circle of
+    /// `probe_radius` (normalised units) in the tangent plane must be below t2.
+    pub t2: f32,
+    pub probe_radius: f32,
+    pub probes: usize,
+    pub variant: Variant,
+}
+
+impl Default for DepthConfig {
+    fn default() -> Self {
+        DepthConfig {
+            enabled: false,
+            from: 0.75,
+            weight: 0.5,
+            patches: 32,
+            size: 3,
+            stride: 4,
+            t1: 0.04,
+            t2: 0.1,
+            probe_radius: 0.02,
+            probes: 8,
+            variant: Variant::Plane,
+        }
+    }
+}
+
+/// Loss of one patch and its gradient with respect to each rendered depth, given the
+/// depths and |cos⟨n, d_i⟩| (held constant: the normal is not differentiated).
+pub fn patch_loss(variant: Variant, depths: &[f32], cos: &[f32]) -> (f32, Vec<f32>) {
+    let n = depths.len();
+    if n < 2 {
+        return (0.0, vec![0.0; n]);
+    }
+    let nf = n as f32;
+    match variant {
+        Variant::Plane => {
+            let q: Vec<f32> = depths.iter().zip(cos).map(|(d, c)| d * c).collect();
+            let mean = q.iter().sum::<f32>() / nf;
+            let loss = q.iter().map(|x| (x - mean) * (x - mean)).sum::<f32>() / nf;
+            // Σ_i (q_i − q̄) = 0, so ∂/∂q_j = 2 (q_j − q̄) / n.
+            let grad = q.iter().zip(cos).map(|(x, c)| 2.0 * (x - mean) / nf * c).collect();
+            (loss, grad)
+        }
+        Variant::Cosine => {
+            let mean = depths.iter().sum::<f32>() / nf;
+            let e: Vec<f32> = depths.iter().zip(cos).map(|(d, c)| (d - mean) * c).collect();
+            let loss = e.iter().map(|x| x * x).sum::<f32>() / nf;
+            // ∂/∂D_j = 2/n [ e_j c_j − (1/n) Σ_i e_i c_i ].
+            let s: f32 = e.iter().zip(cos).map(|(x, c)| x * c).sum::<f32>() / nf;
+            let grad = e.iter().zip(cos).map(|(x, c)| 2.0 / nf * (x * c - s)).collect();
+            (loss, grad)
+        }
+    }
+}
+
+/// sgn_c of a patch from its target colours (n × 3): the mean over channels of the
+/// per-channel standard deviation, below `t1`.
+pub fn flat_color(colors: &[f32], t1: f32) -> bool {
+    let n = colors.len() / 3;
+    if n == 0 {
+        return false;
+    }
+    let mut sd = 0.0f32;
+    for ch in 0..3 {
+        let mean = (0..n).map(|i| colors[i * 3 + ch]).sum::<f32>() / n as f32;
+        let var = (0..n).map(|i| (colors[i * 3 + ch] - mean).powi(2)).sum::<f32>() / n as f32;
+        sd += var.sqrt();
+    }
+    sd / 3.0 < t1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use engine::gradcheck::{check, Tolerance};
+
+    /// Depths along 3×3 rays from the origin to the plane n·x = h.
+    fn plane_depths(n: [f32; 3], h: f32, bump: f32) -> (Vec<f32>, Vec<f32>) {
+        let nn = glam::Vec3::from_array(n).normalize();
+        let mut d = Vec::new();
+        let mut c = Vec::new();
+        for r in 0..3 {
+            for k in 0..3 {
+                let dir = glam::Vec3::new((k as f32 - 1.0) * 0.05, (r as f32 - 1.0) * 0.05, 1.0).normalize();
+                let cos = dir.dot(nn).abs();
+                let extra = if r == 1 && k == 1 { bump } else { 0.0 };
+                d.push(h / cos + extra);
+                c.push(cos);
+            }
+        }
+        (d, c)
+    }
+
+    #[test]
+    fn zero_on_any_plane_positive_on_a_bump() {
+        for n in [[0.0, 0.0, 1.0], [0.3, -0.2, 1.0], [0.8, 0.1, 0.6]] {
+            let (d, c) = plane_depths(n, 2.0, 0.0);
+            let (l, _) = patch_loss(Variant::Plane, &d, &c);
+            assert!(l < 1e-9, "plane {n:?}: {l}");
+            let (d, c) = plane_depths(n, 2.0, 0.05);
+            assert!(patch_loss(Variant::Plane, &d, &c).0 > 1e-5, "bump on {n:?}");
+            assert!(patch_loss(Variant::Cosine, &d, &c).0 > 1e-5);
+        }
+        // Eq. 7 as printed is not zero on a plane, and grows with the plane's tilt.
+        let (d, c) = plane_depths([0.0, 0.0, 1.0], 2.0, 0.0);
+        let front = patch_loss(Variant::Cosine, &d, &c).0;
+        let (d, c) = plane_depths([0.8, 0.1, 0.6], 2.0, 0.0);
+        let tilted = patch_loss(Variant::Cosine, &d, &c).0;
+        assert!(front > 0.0 && tilted > 100.0 * front, "fronto-parallel {front}, tilted {tilted}");
+    }
+
+    #[test]
+    fn gradients_match_central_differences() {
+        let (d, c) = plane_depths([0.3, -0.2, 1.0], 2.0, 0.07);
+        for v in [Variant::Plane, Variant::Cosine] {
+            let eval = |_p: &[f32], x: &[f32]| vec![patch_loss(v, x, &c).0];
+            let analytic =
+                |_p: &[f32], x: &[f32], r: &[f32]| (vec![], patch_loss(v, x, &c).1.iter().map(|g| g * r[0]).collect());
+            check(&format!("{v:?}"), &[], &d, eval, analytic, Tolerance::default()).unwrap();
+        }
+    }
+
+    #[test]
+    fn colour_confidence() {
+        let flat: Vec<f32> = (0..9).flat_map(|i| [0.5 + 0.002 * i as f32, 0.4, 0.3]).collect();
+        assert!(flat_color(&flat, 0.04));
+        let edge: Vec<f32> = (0..9).flat_map(|i| if i < 4 { [0.9, 0.9, 0.9] } else { [0.1, 0.1, 0.1] }).collect();
+        assert!(!flat_color(&edge, 0.04));
+    }
+}
