@@ -345,6 +345,19 @@ enum BenchWhat {
     },
 }
 
+/// Whether the indoor presets apply: `--preset` when given, else where the cameras are.
+fn is_indoor(path: &std::path::Path, preset: Option<&str>, downscale: u32) -> Result<bool> {
+    Ok(match preset {
+        Some("indoor") => true,
+        Some("object") => false,
+        Some(p) => anyhow::bail!("unknown preset '{p}' (expected indoor or object)"),
+        None => {
+            let opts = data::LoadOptions { decode: false, downscale, ..Default::default() };
+            data::load(path, &opts)?.kind == data::SceneKind::Indoor
+        }
+    })
+}
+
 fn synth_config(kind: SynthKind, views: Option<usize>, width: u32, height: u32, seed: u64) -> synth::SynthConfig {
     let mut cfg = match kind {
         SynthKind::Room => synth::SynthConfig::room(),
@@ -587,13 +600,7 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::Ablate { data: path, out, gt, budget, preset, config, rows, protocol, seed, json } => {
-            let kind = data::load(&path, &data::LoadOptions { decode: false, ..Default::default() })?.kind;
-            let indoor = match preset.as_deref() {
-                Some("indoor") => true,
-                Some("object") => false,
-                Some(p) => anyhow::bail!("unknown preset '{p}' (expected indoor or object)"),
-                None => kind == data::SceneKind::Indoor,
-            };
+            let indoor = is_indoor(&path, preset.as_deref(), 1)?;
             let gt = gt.unwrap_or_else(|| path.join("mesh_gt.ply"));
             if !gt.is_file() {
                 anyhow::bail!("{}: no ground-truth mesh (give one with --gt)", gt.display());
@@ -685,13 +692,7 @@ fn run(cli: Cli) -> Result<()> {
             mesh_res,
         } => {
             let quality: pipeline::Quality = quality.parse()?;
-            let kind = data::load(&path, &data::LoadOptions { decode: false, downscale, ..Default::default() })?.kind;
-            let indoor = match preset.as_deref() {
-                Some("indoor") => true,
-                Some("object") => false,
-                Some(p) => anyhow::bail!("unknown preset '{p}' (expected indoor or object)"),
-                None => kind == data::SceneKind::Indoor,
-            };
+            let indoor = is_indoor(&path, preset.as_deref(), downscale)?;
             let mut opts = pipeline::Options {
                 out: out.clone(),
                 prior: prior::config::PriorConfig::preset(if indoor {

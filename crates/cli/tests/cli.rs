@@ -318,3 +318,47 @@ fn reconstruct_resumes_after_a_kill_and_writes_metrics_and_report() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("ultra"), "{}", stderr(&o));
 }
+
+#[test]
+fn ablate_prints_every_row_as_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("room");
+    assert!(synth(&data, "room", 9, 40, 30).status.success());
+    // A tiny surface configuration for every row: few iterations, coarse mesh; both
+    // contributions from early on so that they run.
+    let mut cfg = surface::SurfaceConfig::preset(surface::Preset::Indoor);
+    cfg.iterations = 24;
+    cfg.batch_rays = 128;
+    cfg.sections = 24;
+    cfg.mesh_resolution = 40;
+    cfg.multiview.from = 0.5;
+    cfg.multiview.rays = 32;
+    cfg.depth.from = 0.5;
+    cfg.depth.patches = 8;
+    let cfg_path = dir.path().join("surface.toml");
+    std::fs::write(&cfg_path, cfg.to_toml()).unwrap();
+    let out = dir.path().join("ablation");
+    let o = nerfprior(&[
+        "ablate",
+        data.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--config",
+        cfg_path.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = json(&o);
+    let rows = v["rows"].as_array().unwrap();
+    let names: Vec<&str> = rows.iter().map(|r| r["row"].as_str().unwrap()).collect();
+    assert_eq!(names, ["base", "base+mv+depth", "prior", "base+prior", "base+prior+mv", "full-no-eikonal", "full"]);
+    for r in rows {
+        for k in ["chamfer", "normal_consistency", "fscore", "fscore_2cm", "objects_fscore"] {
+            assert!(r[k].is_number(), "{}: {k} missing in {r}", r["row"]);
+        }
+    }
+    assert!(out.join("ablation.json").is_file());
+    let o = nerfprior(&["ablate", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--rows", "nope"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("nope"), "{}", stderr(&o));
+}

@@ -106,6 +106,13 @@ pub struct Metrics {
     pub objects_fscore_2cm: Option<f64>,
     pub objects_accuracy: Option<f64>,
     pub objects_completeness: Option<f64>,
+    /// Root-mean-square distance of the predicted points lying on the room's structure
+    /// (nearest ground-truth point on a wall, floor or ceiling, within twice the threshold)
+    /// to it: how flat and well placed the walls are (labelled ground truth only). The
+    /// ground truth is a point sample, so this includes its spacing (~0.3 cm at 1 point per
+    /// cm²).
+    #[serde(default)]
+    pub structure_rms: Option<f64>,
     /// Number of points compared.
     pub points_pred: usize,
     pub points_gt: usize,
@@ -165,6 +172,9 @@ impl std::fmt::Display for Metrics {
             }
             if let Some(c) = self.objects_completeness {
                 dist(&mut rows, "objects completeness", c);
+            }
+            if let Some(r) = self.structure_rms {
+                dist(&mut rows, "walls/floor/ceiling RMS", r);
             }
         }
         if let Some(cap) = self.distance_cap {
@@ -319,6 +329,7 @@ pub(crate) fn compare(pred: &PointSet, gt: &PointSet, spec: &CompareSpec) -> Met
         objects_fscore_2cm: None,
         objects_accuracy: None,
         objects_completeness: None,
+        structure_rms: None,
         points_pred: pred.points.len(),
         points_gt: gt.points.len(),
         points_objects_pred: None,
@@ -334,6 +345,13 @@ pub(crate) fn compare(pred: &PointSet, gt: &PointSet, spec: &CompareSpec) -> Met
     };
 
     if let Some(labels) = &gt.labels {
+        let near = 2.0 * spec.threshold;
+        let (ss, n_s) = acc_nn
+            .par_iter()
+            .filter(|x| label::is_structure(labels[x.index as usize]) && x.distance as f64 <= near)
+            .map(|x| ((x.distance as f64).powi(2), 1usize))
+            .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        m.structure_rms = (n_s > 0).then(|| (ss / n_s as f64).sqrt() * s);
         let gt_obj = |i: usize| labels[i] == label::OBJECT;
         let n_gt_obj = (0..labels.len()).into_par_iter().filter(|&i| gt_obj(i)).count();
         if n_gt_obj > 0 {
@@ -418,5 +436,25 @@ mod tests {
         assert_eq!(m.objects_fscore, Some(1.0));
         assert_eq!(m.objects_fscore_2cm, Some(0.0));
         assert!((m.objects_accuracy.unwrap() - 0.03).abs() < 1e-6);
+        // Only the wall point counts for the structure RMS (exact here).
+        assert!(m.structure_rms.unwrap() < 1e-6);
+    }
+
+    #[test]
+    fn structure_rms_of_an_offset_wall() {
+        // A wall sampled on a 1 cm grid; the prediction 1 cm and 3 cm in front of it, and a
+        // stray point 50 cm away that is not on the wall (left out).
+        let mut gt_pts = Vec::new();
+        for i in 0..50 {
+            for j in 0..50 {
+                gt_pts.push([i as f32 * 0.01, j as f32 * 0.01, 0.0]);
+            }
+        }
+        let n = gt_pts.len();
+        let gt = set(gt_pts, Some(vec![label::WALL; n]));
+        let pred = set(vec![[0.2, 0.2, 0.01], [0.3, 0.3, 0.03], [0.2, 0.2, 0.5]], None);
+        let m = compare(&pred, &gt, &spec(false));
+        let want = ((0.01f64.powi(2) + 0.03f64.powi(2)) / 2.0).sqrt();
+        assert!((m.structure_rms.unwrap() - want).abs() < 1e-6, "{:?} vs {want}", m.structure_rms);
     }
 }

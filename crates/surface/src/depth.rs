@@ -14,7 +14,7 @@
 //!   is tilted, so it is not zero there and pulls tilted planes towards fronto-parallel
 //!   ones; kept for comparison.
 //!
-//! The loss of a patch is the mean of (q_i − q̄)² (Cosine: of q_i², q already centred), and
+//! The loss of a patch is the mean of |q_i − q̄| (Cosine: of |q_i|, q already centred), and
 //! each patch counts only when both confidence signs are 1: the colour spread of the patch
 //! in the image below t1 (sgn_c) and the variance of the prior's density around the
 //! crossing on its tangent plane below t2 (sgn_σ).
@@ -70,32 +70,43 @@ impl Default for DepthConfig {
 }
 
 /// Loss of one patch and its gradient with respect to each rendered depth, given the
-/// depths and |cos⟨n, d_i⟩| (held constant: the normal is not differentiated).
+/// depths and |cos⟨n, d_i⟩| (held constant: the normal is not differentiated). Eq. 7 sums
+/// ‖·‖₂ of a scalar per ray, i.e. absolute values: the loss is the mean over the patch of
+/// |q_i − q̄| (a squared form was tried first and its gradients, ∝ the deviation, vanished
+/// at the centimetre deviations that matter).
 pub fn patch_loss(variant: Variant, depths: &[f32], cos: &[f32]) -> (f32, Vec<f32>) {
     let n = depths.len();
     if n < 2 {
         return (0.0, vec![0.0; n]);
     }
     let nf = n as f32;
-    match variant {
+    // e_i = q_i − q̄ with q_i = D_i·c_i (Plane), or e_i = (D_i − D̄)·c_i (Cosine).
+    let e: Vec<f32> = match variant {
         Variant::Plane => {
             let q: Vec<f32> = depths.iter().zip(cos).map(|(d, c)| d * c).collect();
             let mean = q.iter().sum::<f32>() / nf;
-            let loss = q.iter().map(|x| (x - mean) * (x - mean)).sum::<f32>() / nf;
-            // Σ_i (q_i − q̄) = 0, so ∂/∂q_j = 2 (q_j − q̄) / n.
-            let grad = q.iter().zip(cos).map(|(x, c)| 2.0 * (x - mean) / nf * c).collect();
-            (loss, grad)
+            q.iter().map(|x| x - mean).collect()
         }
         Variant::Cosine => {
             let mean = depths.iter().sum::<f32>() / nf;
-            let e: Vec<f32> = depths.iter().zip(cos).map(|(d, c)| (d - mean) * c).collect();
-            let loss = e.iter().map(|x| x * x).sum::<f32>() / nf;
-            // ∂/∂D_j = 2/n [ e_j c_j − (1/n) Σ_i e_i c_i ].
-            let s: f32 = e.iter().zip(cos).map(|(x, c)| x * c).sum::<f32>() / nf;
-            let grad = e.iter().zip(cos).map(|(x, c)| 2.0 / nf * (x * c - s)).collect();
-            (loss, grad)
+            depths.iter().zip(cos).map(|(d, c)| (d - mean) * c).collect()
         }
-    }
+    };
+    let loss = e.iter().map(|x| x.abs()).sum::<f32>() / nf;
+    let sg: Vec<f32> = e.iter().map(|x| x.signum()).collect();
+    let grad = match variant {
+        // ∂/∂D_j = c_j/n · (sgn e_j − (1/n) Σ_i sgn e_i).
+        Variant::Plane => {
+            let m = sg.iter().sum::<f32>() / nf;
+            sg.iter().zip(cos).map(|(s, c)| c / nf * (s - m)).collect()
+        }
+        // ∂/∂D_j = 1/n · (sgn e_j · c_j − (1/n) Σ_i sgn e_i · c_i).
+        Variant::Cosine => {
+            let m = sg.iter().zip(cos).map(|(s, c)| s * c).sum::<f32>() / nf;
+            sg.iter().zip(cos).map(|(s, c)| (s * c - m) / nf).collect()
+        }
+    };
+    (loss, grad)
 }
 
 /// sgn_c of a patch from its target colours (n × 3): the mean over channels of the
@@ -141,17 +152,17 @@ mod tests {
         for n in [[0.0, 0.0, 1.0], [0.3, -0.2, 1.0], [0.8, 0.1, 0.6]] {
             let (d, c) = plane_depths(n, 2.0, 0.0);
             let (l, _) = patch_loss(Variant::Plane, &d, &c);
-            assert!(l < 1e-9, "plane {n:?}: {l}");
+            assert!(l < 1e-6, "plane {n:?}: {l}");
             let (d, c) = plane_depths(n, 2.0, 0.05);
-            assert!(patch_loss(Variant::Plane, &d, &c).0 > 1e-5, "bump on {n:?}");
-            assert!(patch_loss(Variant::Cosine, &d, &c).0 > 1e-5);
+            assert!(patch_loss(Variant::Plane, &d, &c).0 > 1e-3, "bump on {n:?}");
+            assert!(patch_loss(Variant::Cosine, &d, &c).0 > 1e-3);
         }
         // Eq. 7 as printed is not zero on a plane, and grows with the plane's tilt.
         let (d, c) = plane_depths([0.0, 0.0, 1.0], 2.0, 0.0);
         let front = patch_loss(Variant::Cosine, &d, &c).0;
         let (d, c) = plane_depths([0.8, 0.1, 0.6], 2.0, 0.0);
         let tilted = patch_loss(Variant::Cosine, &d, &c).0;
-        assert!(front > 0.0 && tilted > 100.0 * front, "fronto-parallel {front}, tilted {tilted}");
+        assert!(front > 0.0 && tilted > 10.0 * front, "fronto-parallel {front}, tilted {tilted}");
     }
 
     #[test]
