@@ -263,6 +263,9 @@ enum Command {
         /// Surface iterations of every row [default: the preset's].
         #[arg(long)]
         budget: Option<usize>,
+        /// Prior iterations [default: the preset's].
+        #[arg(long)]
+        prior_iters: Option<usize>,
         /// indoor or object [default: from where the cameras are].
         #[arg(long)]
         preset: Option<String>,
@@ -599,7 +602,7 @@ fn run(cli: Cli) -> Result<()> {
                 print!("{r}");
             }
         }
-        Command::Ablate { data: path, out, gt, budget, preset, config, rows, protocol, seed, json } => {
+        Command::Ablate { data: path, out, gt, budget, prior_iters, preset, config, rows, protocol, seed, json } => {
             let indoor = is_indoor(&path, preset.as_deref(), 1)?;
             let gt = gt.unwrap_or_else(|| path.join("mesh_gt.ply"));
             if !gt.is_file() {
@@ -619,13 +622,17 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(n) = budget {
                 surf.iterations = n;
             }
+            let mut prior_cfg = prior::config::PriorConfig::preset(if indoor {
+                prior::config::Preset::Indoor
+            } else {
+                prior::config::Preset::Object
+            });
+            if let Some(n) = prior_iters {
+                prior_cfg.iterations = n;
+            }
             let opts = pipeline::ablate::AblateOptions {
                 out,
-                prior: prior::config::PriorConfig::preset(if indoor {
-                    prior::config::Preset::Indoor
-                } else {
-                    prior::config::Preset::Object
-                }),
+                prior: prior_cfg,
                 surface: surf,
                 gt,
                 protocol: protocol.parse()?,

@@ -269,7 +269,7 @@ fn reconstruct_resumes_after_a_kill_and_writes_metrics_and_report() {
         "--gt",
         gt.to_str().unwrap(),
         "--prior-iters",
-        "40",
+        "150",
         "--surface-iters",
         "300",
         "--mesh-res",
@@ -345,6 +345,11 @@ fn ablate_prints_every_row_as_json() {
         out.to_str().unwrap(),
         "--config",
         cfg_path.to_str().unwrap(),
+        "--prior-iters",
+        "150",
+        // The replica protocol (frustum culling, 200 k samples) keeps seven evaluations short.
+        "--protocol",
+        "replica",
         "--json",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));

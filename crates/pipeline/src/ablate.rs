@@ -40,8 +40,9 @@ pub struct AblateOptions {
 #[derive(Debug, Clone, Serialize)]
 pub struct Row {
     pub row: String,
-    pub chamfer: f64,
-    pub normal_consistency: f64,
+    /// `None` when the row produced an empty mesh (its F-scores are then 0).
+    pub chamfer: Option<f64>,
+    pub normal_consistency: Option<f64>,
     pub fscore: f64,
     pub fscore_2cm: Option<f64>,
     pub objects_fscore: Option<f64>,
@@ -152,14 +153,30 @@ pub fn ablate(data: &Path, opts: &AblateOptions) -> Result<Vec<Row>> {
                 (dir.join("mesh.ply"), m["train_seconds"].as_f64().unwrap_or(0.0))
             }
         };
+        let empty = geom::read_mesh(&mesh)?.faces.is_empty();
+        if empty {
+            if !opts.quiet {
+                eprintln!("ablation row {name}: the mesh is empty (scored F = 0)");
+            }
+            out.push(Row {
+                row: name.clone(),
+                chamfer: None,
+                normal_consistency: None,
+                fscore: 0.0,
+                fscore_2cm: Some(0.0),
+                objects_fscore: Some(0.0),
+                train_seconds: secs,
+            });
+            continue;
+        }
         let e = score(&mesh, &scene, opts)?;
         let v = serde_json::to_value(&e)?;
         let f = |k: &str| v.get(k).and_then(|x| x.as_f64());
         out.push(Row {
             row: name.clone(),
-            chamfer: f("chamfer").unwrap_or(f64::NAN),
-            normal_consistency: f("normal_consistency").unwrap_or(f64::NAN),
-            fscore: f("fscore").unwrap_or(f64::NAN),
+            chamfer: f("chamfer"),
+            normal_consistency: f("normal_consistency"),
+            fscore: f("fscore").unwrap_or(0.0),
             fscore_2cm: f("fscore_2cm"),
             objects_fscore: f("objects_fscore"),
             train_seconds: secs,
@@ -179,10 +196,10 @@ pub fn markdown(rows: &[Row]) -> String {
     );
     for r in rows {
         s += &format!(
-            "| {} | {:.4} | {:.3} | {:.3} | {} | {} | {:.0} s |\n",
+            "| {} | {} | {} | {:.3} | {} | {} | {:.0} s |\n",
             r.row,
-            r.chamfer,
-            r.normal_consistency,
+            r.chamfer.map(|x| format!("{x:.4}")).unwrap_or_else(|| "– (empty)".into()),
+            opt(r.normal_consistency),
             r.fscore,
             opt(r.fscore_2cm),
             opt(r.objects_fscore),
