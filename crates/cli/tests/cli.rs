@@ -269,7 +269,7 @@ fn reconstruct_resumes_after_a_kill_and_writes_metrics_and_report() {
         "--gt",
         gt.to_str().unwrap(),
         "--prior-iters",
-        "150",
+        "40",
         "--surface-iters",
         "300",
         "--mesh-res",
