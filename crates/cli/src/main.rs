@@ -549,10 +549,8 @@ fn run(cli: Cli) -> Result<()> {
                     .frames
                     .get(i)
                     .with_context(|| format!("frame {i}: the scene has {} frames", scene.frames.len()))?;
-                let px = eval::view::render(&m, &bvh, &f.intrinsics, &f.pose, shading);
-                let img = data::image::Image8 { width: f.intrinsics.width, height: f.intrinsics.height, data: px };
                 let p = out.join(format!("{}_mesh.png", f.name));
-                geom::write_atomic(&p, &img.to_png()).with_context(|| format!("writing {}", p.display()))?;
+                pipeline::write_mesh_view(&m, &bvh, f, shading, &p)?;
                 println!("{}", p.display());
             }
         }

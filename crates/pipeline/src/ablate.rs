@@ -91,11 +91,6 @@ pub fn prior_mesh(frozen: &prior::Prior, scene: &data::Scene, res: usize) -> Res
     Ok(m)
 }
 
-fn score(mesh: &Path, scene: &data::Scene, opts: &AblateOptions) -> Result<eval::Metrics> {
-    let views: Vec<eval::View> = scene.frames.iter().map(|f| eval::View::new(f.intrinsics, f.pose)).collect();
-    Ok(eval::evaluate_files(mesh, &opts.gt, &views, Some(scene.bounds), &opts.protocol, opts.seed)?)
-}
-
 /// Runs (or resumes) the table's rows; writes `OUT/ablation.json`.
 pub fn ablate(data: &Path, opts: &AblateOptions) -> Result<Vec<Row>> {
     let scene = data::load(data, &data::LoadOptions { downscale: opts.downscale, ..Default::default() })?;
@@ -105,21 +100,7 @@ pub fn ablate(data: &Path, opts: &AblateOptions) -> Result<Vec<Row>> {
     for r in &rows {
         row_config(r, &opts.surface)?;
     }
-    let prior_dir = opts.out.join("prior");
-    if !prior_dir.join("metrics.json").exists() {
-        let ro = prior::run::RunOptions {
-            out: prior_dir.clone(),
-            config: opts.prior.clone(),
-            seed: opts.seed,
-            resume: true,
-            checkpoint_every: 100,
-            renders: false,
-            quiet: opts.quiet,
-        };
-        prior::run::run(&scene, &ro)?;
-    }
-    let file = prior_dir.join("prior.safetensors");
-    let frozen = prior::Prior::load(&file).with_context(|| format!("loading {}", file.display()))?;
+    let frozen = crate::finished_prior(&scene, &opts.out.join("prior"), &opts.prior, opts.seed, false, opts.quiet)?;
     let mut out = Vec::new();
     for name in &rows {
         let dir = opts.out.join("rows").join(name.replace('+', "_"));
@@ -134,21 +115,18 @@ pub fn ablate(data: &Path, opts: &AblateOptions) -> Result<Vec<Row>> {
                 (p, 0.0)
             }
             Some((cfg, with_prior)) => {
-                if !dir.join("metrics.json").exists() {
-                    if !opts.quiet {
-                        eprintln!("ablation row {name}");
-                    }
-                    let so = surface::RunOptions {
-                        out: dir.clone(),
-                        config: cfg,
-                        seed: opts.seed,
-                        resume: true,
-                        checkpoint_every: 200,
-                        renders: false,
-                        quiet: opts.quiet,
-                    };
-                    surface::run(&scene, with_prior.then_some(&frozen), &so)?;
+                if !opts.quiet {
+                    eprintln!("ablation row {name}");
                 }
+                crate::finished_surface(
+                    &scene,
+                    with_prior.then_some(&frozen),
+                    &dir,
+                    &cfg,
+                    opts.seed,
+                    false,
+                    opts.quiet,
+                )?;
                 let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json"))?)?;
                 (dir.join("mesh.ply"), m["train_seconds"].as_f64().unwrap_or(0.0))
             }
@@ -169,7 +147,7 @@ pub fn ablate(data: &Path, opts: &AblateOptions) -> Result<Vec<Row>> {
             });
             continue;
         }
-        let e = score(&mesh, &scene, opts)?;
+        let e = crate::score_mesh(&mesh, &opts.gt, &scene, &opts.protocol, opts.seed)?;
         let v = serde_json::to_value(&e)?;
         let f = |k: &str| v.get(k).and_then(|x| x.as_f64());
         out.push(Row {

@@ -50,43 +50,14 @@ pub fn reconstruct(data: &Path, opts: &Options) -> Result<Report> {
     std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
     let prior_dir = opts.out.join("prior");
     let prior_metrics = prior_dir.join("metrics.json");
-    if !prior_metrics.exists() {
-        let ro = prior::run::RunOptions {
-            out: prior_dir.clone(),
-            config: opts.prior.clone(),
-            seed: opts.seed,
-            resume: true,
-            checkpoint_every: 100,
-            renders: true,
-            quiet: opts.quiet,
-        };
-        prior::run::run(&scene, &ro)?;
-    } else if !opts.quiet {
-        eprintln!("prior: finished output found in {}, not trained again", prior_dir.display());
-    }
-    let prior_file = prior_dir.join("prior.safetensors");
-    let frozen = prior::Prior::load(&prior_file).with_context(|| format!("loading {}", prior_file.display()))?;
+    let frozen = finished_prior(&scene, &prior_dir, &opts.prior, opts.seed, true, opts.quiet)?;
     let surf_dir = opts.out.join("surface");
     let surf_metrics = surf_dir.join("metrics.json");
-    if !surf_metrics.exists() {
-        let so = surface::RunOptions {
-            out: surf_dir.clone(),
-            config: opts.surface.clone(),
-            seed: opts.seed,
-            resume: true,
-            checkpoint_every: 200,
-            renders: true,
-            quiet: opts.quiet,
-        };
-        surface::run(&scene, Some(&frozen), &so)?;
-    } else if !opts.quiet {
-        eprintln!("surface: finished output found in {}, not trained again", surf_dir.display());
-    }
+    finished_surface(&scene, Some(&frozen), &surf_dir, &opts.surface, opts.seed, true, opts.quiet)?;
     let mesh = surf_dir.join("mesh.ply");
     let evaluation = match &opts.gt {
         Some(gt) => {
-            let views: Vec<eval::View> = scene.frames.iter().map(|f| eval::View::new(f.intrinsics, f.pose)).collect();
-            let m = eval::evaluate_files(&mesh, gt, &views, Some(scene.bounds), &opts.protocol, opts.seed)?;
+            let m = score_mesh(&mesh, gt, &scene, &opts.protocol, opts.seed)?;
             let text = serde_json::to_string_pretty(&m)?;
             let p = surf_dir.join("mesh.eval.json");
             geom::write_atomic(&p, text.as_bytes()).with_context(|| format!("writing {}", p.display()))?;
@@ -109,6 +80,74 @@ pub fn reconstruct(data: &Path, opts: &Options) -> Result<Report> {
     let title = format!("nerfprior: {}", data.file_name().map(|n| n.to_string_lossy()).unwrap_or_default());
     report::write(&opts.out, &report::Options { up: Some(camera_up(&scene)), title, ..Default::default() })?;
     Ok(report)
+}
+
+/// The frozen prior of run folder `dir`, trained there first unless its finished output
+/// (`metrics.json`) exists; an interrupted run continues from its checkpoint.
+pub(crate) fn finished_prior(
+    scene: &data::Scene,
+    dir: &Path,
+    config: &prior::config::PriorConfig,
+    seed: u64,
+    renders: bool,
+    quiet: bool,
+) -> Result<prior::Prior> {
+    if !dir.join("metrics.json").exists() {
+        let ro = prior::run::RunOptions {
+            out: dir.to_path_buf(),
+            config: config.clone(),
+            seed,
+            resume: true,
+            checkpoint_every: 100,
+            renders,
+            quiet,
+        };
+        prior::run::run(scene, &ro)?;
+    } else if !quiet {
+        eprintln!("prior: finished output found in {}, not trained again", dir.display());
+    }
+    let file = dir.join("prior.safetensors");
+    prior::Prior::load(&file).with_context(|| format!("loading {}", file.display()))
+}
+
+/// Trains the surface into run folder `dir` unless its finished output (`metrics.json`)
+/// exists; an interrupted run continues from its checkpoint.
+pub(crate) fn finished_surface(
+    scene: &data::Scene,
+    frozen: Option<&prior::Prior>,
+    dir: &Path,
+    config: &surface::SurfaceConfig,
+    seed: u64,
+    renders: bool,
+    quiet: bool,
+) -> Result<()> {
+    if !dir.join("metrics.json").exists() {
+        let so = surface::RunOptions {
+            out: dir.to_path_buf(),
+            config: config.clone(),
+            seed,
+            resume: true,
+            checkpoint_every: 200,
+            renders,
+            quiet,
+        };
+        surface::run(scene, frozen, &so)?;
+    } else if !quiet {
+        eprintln!("surface: finished output found in {}, not trained again", dir.display());
+    }
+    Ok(())
+}
+
+/// Scores `mesh` against `gt` with the scene's cameras and bounds.
+pub(crate) fn score_mesh(
+    mesh: &Path,
+    gt: &Path,
+    scene: &data::Scene,
+    protocol: &eval::Protocol,
+    seed: u64,
+) -> Result<eval::Metrics> {
+    let views: Vec<eval::View> = scene.frames.iter().map(|f| eval::View::new(f.intrinsics, f.pose)).collect();
+    Ok(eval::evaluate_files(mesh, gt, &views, Some(scene.bounds), protocol, seed)?)
 }
 
 /// The world "up" the cameras agree on: the mean of their up axes (camera −y).
@@ -138,12 +177,23 @@ fn mesh_normal_views(scene: &data::Scene, mesh: &Path, renders: &Path) -> Result
     let bvh = geom::Bvh::build(&m);
     for i in todo {
         let f = &scene.frames[i];
-        let px = eval::view::render(&m, &bvh, &f.intrinsics, &f.pose, eval::view::Shading::Normals);
-        let img = data::image::Image8 { width: f.intrinsics.width, height: f.intrinsics.height, data: px };
         let p = renders.join(format!("{}_normals.png", f.name));
-        geom::write_atomic(&p, &img.to_png()).with_context(|| format!("writing {}", p.display()))?;
+        write_mesh_view(&m, &bvh, f, eval::view::Shading::Normals, &p)?;
     }
     Ok(())
+}
+
+/// A picture of mesh `m` (with its BVH) from frame `f`'s camera, written as PNG to `path`.
+pub fn write_mesh_view(
+    m: &geom::TriMesh,
+    bvh: &geom::Bvh,
+    f: &data::Frame,
+    shading: eval::view::Shading,
+    path: &Path,
+) -> Result<()> {
+    let px = eval::view::render(m, bvh, &f.intrinsics, &f.pose, shading);
+    let img = data::image::Image8 { width: f.intrinsics.width, height: f.intrinsics.height, data: px };
+    geom::write_atomic(path, &img.to_png()).with_context(|| format!("writing {}", path.display()))
 }
 
 impl std::fmt::Display for Report {

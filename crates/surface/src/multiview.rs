@@ -159,6 +159,12 @@ pub fn bilinear(img: &data::image::Image8, p: DVec2) -> [f32; 3] {
     [0, 1, 2].map(|ch| (a[ch] * (1.0 - fx) + b[ch] * fx) * (1.0 - fy) + (c[ch] * (1.0 - fx) + d[ch] * fx) * fy)
 }
 
+/// A local rendering's colour divided by its opacity (the "÷ opacity" check): the colour of
+/// what the interval holds, however little of it there is.
+pub fn by_opacity(color: [f32; 3], opacity: f32) -> [f32; 3] {
+    color.map(|x| x / opacity.max(1e-4))
+}
+
 pub fn color_difference(a: [f32; 3], b: [f32; 3]) -> f32 {
     ((a[0] - b[0]).abs() + (a[1] - b[1]).abs() + (a[2] - b[2]).abs()) / 3.0
 }
@@ -372,7 +378,7 @@ pub fn evaluate_visibility(
     let seg: Vec<([f32; 3], [f32; 3])> =
         pairs.iter().map(|q| (to_n(scene.frames[q.s].pose.center()), to_n(q.p))).collect();
     let rendered = check.prior_colors(prior, &seg);
-    let rendered_norm: Vec<[f32; 3]> = rendered.iter().map(|(c, a)| c.map(|x| x / a.max(1e-4))).collect();
+    let rendered_norm: Vec<[f32; 3]> = rendered.iter().map(|&(c, a)| by_opacity(c, a)).collect();
     let rendered: Vec<[f32; 3]> = rendered.iter().map(|r| r.0).collect();
     let src_col: Vec<[f32; 3]> = pairs.par_iter().map(|q| bilinear(&scene.images[q.s], q.ps)).collect();
     let ref_col: Vec<[f32; 3]> = pairs.par_iter().map(|q| bilinear(&scene.images[q.r], q.pr)).collect();

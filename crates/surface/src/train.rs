@@ -366,7 +366,7 @@ impl<'a> Trainer<'a> {
     /// many projections were checked.
     fn multiview_rays(&self, rays: &render::RayBatch) -> (render::RayBatch, usize) {
         use crate::config::VisibilityMethod;
-        use crate::multiview::{bilinear, color_difference, project, Check};
+        use crate::multiview::{bilinear, by_opacity, color_difference, project, Check};
         let mv = &self.config.multiview;
         let n = mv.rays.min(rays.len());
         let mut out = render::RayBatch::with_capacity(n * mv.k);
@@ -401,8 +401,7 @@ impl<'a> Trainer<'a> {
                     .into_iter()
                     .zip(&src)
                     .map(|((c, acc), sc)| {
-                        let c =
-                            if method == VisibilityMethod::PriorNormalized { c.map(|x| x / acc.max(1e-4)) } else { c };
+                        let c = if method == VisibilityMethod::PriorNormalized { by_opacity(c, acc) } else { c };
                         color_difference(c, *sc) < mv.t0
                     })
                     .collect()
