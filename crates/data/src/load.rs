@@ -276,6 +276,8 @@ fn estimate_bounds(scene: &Scene, factor: u32) -> Result<(Aabb, SceneKind, Strin
         // (a ceiling seen in few views).
         let q = quantile_box(&dp, 0.002, 0.998);
         (Aabb::new(q.min - q.extent() * 0.02, q.max + q.extent() * 0.02), "back-projected depth".to_string())
+    } else if let Some(b) = scene.declared_bounds {
+        (b, "the dataset's declared box (instant-ngp aabb_scale)".to_string())
     } else if scene.points.len() >= 20 {
         (quantile_box(&scene.points, 0.01, 0.99), "sparse points (1–99 %)".to_string())
     } else {

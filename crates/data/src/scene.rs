@@ -154,6 +154,10 @@ pub struct Scene {
     pub points: Vec<DVec3>,
     /// instant-ngp's `aabb_scale`, when the dataset gives one.
     pub aabb_scale: Option<f64>,
+    /// The region the dataset itself declares to hold the scene, in the world frame (for
+    /// instant-ngp files: the `aabb_scale` cube mapped back through `scale` and `offset`).
+    /// Used for the bounds when no depth says better.
+    pub declared_bounds: Option<Aabb>,
     /// Region of interest in the world frame.
     pub bounds: Aabb,
     /// World ↔ normalised training frame.
@@ -183,6 +187,7 @@ impl Scene {
             heldout: Vec::new(),
             points: Vec::new(),
             aabb_scale: None,
+            declared_bounds: None,
             bounds: Aabb::EMPTY,
             normalization: Normalization::IDENTITY,
             normalization_source: String::new(),

@@ -76,3 +76,38 @@ fn downscale_halves_images_and_intrinsics() {
     assert!((b.frames[0].intrinsics.fx - 20.0).abs() < 1e-9);
     assert_eq!(b.depths[0].as_ref().unwrap().width, 24);
 }
+
+/// instant-ngp's `aabb_scale` cube, mapped back through `scale` and `offset`, is the scene
+/// box when no depth gives a better one.
+#[test]
+fn transforms_json_declared_box() {
+    let dir = tempfile::tempdir().unwrap();
+    data::formats::transforms_json::write(&small_scene(4, 24, 16), dir.path()).unwrap();
+    let p = dir.path().join("transforms.json");
+    let edit = |extra: &[(&str, serde_json::Value)]| {
+        let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+        for f in v["frames"].as_array_mut().unwrap() {
+            f.as_object_mut().unwrap().remove("depth_path");
+        }
+        for (k, val) in extra {
+            v[*k] = val.clone();
+        }
+        std::fs::write(&p, serde_json::to_string(&v).unwrap()).unwrap();
+    };
+    let load = || data::load(dir.path(), &LoadOptions { decode: false, ..Default::default() }).unwrap();
+    // Defaults: scale 0.33, offset (0.5, 0.5, 0.5): a cube of half-side 4/(2·0.33) at the origin.
+    edit(&[("aabb_scale", 4.0.into())]);
+    let s = load();
+    assert!(s.normalization_source.contains("aabb_scale"), "{}", s.normalization_source);
+    assert!(s.bounds.center().length() < 1e-9);
+    assert!((s.bounds.extent() - glam::DVec3::splat(4.0 / 0.33)).length() < 1e-9, "{:?}", s.bounds);
+    // Given scale and offset move and size it: centre (0.5 − offset)/scale.
+    edit(&[("aabb_scale", 2.0.into()), ("scale", 0.5.into()), ("offset", serde_json::json!([0.0, 0.5, 1.0]))]);
+    let s = load();
+    assert!((s.bounds.center() - glam::DVec3::new(1.0, 0.0, -1.0)).length() < 1e-9, "{:?}", s.bounds);
+    assert!((s.bounds.extent() - glam::DVec3::splat(4.0)).length() < 1e-9, "{:?}", s.bounds);
+    // A malformed offset is an error naming the file.
+    edit(&[("offset", serde_json::json!([0.0, 0.5]))]);
+    let e = data::load(dir.path(), &LoadOptions { decode: false, ..Default::default() }).unwrap_err().to_string();
+    assert!(e.contains("transforms.json") && e.contains("offset"), "{e}");
+}

@@ -19,7 +19,13 @@ fn fox() {
     assert_eq!((k.width, k.height), (1080, 1920));
     assert!(!k.distortion.is_none(), "fox has OpenCV distortion");
     assert_eq!(s.aabb_scale, Some(4.0));
-    assert_eq!(s.kind, SceneKind::Object);
+    // The capture's declared box (aabb_scale 4 at instant-ngp's default scale 0.33) holds
+    // the wall behind the fox and the cameras; the tight box around where the cameras
+    // look would leave a third of the rays outside it, where nothing can be fitted.
+    assert!(s.normalization_source.contains("aabb_scale"), "{}", s.normalization_source);
+    assert!((s.bounds.extent().x - 4.0 / 0.33).abs() < 1e-6, "{:?}", s.bounds);
+    assert!(s.frames.iter().all(|f| s.bounds.contains(f.pose.center())));
+    assert_eq!(s.kind, SceneKind::Indoor);
 }
 
 #[test]

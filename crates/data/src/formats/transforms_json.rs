@@ -93,6 +93,35 @@ fn matrix(v: &Value, path: &Path, name: &str) -> Result<glam::DMat4> {
     Ok(glam::DMat4::from_cols_array_2d(&m).transpose())
 }
 
+/// instant-ngp's scene cube in the world frame. instant-ngp maps a world point `x` to
+/// `cycle(x·scale + offset)` (`scale` 0.33 and `offset` (0.5, 0.5, 0.5) unless the file
+/// gives them; `cycle` permutes the axes) and renders the cube of side `aabb_scale` centred
+/// at (0.5, 0.5, 0.5); a cube centred there is unchanged by the permutation, so in the
+/// world frame it is centred at `(0.5 − offset)/scale` with half-side `aabb_scale/(2·scale)`.
+fn ngp_box(top: &Map<String, Value>, aabb_scale: f64, json_path: &Path) -> Result<geom::Aabb> {
+    let scale = top.get("scale").and_then(Value::as_f64).unwrap_or(0.33);
+    let offset = match top.get("offset") {
+        None => [0.5; 3],
+        Some(v) => {
+            let a: Vec<f64> = v.as_array().map(|a| a.iter().filter_map(Value::as_f64).collect()).unwrap_or_default();
+            if a.len() != 3 {
+                return Err(DataError::invalid(json_path, "'offset' must be an array of three numbers"));
+            }
+            [a[0], a[1], a[2]]
+        }
+    };
+    if !(scale.is_finite() && scale > 0.0 && aabb_scale.is_finite() && aabb_scale > 0.0)
+        || !offset.iter().all(|v| v.is_finite())
+    {
+        return Err(DataError::invalid(
+            json_path,
+            format!("'aabb_scale' ({aabb_scale}) and 'scale' ({scale}) must be positive and 'offset' finite"),
+        ));
+    }
+    let center = (glam::DVec3::splat(0.5) - glam::DVec3::from_array(offset)) / scale;
+    Ok(geom::Aabb::from_center_half(center, glam::DVec3::splat(0.5 * aabb_scale / scale)))
+}
+
 fn read_file(json_path: &Path, split: Split, scene: &mut Scene) -> Result<()> {
     let text = read_text(json_path)?;
     let root: Value = serde_json::from_str(&text).map_err(|e| {
@@ -106,6 +135,7 @@ fn read_file(json_path: &Path, split: Split, scene: &mut Scene) -> Result<()> {
     let base = json_path.parent().unwrap_or(Path::new("."));
     if let Some(s) = top.get("aabb_scale").and_then(Value::as_f64) {
         scene.aabb_scale = Some(s);
+        scene.declared_bounds = Some(ngp_box(top, s, json_path)?);
     }
     let depth_scale = top.get("integer_depth_scale").and_then(Value::as_f64);
     for (i, fv) in frames.iter().enumerate() {
