@@ -4,7 +4,7 @@
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Parser)]
 #[command(
@@ -149,6 +149,9 @@ enum Command {
         /// Rays per batch [default: the preset's].
         #[arg(long)]
         batch: Option<usize>,
+        /// SDF network: grid (hash grid + small MLP) or neus-mlp (the paper's 8×256 MLP, much slower on CPU) [default: the config's, grid].
+        #[arg(long)]
+        field: Option<String>,
         /// Integer image downscale factor.
         #[arg(long, default_value_t = 1)]
         downscale: u32,
@@ -179,6 +182,25 @@ enum Command {
         /// Output PLY [default: RUN/mesh_RES.ply].
         #[arg(long)]
         out: Option<PathBuf>,
+    },
+    /// Fuse a dataset's metric depth maps (RGB-D sensors, synthetic depth) into a TSDF and
+    /// extract its surface (world frame): the reference a `+depth` reconstruction is
+    /// compared with where no scanned ground truth exists.
+    Tsdf {
+        /// The dataset (any supported format with metric depth).
+        data: PathBuf,
+        /// Output PLY.
+        #[arg(long)]
+        out: PathBuf,
+        /// Voxel edge (world units, metres for rooms).
+        #[arg(long, default_value_t = 0.02)]
+        voxel: f64,
+        /// Truncation distance (world units) [default: 3 voxels].
+        #[arg(long)]
+        truncation: Option<f64>,
+        /// Integer downscale factor of the depth maps.
+        #[arg(long, default_value_t = 1)]
+        downscale: u32,
     },
     /// Picture a mesh from a dataset's cameras (PNG per view; normals as colours, or vertex
     /// colours with --colors), to look at a reconstruction beside the photographs.
@@ -329,6 +351,12 @@ enum Command {
         /// Marching-cubes resolution (points along the longest side) [default: 256, more with --quality].
         #[arg(long)]
         mesh_res: Option<usize>,
+        /// Prior configuration file (TOML, as in a prior run's config.toml) instead of the preset; --quality does not scale it.
+        #[arg(long)]
+        prior_config: Option<PathBuf>,
+        /// Surface configuration file (TOML, as in a surface run's config.toml) instead of the preset; --quality does not scale it.
+        #[arg(long)]
+        surface_config: Option<PathBuf>,
     },
 }
 
@@ -440,10 +468,7 @@ fn run(cli: Cli) -> Result<()> {
                 None => prior::config::Preset::Object,
             };
             let mut config = match &config_file {
-                Some(f) => {
-                    let text = std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
-                    prior::config::PriorConfig::from_toml(&text, &f.display().to_string())?
-                }
+                Some(f) => read_prior_config(f)?,
                 None => prior::config::PriorConfig::preset(preset),
             };
             if let Some(n) = iters {
@@ -473,6 +498,7 @@ fn run(cli: Cli) -> Result<()> {
             config: config_file,
             iters,
             batch,
+            field,
             downscale,
             resume,
             checkpoint_every,
@@ -485,14 +511,14 @@ fn run(cli: Cli) -> Result<()> {
                 None => surface::Preset::Object,
             };
             let mut config = match &config_file {
-                Some(f) => {
-                    let text = std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
-                    surface::SurfaceConfig::from_toml(&text, &f.display().to_string()).map_err(anyhow::Error::msg)?
-                }
+                Some(f) => read_surface_config(f)?,
                 None => surface::SurfaceConfig::preset(preset),
             };
             if let Some(n) = iters {
                 config.iterations = n;
+            }
+            if let Some(f) = &field {
+                config.field = f.parse().map_err(anyhow::Error::msg)?;
             }
             if let Some(b) = batch {
                 config.batch_rays = b;
@@ -516,6 +542,27 @@ fn run(cli: Cli) -> Result<()> {
             let m = surface::run(&scene, prior.as_ref(), &opts)?;
             println!("{}", serde_json::to_string_pretty(&m)?);
             println!("mesh written to {}", out.join("mesh.ply").display());
+        }
+        Command::Tsdf { data: path, out, voxel, truncation, downscale } => {
+            let scene = data::load(&path, &data::LoadOptions { downscale, holdout_every: 0, ..Default::default() })?;
+            let opts = pipeline::tsdf::TsdfOptions { voxel, truncation: truncation.unwrap_or(3.0 * voxel) };
+            let vol = pipeline::tsdf::fuse(&scene, &opts)?;
+            let m = pipeline::tsdf::extract(&vol)?;
+            if m.faces.is_empty() {
+                anyhow::bail!("{}: the fused depth has no surface inside the scene bounds", path.display());
+            }
+            geom::ply::write(&out, &m)?;
+            println!(
+                "{}: {} vertices, {} faces from a {}×{}×{} volume ({:.1} % observed), voxel {voxel}, truncation {}",
+                out.display(),
+                m.vertices.len(),
+                m.faces.len(),
+                vol.dims[0],
+                vol.dims[1],
+                vol.dims[2],
+                100.0 * vol.observed_fraction(),
+                opts.truncation
+            );
         }
         Command::Mesh { run: dir, res, colors, min_piece, out } => {
             let model = dir.join("model.safetensors");
@@ -607,10 +654,7 @@ fn run(cli: Cli) -> Result<()> {
                 anyhow::bail!("{}: no ground-truth mesh (give one with --gt)", gt.display());
             }
             let mut surf = match &config {
-                Some(p) => {
-                    let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-                    surface::SurfaceConfig::from_toml(&text, &p.display().to_string()).map_err(anyhow::Error::msg)?
-                }
+                Some(p) => read_surface_config(p)?,
                 None => surface::SurfaceConfig::preset(if indoor {
                     surface::Preset::Indoor
                 } else {
@@ -695,6 +739,8 @@ fn run(cli: Cli) -> Result<()> {
             prior_iters,
             surface_iters,
             mesh_res,
+            prior_config,
+            surface_config,
         } => {
             let quality: pipeline::Quality = quality.parse()?;
             let indoor = is_indoor(&path, preset.as_deref(), downscale)?;
@@ -717,6 +763,12 @@ fn run(cli: Cli) -> Result<()> {
                 quiet: false,
             };
             quality.apply(&mut opts.prior, &mut opts.surface);
+            if let Some(f) = &prior_config {
+                opts.prior = read_prior_config(f)?;
+            }
+            if let Some(f) = &surface_config {
+                opts.surface = read_surface_config(f)?;
+            }
             if let Some(n) = prior_iters {
                 opts.prior.iterations = n;
             }
@@ -731,6 +783,18 @@ fn run(cli: Cli) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// A prior configuration file (the TOML a run folder's `config.toml` holds).
+fn read_prior_config(path: &Path) -> Result<prior::config::PriorConfig> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    Ok(prior::config::PriorConfig::from_toml(&text, &path.display().to_string())?)
+}
+
+/// A surface configuration file (the TOML a run folder's `config.toml` holds).
+fn read_surface_config(path: &Path) -> Result<surface::SurfaceConfig> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    surface::SurfaceConfig::from_toml(&text, &path.display().to_string()).map_err(anyhow::Error::msg)
 }
 
 fn main() {

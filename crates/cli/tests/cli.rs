@@ -367,3 +367,29 @@ fn ablate_prints_every_row_as_json() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("nope"), "{}", stderr(&o));
 }
+
+#[test]
+fn tsdf_fuses_metric_depth_and_refuses_a_scene_without_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("room");
+    assert!(synth(&scene, "room", 8, 64, 48).status.success());
+    let out = dir.path().join("tsdf.ply");
+    let o = nerfprior(&["tsdf", scene.to_str().unwrap(), "--out", out.to_str().unwrap(), "--voxel", "0.05"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let m = geom::ply::read(&out).unwrap();
+    assert!(m.faces.len() > 500, "{} faces", m.faces.len());
+    // Vertices lie inside the room's 5 × 4 × 2.6 m box.
+    let b = m.bounds();
+    assert!(b.min.x > -0.1 && b.max.x < 5.1 && b.max.z < 2.7, "{b:?}");
+    // Without depth maps: a clear error, no file.
+    let tj = scene.join("transforms.json");
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&tj).unwrap()).unwrap();
+    for f in v["frames"].as_array_mut().unwrap() {
+        f.as_object_mut().unwrap().remove("depth_path");
+    }
+    std::fs::write(&tj, serde_json::to_string(&v).unwrap()).unwrap();
+    let out2 = dir.path().join("none.ply");
+    let o = nerfprior(&["tsdf", tj.to_str().unwrap(), "--out", out2.to_str().unwrap()]);
+    assert!(!o.status.success() && !out2.exists());
+    assert!(stderr(&o).contains("no frame has a metric depth"), "{}", stderr(&o));
+}

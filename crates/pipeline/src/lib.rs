@@ -9,6 +9,7 @@
 //! last checkpoint, so the same command after a kill resumes where it stopped.
 
 pub mod ablate;
+pub mod tsdf;
 
 use anyhow::{Context, Result};
 use serde::Serialize;

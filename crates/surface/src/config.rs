@@ -5,6 +5,10 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SurfaceConfig {
+    /// The SDF network: "grid" (hash grid + small MLP, the default) or "neus-mlp" (the
+    /// paper's 8×256 MLP).
+    #[serde(default)]
+    pub field: crate::field::FieldKind,
     pub iterations: usize,
     pub batch_rays: usize,
     /// Stratified sections per ray (the SDF is evaluated at sections + 1 points).
@@ -50,6 +54,29 @@ pub struct SurfaceConfig {
     /// Depth consistency (paper §3.3).
     #[serde(default)]
     pub depth: crate::depth::DepthConfig,
+    #[serde(default)]
+    pub sensor_depth: SensorDepthConfig,
+}
+
+/// `+depth` (the paper's Table 1): metric depth supervision from the dataset's own depth
+/// maps (RGB-D sensors, the synthetic scenes' depth). L1 between each training ray's
+/// rendered depth Σ wᵢ tᵢ (normalised units along the ray, not divided by the opacity, so
+/// it also asks for an opaque surface there) and the measured depth, over the rays whose
+/// pixel has a valid metric depth.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SensorDepthConfig {
+    pub enabled: bool,
+    /// Loss weight.
+    pub weight: f32,
+    /// Fraction of the run from which it applies.
+    pub from: f64,
+}
+
+impl Default for SensorDepthConfig {
+    fn default() -> Self {
+        SensorDepthConfig { enabled: false, weight: 0.1, from: 0.0 }
+    }
 }
 
 /// How a point's visibility from a source view is decided.
@@ -156,6 +183,10 @@ impl SurfaceConfig {
             return Err(
                 "depth: from is a fraction of the run (0–1); size ≥ 2, stride ≥ 1, patches ≥ 1, weight ≥ 0".into()
             );
+        }
+        let sd = &self.sensor_depth;
+        if !(0.0..=1.0).contains(&sd.from) || !(sd.weight.is_finite() && sd.weight >= 0.0) {
+            return Err("sensor_depth: from is a fraction of the run (0–1) and weight must be finite and ≥ 0".into());
         }
         if self.mesh_resolution < 8 {
             return Err("mesh_resolution must be at least 8".into());

@@ -1,7 +1,13 @@
-//! The `grid` SDF field: a multi-resolution hash grid and a small MLP give the signed
-//! distance f(x) and a geometry feature; a colour MLP maps (feature, view direction,
-//! position) to RGB. Positions are in the scene's normalised frame; the hash grid sees
-//! them mapped to the unit cube of the field's box.
+//! The SDF fields. `grid` (the fast default): a multi-resolution hash grid and a small
+//! MLP give the signed distance f(x) and a geometry feature; a colour MLP maps (feature,
+//! view direction, position) to RGB. Positions are in the scene's normalised frame; the
+//! hash grid sees them mapped to the unit cube of the field's box. `neus-mlp` (the
+//! paper's network): positions and their 6-frequency sin/cos encoding into an 8×256
+//! softplus(β = 100) MLP with a skip at layer 4, weight normalisation and geometric
+//! initialisation, 256 geometry features, and a 4×256 colour MLP on (feature, view
+//! direction, position). NeuS's colour network also takes the SDF's normal; here it does
+//! not (its gradient would need second derivatives of the SDF), which the grid field
+//! does without too.
 //!
 //! Chunks of points go through [`SdfField::sdf_forward`] / [`SdfField::sdf_backward`] and
 //! [`SdfField::color_forward`] / [`SdfField::color_backward`] with a per-thread
@@ -11,12 +17,39 @@
 //! tables.
 
 use engine::checkpoint::{CheckpointError, Tensors};
-use engine::{Activation, Encoding, HashGrid, HashGridConfig, Mlp, MlpConfig, Workspace};
+use engine::{Activation, Encoding, Frequency, HashGrid, HashGridConfig, Mlp, MlpConfig, Workspace};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// Which SDF network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FieldKind {
+    /// Hash grid + one-hidden-layer MLP (fast).
+    #[default]
+    Grid,
+    /// The paper's 8×256 MLP on a frequency encoding.
+    NeusMlp,
+}
+
+impl std::str::FromStr for FieldKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "grid" => Ok(FieldKind::Grid),
+            "neus-mlp" => Ok(FieldKind::NeusMlp),
+            _ => Err(format!("unknown field '{s}' (expected grid or neus-mlp)")),
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FieldConfig {
+    #[serde(default)]
+    pub kind: FieldKind,
+    /// Frequencies of the `neus-mlp` position encoding.
+    #[serde(default = "default_frequencies")]
+    pub frequencies: usize,
     pub grid: HashGridConfig,
     /// Hidden width of the SDF MLP (one hidden layer, softplus β = 100).
     pub sdf_hidden: usize,
@@ -32,9 +65,30 @@ pub struct FieldConfig {
     pub init_s: f32,
 }
 
+fn default_frequencies() -> usize {
+    6
+}
+
+impl FieldConfig {
+    /// The paper's network: 256 geometry features, colour MLP 4×256 (the SDF MLP's shape
+    /// is fixed: [`MlpConfig::neus_sdf`]).
+    pub fn neus_mlp() -> Self {
+        FieldConfig { kind: FieldKind::NeusMlp, geo_features: 256, color_hidden: 256, ..FieldConfig::default() }
+    }
+
+    pub fn for_kind(kind: FieldKind) -> Self {
+        match kind {
+            FieldKind::Grid => FieldConfig::default(),
+            FieldKind::NeusMlp => FieldConfig::neus_mlp(),
+        }
+    }
+}
+
 impl Default for FieldConfig {
     fn default() -> Self {
         FieldConfig {
+            kind: FieldKind::Grid,
+            frequencies: 6,
             grid: HashGridConfig::default(),
             sdf_hidden: 64,
             geo_features: 15,
@@ -58,13 +112,60 @@ pub struct FieldWs {
     d_in: Vec<f32>,
 }
 
+/// The position encoding in front of the SDF MLP.
+#[derive(Debug, Clone)]
+pub enum Encoder {
+    /// Trainable hash grid over the field's box (seen in its unit cube).
+    Grid(HashGrid),
+    /// sin/cos of the normalised position at octave frequencies (no parameters).
+    Frequency(Frequency),
+}
+
+impl Encoder {
+    pub fn output_dim(&self) -> usize {
+        match self {
+            Encoder::Grid(g) => g.output_dim(),
+            Encoder::Frequency(f) => f.output_dim(),
+        }
+    }
+
+    /// Trainable parameters (none for the frequency encoding).
+    pub fn params(&self) -> &[f32] {
+        match self {
+            Encoder::Grid(g) => &g.params,
+            Encoder::Frequency(_) => &[],
+        }
+    }
+
+    pub fn params_mut(&mut self) -> &mut [f32] {
+        match self {
+            Encoder::Grid(g) => &mut g.params,
+            Encoder::Frequency(_) => &mut [],
+        }
+    }
+
+    pub fn as_grid(&self) -> Option<&HashGrid> {
+        match self {
+            Encoder::Grid(g) => Some(g),
+            Encoder::Frequency(_) => None,
+        }
+    }
+
+    pub fn as_grid_mut(&mut self) -> Option<&mut HashGrid> {
+        match self {
+            Encoder::Grid(g) => Some(g),
+            Encoder::Frequency(_) => None,
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct SdfField {
     pub config: FieldConfig,
     /// Box of the field in the normalised frame.
     pub min: [f32; 3],
     pub max: [f32; 3],
-    pub grid: HashGrid,
+    pub encoder: Encoder,
     pub sdf_mlp: Mlp,
     pub color_mlp: Mlp,
     /// ln s (the inverse deviation is learned in log space).
@@ -81,17 +182,31 @@ pub struct SmallGrads {
 
 impl SdfField {
     pub fn new(config: FieldConfig, min: [f32; 3], max: [f32; 3], seed: u64) -> Self {
-        let grid = HashGrid::new(config.grid, seed);
-        let feat = grid.output_dim();
-        let sdf_cfg = MlpConfig {
-            input: 3 + feat,
-            output: 1 + config.geo_features,
-            hidden: config.sdf_hidden,
-            hidden_layers: 1,
-            activation: Activation::Softplus { beta: 100.0 },
-            output_activation: Activation::None,
-            skips: vec![],
-            weight_norm: false,
+        let encoder = match config.kind {
+            FieldKind::Grid => Encoder::Grid(HashGrid::new(config.grid, seed)),
+            FieldKind::NeusMlp => {
+                let mut f = Frequency::new(3, config.frequencies);
+                // The raw position is the MLP's first three inputs already.
+                f.include_input = false;
+                Encoder::Frequency(f)
+            }
+        };
+        let feat = encoder.output_dim();
+        let (sdf_cfg, col_layers) = match config.kind {
+            FieldKind::Grid => (
+                MlpConfig {
+                    input: 3 + feat,
+                    output: 1 + config.geo_features,
+                    hidden: config.sdf_hidden,
+                    hidden_layers: 1,
+                    activation: Activation::Softplus { beta: 100.0 },
+                    output_activation: Activation::None,
+                    skips: vec![],
+                    weight_norm: false,
+                },
+                2,
+            ),
+            FieldKind::NeusMlp => (MlpConfig::neus_sdf(3 + feat, config.geo_features), 4),
         };
         let mut sdf_mlp = Mlp::new(sdf_cfg, seed ^ 1);
         sdf_mlp.geometric_init(config.init_radius, config.inverted, 3, seed ^ 2);
@@ -99,14 +214,14 @@ impl SdfField {
             input: config.geo_features + 6,
             output: 3,
             hidden: config.color_hidden,
-            hidden_layers: 2,
+            hidden_layers: col_layers,
             activation: Activation::Relu,
             output_activation: Activation::Sigmoid,
             skips: vec![],
-            weight_norm: false,
+            weight_norm: config.kind == FieldKind::NeusMlp,
         };
         let color_mlp = Mlp::new(col_cfg, seed ^ 3);
-        SdfField { log_s: config.init_s.ln(), config, min, max, grid, sdf_mlp, color_mlp }
+        SdfField { log_s: config.init_s.ln(), config, min, max, encoder, sdf_mlp, color_mlp }
     }
 
     pub fn s(&self) -> f32 {
@@ -136,9 +251,12 @@ impl SdfField {
     pub fn sdf_forward<'w>(&self, w: &[f32], p: &[f32], ws: &'w mut FieldWs) -> &'w [f32] {
         let n = p.len() / 3;
         self.to_unit(p, &mut ws.unit);
-        let fd = self.grid.output_dim();
+        let fd = self.encoder.output_dim();
         ws.feat.resize(n * fd, 0.0);
-        self.grid.forward(&ws.unit, &mut ws.feat);
+        match &self.encoder {
+            Encoder::Grid(g) => g.forward(&ws.unit, &mut ws.feat),
+            Encoder::Frequency(f) => f.forward(p, &mut ws.feat),
+        }
         let d = 3 + fd;
         ws.sdf_in.resize(n * d, 0.0);
         for i in 0..n {
@@ -151,8 +269,8 @@ impl SdfField {
     /// Backward of the last [`SdfField::sdf_forward`] on `ws`: adds the MLP's gradient into
     /// `g` and writes ∂L/∂(hash features) (n × levels·features) into `d_feat`.
     pub fn sdf_backward(&self, w: &[f32], d_out: &[f32], ws: &mut FieldWs, g: &mut [f32], d_feat: &mut [f32]) {
-        let n = ws.sdf_in.len() / (3 + self.grid.output_dim());
-        let d = 3 + self.grid.output_dim();
+        let d = 3 + self.encoder.output_dim();
+        let n = ws.sdf_in.len() / d;
         ws.d_in.resize(n * d, 0.0);
         self.sdf_mlp.backward(w, &ws.sdf_in, d_out, &mut ws.sdf_ws, g, Some(&mut ws.d_in));
         let fd = d - 3;
@@ -189,11 +307,14 @@ impl SdfField {
         }
     }
 
-    /// The hash grid's parameter gradient from per-point feature gradients of a whole batch.
+    /// The encoder's parameter gradient from per-point feature gradients of a whole batch
+    /// (nothing for the frequency encoding).
     pub fn grid_backward(&self, positions: &[f32], d_feat: &[f32], d_params: &mut [f32]) {
-        let mut unit = Vec::new();
-        self.to_unit(positions, &mut unit);
-        self.grid.backward_levels(&unit, d_feat, d_params);
+        if let Encoder::Grid(g) = &self.encoder {
+            let mut unit = Vec::new();
+            self.to_unit(positions, &mut unit);
+            g.backward_levels(&unit, d_feat, d_params);
+        }
     }
 
     /// SDF only, for any number of points (parallel; for meshing and probes).
@@ -241,7 +362,9 @@ impl SdfField {
     }
 
     pub fn write_tensors(&self, t: &mut Tensors) {
-        t.insert("grid", vec![self.grid.params.len()], self.grid.params.clone());
+        if let Encoder::Grid(g) = &self.encoder {
+            t.insert("grid", vec![g.params.len()], g.params.clone());
+        }
         t.insert("sdf_mlp", vec![self.sdf_mlp.params.len()], self.sdf_mlp.params.clone());
         t.insert("color_mlp", vec![self.color_mlp.params.len()], self.color_mlp.params.clone());
         t.insert("log_s", vec![1], vec![self.log_s]);
@@ -249,11 +372,11 @@ impl SdfField {
     }
 
     pub fn read_tensors(&mut self, t: &Tensors, path: &Path) -> Result<(), CheckpointError> {
-        for (name, dst) in [
-            ("grid", &mut self.grid.params),
-            ("sdf_mlp", &mut self.sdf_mlp.params),
-            ("color_mlp", &mut self.color_mlp.params),
-        ] {
+        if let Encoder::Grid(g) = &mut self.encoder {
+            let n = g.params.len();
+            g.params.copy_from_slice(t.values("grid", n, path)?);
+        }
+        for (name, dst) in [("sdf_mlp", &mut self.sdf_mlp.params), ("color_mlp", &mut self.color_mlp.params)] {
             let n = dst.len();
             dst.copy_from_slice(t.values(name, n, path)?);
         }
@@ -297,7 +420,7 @@ mod tests {
         };
         let mut f = SdfField::new(cfg, [-1.0; 3], [1.0; 3], 5);
         let mut rng = engine::encodings::Rng::new(9);
-        for v in f.grid.params.iter_mut() {
+        for v in f.encoder.params_mut().iter_mut() {
             *v = rng.range(-0.3, 0.3);
         }
         f
@@ -316,11 +439,58 @@ mod tests {
         assert!(out[0] > 0.4 && out[1] < -0.3, "{out:?}");
     }
 
+    /// The deep network's geometric initialisation is a sphere only approximately: the
+    /// softplus(β = 100) offset (ln 2/β per unit) adds up over eight layers, so the zero
+    /// level sits inside the requested radius. Checked: negative at the centre, positive
+    /// outside, about the same zero radius in every direction (the random first layer makes it
+    /// a lumpy sphere), slope near 1, and the inverted
+    /// form has the opposite signs.
+    #[test]
+    fn neus_mlp_geometric_init_is_a_sphere() {
+        let cfg = FieldConfig { init_radius: 0.5, ..FieldConfig::neus_mlp() };
+        let f = SdfField::new(cfg.clone(), [-1.0; 3], [1.0; 3], 1);
+        assert!(f.encoder.params().is_empty() && f.sdf_mlp.config.hidden_layers == 8);
+        let radius_along = |field: &SdfField, d: [f32; 3]| {
+            let pts: Vec<f32> = (0..=100).flat_map(|i| d.map(|v| v * i as f32 / 100.0)).collect();
+            let mut out = vec![0.0f32; 101];
+            field.sdf(&pts, &mut out);
+            let i = out.windows(2).position(|w| (w[0] < 0.0) != (w[1] < 0.0)).expect("one zero crossing");
+            (i as f32 / 100.0, out)
+        };
+        let s = 1.0 / 3f32.sqrt();
+        let (r0, out) = radius_along(&f, [1.0, 0.0, 0.0]);
+        assert!(out[0] < 0.0 && out[100] > 0.0 && (0.2..0.6).contains(&r0), "{r0} {out:?}");
+        let slope = (out[100] - out[60]) / 0.4;
+        assert!((0.7..1.3).contains(&slope), "slope {slope}");
+        for d in [[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [s, s, -s]] {
+            let (r, _) = radius_along(&f, d);
+            assert!((r - r0).abs() < 0.15, "radius {r} along {d:?} vs {r0}");
+        }
+        let inv = SdfField::new(FieldConfig { inverted: true, ..cfg }, [-1.0; 3], [1.0; 3], 1);
+        let (_, out) = radius_along(&inv, [1.0, 0.0, 0.0]);
+        assert!(out[0] > 0.0 && out[100] < 0.0, "{out:?}");
+    }
+
     /// The SDF and colour chain (hash grid → SDF MLP → colour MLP) against finite
     /// differences, in the hash-grid parameters and in both MLPs.
     #[test]
     fn sdf_and_color_backward_match_finite_differences() {
-        let f = small();
+        fd_check(small());
+    }
+
+    /// The same for the paper's network (frequency encoding → 8×256 MLP with a skip and
+    /// weight normalisation → 4×256 colour MLP), with random weights so no layer is idle.
+    #[test]
+    fn neus_mlp_backward_matches_finite_differences() {
+        let mut f = SdfField::new(FieldConfig::neus_mlp(), [-1.0; 3], [1.0; 3], 2);
+        let mut rng = engine::encodings::Rng::new(11);
+        for v in f.sdf_mlp.params.iter_mut() {
+            *v += rng.range(-0.02, 0.02);
+        }
+        fd_check(f);
+    }
+
+    fn fd_check(f: SdfField) {
         let n = 7;
         let mut rng = engine::encodings::Rng::new(4);
         let p: Vec<f32> = (0..n * 3).map(|_| rng.range(-0.9, 0.9)).collect();
@@ -337,13 +507,13 @@ mod tests {
             o.extend(rgb);
             o
         };
-        let (ng, ns) = (f.grid.params.len(), f.sdf_mlp.params.len());
-        let mut params = f.grid.params.clone();
+        let (ng, ns) = (f.encoder.params().len(), f.sdf_mlp.params.len());
+        let mut params = f.encoder.params().to_vec();
         params.extend(&f.sdf_mlp.params);
         params.extend(&f.color_mlp.params);
         let with = |pr: &[f32]| {
             let mut q = f.clone();
-            q.grid.params.copy_from_slice(&pr[..ng]);
+            q.encoder.params_mut().copy_from_slice(&pr[..ng]);
             q.sdf_mlp.params.copy_from_slice(&pr[ng..ng + ns]);
             q.color_mlp.params.copy_from_slice(&pr[ng + ns..]);
             q
@@ -369,7 +539,7 @@ mod tests {
                     d_out[k * (1 + g)] = r[k];
                     d_out[k * (1 + g) + 1..(k + 1) * (1 + g)].copy_from_slice(&d_geo[k * g..(k + 1) * g]);
                 }
-                let fd = q.grid.output_dim();
+                let fd = q.encoder.output_dim();
                 let mut d_feat = vec![0.0; n * fd];
                 q.sdf_backward(&ws_s, &d_out, &mut ws, &mut gr.sdf_mlp, &mut d_feat);
                 let mut d_grid = vec![0.0; ng];

@@ -16,7 +16,7 @@ pub mod neus;
 pub mod train;
 
 pub use config::{Preset, SurfaceConfig};
-pub use field::{FieldConfig, SdfField};
+pub use field::{FieldConfig, FieldKind, SdfField};
 pub use train::{StepLog, TrainError, Trainer};
 
 use data::Scene;

@@ -21,7 +21,7 @@ use crate::field::{FieldConfig, FieldWs, SdfField};
 use crate::neus;
 use data::Scene;
 use engine::checkpoint::{CheckpointError, Tensors};
-use engine::{Adam, AdamConfig, Encoding, Schedule};
+use engine::{Adam, AdamConfig, Schedule};
 use prior::Prior;
 use rayon::prelude::*;
 use render::volume::{render_alpha, render_alpha_backward};
@@ -68,6 +68,10 @@ pub struct StepLog {
     /// and how many did.
     pub depth: f32,
     pub depth_patches: usize,
+    /// Sensor-depth L1 (`+depth`; normalised units, mean over the rays with a valid depth)
+    /// and how many rays had one.
+    pub sensor_depth: f32,
+    pub sensor_depth_rays: usize,
 }
 
 pub struct Trainer<'a> {
@@ -95,6 +99,7 @@ struct Chunk {
     sigma: f64,
     color: f64,
     depth: f64,
+    sensor_depth: f64,
     d_feat: Vec<f32>,
     g_sdf: Vec<f32>,
     g_col: Vec<f32>,
@@ -113,11 +118,27 @@ fn adams(field: &SdfField, cfg: &SurfaceConfig, step: usize, lr_scale: f32) -> [
         a
     };
     [
-        mk(field.grid.params.len(), cfg.lr_grid, grid),
+        mk(field.encoder.params().len(), cfg.lr_grid, grid),
         mk(field.sdf_mlp.params.len(), cfg.lr_mlp, mlp),
         mk(field.color_mlp.params.len(), cfg.lr_mlp, mlp),
         mk(1, cfg.lr_s, mlp),
     ]
+}
+
+/// Radius of the initial sphere. For an inverted sphere (cameras inside) it must hold every
+/// camera: a camera outside it starts inside the solid, and its rays leave the surface
+/// there, which NeuS renders transparent, so the sheet around the camera is never
+/// removed (on 7scenes-50 the cameras lie at 0.94–1.0 of the normalised box, outside
+/// the preset's 0.9, and the mesh was a shell over the cameras). So the preset's radius
+/// grows to 1.2 × the farthest camera's distance + 0.1 (the one-layer network is a sphere only
+/// to ~20 % of the radius in some directions; capped at the box's corner, √3).
+fn initial_radius(scene: &Scene, config: &SurfaceConfig) -> f32 {
+    if !config.inverted {
+        return config.init_radius;
+    }
+    let farthest =
+        scene.frames.iter().map(|f| scene.normalization.to_normalized(f.pose.center()).length()).fold(0.0, f64::max);
+    config.init_radius.max(((1.2 * farthest + 0.1) as f32).min(3f32.sqrt()))
 }
 
 impl<'a> Trainer<'a> {
@@ -131,7 +152,11 @@ impl<'a> Trainer<'a> {
         let sampler = RaySampler::new(scene)?;
         let b = scene.normalization.box_to_normalized(&scene.bounds);
         let bbox = Aabb32::from_aabb(&b);
-        let fc = FieldConfig { init_radius: config.init_radius, inverted: config.inverted, ..FieldConfig::default() };
+        let fc = FieldConfig {
+            init_radius: initial_radius(scene, &config),
+            inverted: config.inverted,
+            ..FieldConfig::for_kind(config.field)
+        };
         let field = SdfField::new(fc, bbox.min, bbox.max, seed);
         let opt = adams(&field, &config, 0, 1.0);
         let good = Some((field.clone(), opt.clone()));
@@ -163,6 +188,9 @@ impl<'a> Trainer<'a> {
     }
 
     fn set_active_levels(&mut self) {
+        if self.field.encoder.as_grid().is_none() {
+            return;
+        }
         let total = self.field.config.grid.levels;
         let init = self.config.initial_levels.clamp(1, total);
         let f = if self.config.coarse_to_fine_until > 0.0 {
@@ -170,14 +198,20 @@ impl<'a> Trainer<'a> {
         } else {
             1.0
         };
-        self.field.grid.active_levels = init + ((total - init) as f64 * f).round() as usize;
+        if let Some(g) = self.field.encoder.as_grid_mut() {
+            g.active_levels = init + ((total - init) as f64 * f).round() as usize;
+        }
     }
 
-    /// Finite-difference step: one cell of the finest active level.
+    /// Finite-difference step: one cell of the hash grid's finest active level; for the
+    /// MLP field 1/1024 of the box (its SDF is smooth at that scale: the highest encoding
+    /// frequency, 2⁵ rad per unit, has a period of 0.2).
     fn fd_step(&self) -> f32 {
-        let l = self.field.grid.active_levels.max(1) - 1;
         let ext = (0..3).map(|a| self.bbox.max[a] - self.bbox.min[a]).fold(0.0f32, f32::max);
-        ext / self.field.grid.resolutions[l] as f32
+        match self.field.encoder.as_grid() {
+            Some(g) => ext / g.resolutions[g.active_levels.max(1) - 1] as f32,
+            None => ext / 1024.0,
+        }
     }
 
     /// Section ends of each ray: K + 1 stratified points inside the box, then (when
@@ -445,6 +479,24 @@ impl<'a> Trainer<'a> {
         (ends, ts)
     }
 
+    /// The measured depth of the pixels of rays `0..n` as the parameter `t` along each ray
+    /// (normalised units); `None` where the frame has no metric depth or the pixel none.
+    fn sensor_targets(&self, rays: &render::RayBatch, n: usize) -> Vec<Option<f32>> {
+        let scene = self.sampler.scene();
+        let scale = scene.normalization.scale;
+        (0..n)
+            .map(|i| {
+                let d = scene.depths.get(rays.frames[i] as usize)?.as_ref()?;
+                if d.kind != data::DepthKind::Metric {
+                    return None;
+                }
+                let [col, row] = rays.pixels[i];
+                let z = d.get(col, row)?;
+                Some((z * scale) as f32 / rays.z_scales[i])
+            })
+            .collect()
+    }
+
     /// One training step.
     pub fn train_step(&mut self) -> Result<StepLog, TrainError> {
         self.set_active_levels();
@@ -468,6 +520,14 @@ impl<'a> Trainer<'a> {
             rays.append(&pb);
         }
         let n_active = patch_cos.iter().filter(|c| c.is_some()).count();
+        // `+depth`: the measured depth of each plain ray's pixel as a ray parameter.
+        let sensor_t: Vec<Option<f32>> = if cfg.sensor_depth.enabled && self.progress() >= cfg.sensor_depth.from {
+            self.sensor_targets(&rays, cfg.batch_rays.min(n_plain))
+        } else {
+            Vec::new()
+        };
+        let n_sensor = sensor_t.iter().filter(|t| t.is_some()).count();
+        let lam_z = cfg.sensor_depth.weight / n_sensor.max(1) as f32;
         let lam_d = cfg.depth.weight / n_active.max(1) as f32;
         let n_rays = rays.len();
         let jitter: Vec<f32> = (0..n_rays).map(|_| rng.uniform()).collect();
@@ -504,7 +564,7 @@ impl<'a> Trainer<'a> {
         let opts = RenderOptions::default().with_background(self.background);
         let field = &self.field;
         let g_dim = field.config.geo_features;
-        let fd_dim = field.grid.output_dim();
+        let fd_dim = field.encoder.output_dim();
         // Section offsets per ray (K per ray with K + 1 points).
         let mut sec_off = vec![0usize];
         for r in 0..n_rays {
@@ -571,6 +631,13 @@ impl<'a> Trainer<'a> {
                         }
                     }
                 }
+                for k in ra..rb.min(sensor_t.len()) {
+                    if let Some(t) = sensor_t[k] {
+                        let e = r_out.depth[k - ra] - t;
+                        ch.sensor_depth += e.abs() as f64;
+                        ddepth[k - ra] += lam_z * e.signum();
+                    }
+                }
                 let rg = RenderGrads { color: Some(&dcol), depth: Some(&ddepth), ..Default::default() };
                 let sg = render_alpha_backward(&sec_local, &t_mid, &alpha, &rgb, &opts, &rg);
                 let mut d_alpha = sg.opacity;
@@ -627,7 +694,7 @@ impl<'a> Trainer<'a> {
         // Reduce.
         let mut g_sdf = eik_g;
         let mut g_col = vec![0.0f32; self.field.color_mlp.grad_len()];
-        let (mut l1, mut sse, mut sig, mut col, mut dls, mut dep) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut l1, mut sse, mut sig, mut col, mut dls, mut dep, mut sdep) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         let mut d_feat = Vec::with_capacity(pos.len() / 3 * fd_dim + eik_feat.len());
         for p in parts {
             engine::parallel::add_assign(&mut g_sdf, &p.g_sdf);
@@ -638,12 +705,13 @@ impl<'a> Trainer<'a> {
             col += p.color;
             dls += p.d_log_s;
             dep += p.depth;
+            sdep += p.sensor_depth;
             d_feat.extend(p.d_feat);
         }
         d_feat.extend(eik_feat);
         let mut all_pos = pos;
         all_pos.extend(eik_probes);
-        let mut g_grid = vec![0.0f32; self.field.grid.params.len()];
+        let mut g_grid = vec![0.0f32; self.field.encoder.params().len()];
         self.field.grid_backward(&all_pos, &d_feat, &mut g_grid);
         let g_sdf_p = self.field.sdf_mlp.param_gradient(&g_sdf);
         let g_col_p = self.field.color_mlp.param_gradient(&g_col);
@@ -651,7 +719,13 @@ impl<'a> Trainer<'a> {
         let sigma = (sig / n_sup as f64) as f32;
         let color = (col / (3.0 * n_occ as f64)) as f32;
         let depth = (dep / n_active.max(1) as f64) as f32;
-        let loss = rgb + lam_s * sigma + lam_c * color + cfg.lambda_eikonal * eik_loss + cfg.depth.weight * depth;
+        let sensor_depth = (sdep / n_sensor.max(1) as f64) as f32;
+        let loss = rgb
+            + lam_s * sigma
+            + lam_c * color
+            + cfg.lambda_eikonal * eik_loss
+            + cfg.depth.weight * depth
+            + if n_sensor > 0 { cfg.sensor_depth.weight * sensor_depth } else { 0.0 };
         let finite =
             loss.is_finite() && dls.is_finite() && g_grid.iter().chain(&g_sdf_p).chain(&g_col_p).all(|v| v.is_finite());
         let mut log = StepLog {
@@ -670,6 +744,8 @@ impl<'a> Trainer<'a> {
             multiview_candidates: mv_cand,
             depth,
             depth_patches: n_active,
+            sensor_depth,
+            sensor_depth_rays: n_sensor,
         };
         if !finite {
             self.roll_back();
@@ -679,7 +755,7 @@ impl<'a> Trainer<'a> {
         }
         let f = &mut self.field;
         let [o0, o1, o2, o3] = &mut self.opt;
-        o0.step(&mut f.grid.params, &g_grid);
+        o0.step(f.encoder.params_mut(), &g_grid);
         o1.step(&mut f.sdf_mlp.params, &g_sdf_p);
         o2.step(&mut f.color_mlp.params, &g_col_p);
         let mut ls = [f.log_s];
@@ -778,7 +854,7 @@ impl<'a> Trainer<'a> {
         let n = pts.len() / 3;
         let lam = self.config.lambda_eikonal;
         let probes = crate::field::central_difference_probes(pts, h);
-        let fd_dim = self.field.grid.output_dim();
+        let fd_dim = self.field.encoder.output_dim();
         let od = 1 + self.field.config.geo_features;
         let field = &self.field;
         let chunk = 128; // points (× 6 probes) per task

@@ -98,7 +98,7 @@ fn resume_continues_exactly() {
     for _ in 0..10 {
         b.train_step().unwrap();
     }
-    assert_eq!(a.field.grid.params, b.field.grid.params);
+    assert_eq!(a.field.encoder.params(), b.field.encoder.params());
     assert_eq!(a.field.sdf_mlp.params, b.field.sdf_mlp.params);
     assert_eq!(a.field.log_s, b.field.log_s);
 }
@@ -156,4 +156,50 @@ fn multiview_rays_and_depth_patches_join_the_batch_once_a_surface_exists() {
             assert_eq!(patches, 0);
         }
     }
+}
+
+/// `+depth`: with the scene's metric depth as supervision the depth term counts every ray
+/// (the synthetic room has depth everywhere) and falls; without depth maps it counts none.
+#[test]
+fn sensor_depth_supervision_falls() {
+    let mut scene = tiny_room();
+    let mut cfg = tiny_config(100);
+    cfg.sensor_depth.enabled = true;
+    cfg.sensor_depth.weight = 1.0;
+    let mut t = Trainer::new(&scene, cfg.clone(), None, 1).unwrap();
+    let logs: Vec<surface::StepLog> = (0..100).map(|_| t.train_step().unwrap()).collect();
+    assert!(logs.iter().all(|l| l.sensor_depth_rays == cfg.batch_rays), "every ray has a depth");
+    let mean = |r: std::ops::Range<usize>| logs[r].iter().map(|l| l.sensor_depth).sum::<f32>() / 10.0;
+    let (a, b) = (mean(0..10), mean(90..100));
+    println!("sensor depth: {a:.4} → {b:.4}");
+    assert!(a > 0.05 && b < 0.5 * a, "the depth term falls: {a} → {b}");
+    for d in &mut scene.depths {
+        *d = None;
+    }
+    let mut t = Trainer::new(&scene, cfg, None, 1).unwrap();
+    let l = t.train_step().unwrap();
+    assert_eq!((l.sensor_depth_rays, l.sensor_depth), (0, 0.0));
+}
+
+/// A room's inverted initial sphere holds every camera (a camera outside it would start
+/// inside the solid, behind a surface NeuS renders transparent from there).
+#[test]
+fn the_inverted_sphere_holds_every_camera() {
+    let mut scene = tiny_room();
+    let t = Trainer::new(&scene, tiny_config(10), None, 1).unwrap();
+    assert_eq!(t.field.config.init_radius, tiny_config(10).init_radius, "cameras well inside keep the preset");
+    // Twice the scale puts the cameras near the faces of the normalised box.
+    scene.normalization.scale *= 2.0;
+    let cams: Vec<f32> = scene
+        .frames
+        .iter()
+        .flat_map(|f| scene.normalization.to_normalized(f.pose.center()).to_array().map(|v| v as f32))
+        .collect();
+    let farthest = cams.chunks(3).map(|c| (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt()).fold(0.0f32, f32::max);
+    assert!(farthest > 0.9, "the test needs cameras outside the preset's sphere: {farthest}");
+    let t = Trainer::new(&scene, tiny_config(10), None, 1).unwrap();
+    assert!(t.field.config.init_radius >= 1.2 * farthest + 0.099, "{} vs {farthest}", t.field.config.init_radius);
+    let mut f = vec![0.0f32; cams.len() / 3];
+    t.field.sdf(&cams, &mut f);
+    assert!(f.iter().all(|v| *v > 0.0), "every camera starts in free space: {f:?}");
 }
