@@ -185,7 +185,7 @@ impl SurfaceConfig {
             );
         }
         let sd = &self.sensor_depth;
-        if !(0.0..=1.0).contains(&sd.from) || !(sd.weight.is_finite() && sd.weight >= 0.0) {
+        if !((0.0..=1.0).contains(&sd.from) && sd.weight.is_finite() && sd.weight >= 0.0) {
             return Err("sensor_depth: from is a fraction of the run (0–1) and weight must be finite and ≥ 0".into());
         }
         if self.mesh_resolution < 8 {

@@ -110,9 +110,8 @@ fn ngp_box(top: &Map<String, Value>, aabb_scale: f64, json_path: &Path) -> Resul
             [a[0], a[1], a[2]]
         }
     };
-    if !(scale.is_finite() && scale > 0.0 && aabb_scale.is_finite() && aabb_scale > 0.0)
-        || !offset.iter().all(|v| v.is_finite())
-    {
+    let finite_offset = offset.iter().all(|v| v.is_finite());
+    if !(scale.is_finite() && scale > 0.0 && aabb_scale.is_finite() && aabb_scale > 0.0 && finite_offset) {
         return Err(DataError::invalid(
             json_path,
             format!("'aabb_scale' ({aabb_scale}) and 'scale' ({scale}) must be positive and 'offset' finite"),
