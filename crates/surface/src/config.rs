@@ -47,6 +47,12 @@ pub struct SurfaceConfig {
     /// value over the run (0: no floor, s is only learned).
     #[serde(default)]
     pub s_floor_final: f32,
+    /// Weight of the free-space hinge at the training cameras (0: off): the SDF at each
+    /// camera centre is held above `camera_free_space_margin` (normalised units).
+    #[serde(default)]
+    pub camera_free_space: f32,
+    #[serde(default = "default_camera_margin")]
+    pub camera_free_space_margin: f32,
     /// Multi-view consistency (paper §3.2): rays from source views towards each reference
     /// ray's surface crossing join the batch when the visibility check passes.
     #[serde(default)]
@@ -80,6 +86,10 @@ impl Default for SensorDepthConfig {
 }
 
 /// How a point's visibility from a source view is decided.
+fn default_camera_margin() -> f32 {
+    0.05
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum VisibilityMethod {

@@ -72,6 +72,8 @@ pub struct StepLog {
     /// and how many rays had one.
     pub sensor_depth: f32,
     pub sensor_depth_rays: usize,
+    /// Mean hinge max(0, m − f) at the training cameras (0 when they are all in free space).
+    pub camera_free_space: f32,
 }
 
 pub struct Trainer<'a> {
@@ -89,6 +91,8 @@ pub struct Trainer<'a> {
     pub lr_scale: f32,
     good: Option<(SdfField, [Adam; 4])>,
     sources: crate::multiview::SourceViews,
+    /// Training camera centres, normalised frame (n × 3).
+    camera_points: Vec<f32>,
 }
 
 /// Per-chunk results.
@@ -162,7 +166,15 @@ impl<'a> Trainer<'a> {
         let good = Some((field.clone(), opt.clone()));
         let poses: Vec<geom::Pose> = scene.frames.iter().map(|f| f.pose).collect();
         let sources = crate::multiview::SourceViews::new(&poses, sampler.train_frames(), config.multiview.k, 60.0);
+        let camera_points: Vec<f32> = sampler
+            .train_frames()
+            .iter()
+            .flat_map(|&i| {
+                scene.normalization.to_normalized(scene.frames[i].pose.center()).to_array().map(|v| v as f32)
+            })
+            .collect();
         Ok(Trainer {
+            camera_points,
             sources,
             opt,
             field,
@@ -690,9 +702,13 @@ impl<'a> Trainer<'a> {
                 eik_pts.push(self.bbox.min[a] + eik_box[r * 3 + a] * (self.bbox.max[a] - self.bbox.min[a]));
             }
         }
-        let (eik_loss, eik_probes, eik_feat, eik_g) = self.eikonal(&w_sdf, &eik_pts, h);
+        let (eik_loss, mut eik_probes, mut eik_feat, eik_g) = self.eikonal(&w_sdf, &eik_pts, h);
+        let (cam_loss, cam_pts, cam_feat, cam_g) = self.camera_free_space(&w_sdf);
+        eik_probes.extend(cam_pts);
+        eik_feat.extend(cam_feat);
         // Reduce.
         let mut g_sdf = eik_g;
+        engine::parallel::add_assign(&mut g_sdf, &cam_g);
         let mut g_col = vec![0.0f32; self.field.color_mlp.grad_len()];
         let (mut l1, mut sse, mut sig, mut col, mut dls, mut dep, mut sdep) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         let mut d_feat = Vec::with_capacity(pos.len() / 3 * fd_dim + eik_feat.len());
@@ -725,7 +741,8 @@ impl<'a> Trainer<'a> {
             + lam_c * color
             + cfg.lambda_eikonal * eik_loss
             + cfg.depth.weight * depth
-            + if n_sensor > 0 { cfg.sensor_depth.weight * sensor_depth } else { 0.0 };
+            + if n_sensor > 0 { cfg.sensor_depth.weight * sensor_depth } else { 0.0 }
+            + cfg.camera_free_space * cam_loss;
         let finite =
             loss.is_finite() && dls.is_finite() && g_grid.iter().chain(&g_sdf_p).chain(&g_col_p).all(|v| v.is_finite());
         let mut log = StepLog {
@@ -746,6 +763,7 @@ impl<'a> Trainer<'a> {
             depth_patches: n_active,
             sensor_depth,
             sensor_depth_rays: n_sensor,
+            camera_free_space: cam_loss,
         };
         if !finite {
             self.roll_back();
@@ -850,6 +868,39 @@ impl<'a> Trainer<'a> {
     /// Eikonal loss mean (|∇f| − 1)² over `pts` with central differences of step `h`;
     /// returns the loss, the probe positions, their feature gradients and the SDF MLP's
     /// (effective-weight) gradient, all already multiplied by λ3.
+    /// Free space at the cameras: the hinge `max(0, m − f(c))` at every training camera
+    /// centre `c` (mean, weighted by `camera_free_space`). A camera whose SDF is negative
+    /// sits inside the solid; the surface around it is then one its rays leave, which
+    /// NeuS renders transparent, so no image term ever removes it and the mesh keeps a
+    /// sheet over the camera. Returns the mean hinge, the points, their feature
+    /// gradients and the SDF MLP's gradient.
+    fn camera_free_space(&self, w: &[f32]) -> (f32, Vec<f32>, Vec<f32>, Vec<f32>) {
+        let lam = self.config.camera_free_space;
+        let margin = self.config.camera_free_space_margin;
+        let pts = &self.camera_points;
+        let n = pts.len() / 3;
+        let fd_dim = self.field.encoder.output_dim();
+        let od = 1 + self.field.config.geo_features;
+        let mut g = vec![0.0f32; self.field.sdf_mlp.grad_len()];
+        let mut d_feat = vec![0.0f32; n * fd_dim];
+        if lam <= 0.0 || n == 0 {
+            return (0.0, Vec::new(), Vec::new(), g);
+        }
+        let mut ws = FieldWs::default();
+        let out = self.field.sdf_forward(w, pts, &mut ws).to_vec();
+        let mut loss = 0.0f64;
+        let mut d_out = vec![0.0f32; n * od];
+        for i in 0..n {
+            let e = margin - out[i * od];
+            if e > 0.0 {
+                loss += e as f64;
+                d_out[i * od] = -lam / n as f32;
+            }
+        }
+        self.field.sdf_backward(w, &d_out, &mut ws, &mut g, &mut d_feat);
+        ((loss / n as f64) as f32, pts.clone(), d_feat, g)
+    }
+
     fn eikonal(&self, w: &[f32], pts: &[f32], h: f32) -> (f32, Vec<f32>, Vec<f32>, Vec<f32>) {
         let n = pts.len() / 3;
         let lam = self.config.lambda_eikonal;

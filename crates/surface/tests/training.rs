@@ -203,3 +203,30 @@ fn the_inverted_sphere_holds_every_camera() {
     t.field.sdf(&cams, &mut f);
     assert!(f.iter().all(|v| *v > 0.0), "every camera starts in free space: {f:?}");
 }
+
+/// The free-space hinge pulls cameras that start inside the solid out of it: a plain
+/// (not inverted) sphere around the room's cameras puts them all inside; with the term
+/// on, their SDF rises to about the margin within a few dozen steps.
+#[test]
+fn camera_free_space_moves_cameras_out_of_the_solid() {
+    let scene = tiny_room();
+    let mut cfg = tiny_config(60);
+    cfg.inverted = false;
+    cfg.init_radius = 0.9;
+    cfg.camera_free_space = 1.0;
+    let mut t = Trainer::new(&scene, cfg, None, 1).unwrap();
+    let logs: Vec<surface::StepLog> = (0..60).map(|_| t.train_step().unwrap()).collect();
+    let (a, b) = (logs[0].camera_free_space, logs[59].camera_free_space);
+    println!("camera hinge: {a:.4} → {b:.4}");
+    assert!(a > 0.1 && b < 0.1 * a, "{a} → {b}");
+    let cams: Vec<f32> = scene
+        .frames
+        .iter()
+        .flat_map(|f| scene.normalization.to_normalized(f.pose.center()).to_array().map(|v| v as f32))
+        .collect();
+    let mut f = vec![0.0f32; cams.len() / 3];
+    t.field.sdf(&cams, &mut f);
+    // From about −0.45 (0.9 − ‖c‖) to around the margin.
+    let mean = f.iter().sum::<f32>() / f.len() as f32;
+    assert!(mean > 0.0, "mean SDF at the cameras {mean} ({f:?})");
+}
