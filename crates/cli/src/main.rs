@@ -357,6 +357,9 @@ enum Command {
         /// Surface configuration file (TOML, as in a surface run's config.toml) instead of the preset; --quality does not scale it.
         #[arg(long)]
         surface_config: Option<PathBuf>,
+        /// Supervise the surface with the dataset's metric depth maps (the paper's "+depth"; RGB-D captures).
+        #[arg(long)]
+        sensor_depth: bool,
     },
 }
 
@@ -741,6 +744,7 @@ fn run(cli: Cli) -> Result<()> {
             mesh_res,
             prior_config,
             surface_config,
+            sensor_depth,
         } => {
             let quality: pipeline::Quality = quality.parse()?;
             let indoor = is_indoor(&path, preset.as_deref(), downscale)?;
@@ -768,6 +772,9 @@ fn run(cli: Cli) -> Result<()> {
             }
             if let Some(f) = &surface_config {
                 opts.surface = read_surface_config(f)?;
+            }
+            if sensor_depth {
+                opts.surface.sensor_depth.enabled = true;
             }
             if let Some(n) = prior_iters {
                 opts.prior.iterations = n;
