@@ -73,7 +73,8 @@ pub struct SurfaceConfig {
 #[serde(default, deny_unknown_fields)]
 pub struct SensorDepthConfig {
     pub enabled: bool,
-    /// Loss weight.
+    /// Loss weight (0.5: on 7scenes-50, F @ 5 cm against the TSDF of the sensor depth was
+    /// 55.9 % at 0.1 and 84.8 % at 0.5, BENCHMARKS.md).
     pub weight: f32,
     /// Fraction of the run from which it applies.
     pub from: f64,
@@ -81,7 +82,7 @@ pub struct SensorDepthConfig {
 
 impl Default for SensorDepthConfig {
     fn default() -> Self {
-        SensorDepthConfig { enabled: false, weight: 0.1, from: 0.0 }
+        SensorDepthConfig { enabled: false, weight: 0.5, from: 0.0 }
     }
 }
 
