@@ -152,15 +152,19 @@ pub fn extract(vol: &TsdfVolume) -> Result<TriMesh> {
 mod tests {
     use super::*;
 
+    fn room(views: usize, width: u32, height: u32) -> synth::SynthScene {
+        let mut cfg = synth::SynthConfig::room();
+        cfg.views = views;
+        cfg.width = width;
+        cfg.height = height;
+        synth::generate(&cfg)
+    }
+
     /// The built-in room's depth fused at 4 cm lies on the true walls: most fused vertices
-    /// are within a voxel of the ground-truth mesh, and faces point at the cameras.
+    /// are within a voxel of the ground-truth mesh.
     #[test]
     fn fusion_of_the_synthetic_room_lies_on_its_walls() {
-        let mut cfg = synth::SynthConfig::room();
-        cfg.views = 12;
-        cfg.width = 64;
-        cfg.height = 48;
-        let generated = synth::generate(&cfg);
+        let generated = room(12, 64, 48);
         let scene = generated.to_scene();
         let vol = fuse(&scene, &TsdfOptions { voxel: 0.04, truncation: 0.12 }).unwrap();
         assert!(vol.observed_fraction() > 0.05, "{}", vol.observed_fraction());
@@ -175,11 +179,7 @@ mod tests {
 
     #[test]
     fn no_depth_is_an_error() {
-        let mut cfg = synth::SynthConfig::room();
-        cfg.views = 2;
-        cfg.width = 16;
-        cfg.height = 12;
-        let mut scene = synth::generate(&cfg).to_scene();
+        let mut scene = room(2, 16, 12).to_scene();
         for d in &mut scene.depths {
             *d = None;
         }

@@ -86,11 +86,11 @@ impl Default for SensorDepthConfig {
     }
 }
 
-/// How a point's visibility from a source view is decided.
 fn default_camera_margin() -> f32 {
     0.05
 }
 
+/// How a point's visibility from a source view is decided.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum VisibilityMethod {

@@ -250,11 +250,13 @@ impl SdfField {
     /// first. Keeps what [`SdfField::sdf_backward`] needs in `ws`.
     pub fn sdf_forward<'w>(&self, w: &[f32], p: &[f32], ws: &'w mut FieldWs) -> &'w [f32] {
         let n = p.len() / 3;
-        self.to_unit(p, &mut ws.unit);
         let fd = self.encoder.output_dim();
         ws.feat.resize(n * fd, 0.0);
         match &self.encoder {
-            Encoder::Grid(g) => g.forward(&ws.unit, &mut ws.feat),
+            Encoder::Grid(g) => {
+                self.to_unit(p, &mut ws.unit);
+                g.forward(&ws.unit, &mut ws.feat)
+            }
             Encoder::Frequency(f) => f.forward(p, &mut ws.feat),
         }
         let d = 3 + fd;

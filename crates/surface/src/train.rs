@@ -200,9 +200,6 @@ impl<'a> Trainer<'a> {
     }
 
     fn set_active_levels(&mut self) {
-        if self.field.encoder.as_grid().is_none() {
-            return;
-        }
         let total = self.field.config.grid.levels;
         let init = self.config.initial_levels.clamp(1, total);
         let f = if self.config.coarse_to_fine_until > 0.0 {
@@ -741,7 +738,7 @@ impl<'a> Trainer<'a> {
             + lam_c * color
             + cfg.lambda_eikonal * eik_loss
             + cfg.depth.weight * depth
-            + if n_sensor > 0 { cfg.sensor_depth.weight * sensor_depth } else { 0.0 }
+            + cfg.sensor_depth.weight * sensor_depth
             + cfg.camera_free_space * cam_loss;
         let finite =
             loss.is_finite() && dls.is_finite() && g_grid.iter().chain(&g_sdf_p).chain(&g_col_p).all(|v| v.is_finite());
@@ -865,9 +862,6 @@ impl<'a> Trainer<'a> {
         (alpha, w, rgb)
     }
 
-    /// Eikonal loss mean (|∇f| − 1)² over `pts` with central differences of step `h`;
-    /// returns the loss, the probe positions, their feature gradients and the SDF MLP's
-    /// (effective-weight) gradient, all already multiplied by λ3.
     /// Free space at the cameras: the hinge `max(0, m − f(c))` at every training camera
     /// centre `c` (mean, weighted by `camera_free_space`). A camera whose SDF is negative
     /// sits inside the solid; the surface around it is then one its rays leave, which
@@ -879,13 +873,12 @@ impl<'a> Trainer<'a> {
         let margin = self.config.camera_free_space_margin;
         let pts = &self.camera_points;
         let n = pts.len() / 3;
-        let fd_dim = self.field.encoder.output_dim();
-        let od = 1 + self.field.config.geo_features;
         let mut g = vec![0.0f32; self.field.sdf_mlp.grad_len()];
-        let mut d_feat = vec![0.0f32; n * fd_dim];
         if lam <= 0.0 || n == 0 {
             return (0.0, Vec::new(), Vec::new(), g);
         }
+        let od = 1 + self.field.config.geo_features;
+        let mut d_feat = vec![0.0f32; n * self.field.encoder.output_dim()];
         let mut ws = FieldWs::default();
         let out = self.field.sdf_forward(w, pts, &mut ws).to_vec();
         let mut loss = 0.0f64;
@@ -901,6 +894,9 @@ impl<'a> Trainer<'a> {
         ((loss / n as f64) as f32, pts.clone(), d_feat, g)
     }
 
+    /// Eikonal loss mean (|∇f| − 1)² over `pts` with central differences of step `h`;
+    /// returns the loss, the probe positions, their feature gradients and the SDF MLP's
+    /// (effective-weight) gradient, all already multiplied by λ3.
     fn eikonal(&self, w: &[f32], pts: &[f32], h: f32) -> (f32, Vec<f32>, Vec<f32>, Vec<f32>) {
         let n = pts.len() / 3;
         let lam = self.config.lambda_eikonal;
