@@ -360,6 +360,9 @@ enum Command {
         /// Supervise the surface with the dataset's metric depth maps (the paper's "+depth"; RGB-D captures).
         #[arg(long)]
         sensor_depth: bool,
+        /// Supervise the surface with the dataset's monocular cues (the paper's "+mono", after MonoSDF): its depth maps up to a per-image scale and shift, and its normals (e.g. MonoSDF's *_depth.npy and *_normal.npy).
+        #[arg(long)]
+        mono: bool,
     },
 }
 
@@ -745,6 +748,7 @@ fn run(cli: Cli) -> Result<()> {
             prior_config,
             surface_config,
             sensor_depth,
+            mono,
         } => {
             let quality: pipeline::Quality = quality.parse()?;
             let indoor = is_indoor(&path, preset.as_deref(), downscale)?;
@@ -775,6 +779,9 @@ fn run(cli: Cli) -> Result<()> {
             }
             if sensor_depth {
                 opts.surface.sensor_depth.enabled = true;
+            }
+            if mono {
+                opts.surface.mono.enabled = true;
             }
             if let Some(n) = prior_iters {
                 opts.prior.iterations = n;

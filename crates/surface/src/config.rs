@@ -16,6 +16,10 @@ pub struct SurfaceConfig {
     /// Points added per ray by hierarchical up-sampling (0: none).
     #[serde(default)]
     pub fine_samples: usize,
+    /// What places the fine points: the SDF's rendering weights at a fixed s ("sdf", NeuS)
+    /// or the prior's ("prior"; without a prior, the SDF's).
+    #[serde(default)]
+    pub fine_sampler: FineSampler,
     pub lr_grid: f32,
     pub lr_mlp: f32,
     /// Learning rate of ln s.
@@ -53,6 +57,10 @@ pub struct SurfaceConfig {
     pub camera_free_space: f32,
     #[serde(default = "default_camera_margin")]
     pub camera_free_space_margin: f32,
+    /// Distance from the camera (normalised units) within which the gradients of the
+    /// rendering terms at each section are scaled by (t / d)², as in the prior; 0: off.
+    #[serde(default)]
+    pub near_gradient_distance: f32,
     /// Multi-view consistency (paper §3.2): rays from source views towards each reference
     /// ray's surface crossing join the batch when the visibility check passes.
     #[serde(default)]
@@ -62,6 +70,18 @@ pub struct SurfaceConfig {
     pub depth: crate::depth::DepthConfig,
     #[serde(default)]
     pub sensor_depth: SensorDepthConfig,
+    /// `+mono`: monocular depth and normal cues.
+    #[serde(default)]
+    pub mono: crate::mono::MonoConfig,
+}
+
+/// What places the hierarchical (fine) points along each ray.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FineSampler {
+    #[default]
+    Sdf,
+    Prior,
 }
 
 /// `+depth` (the paper's Table 1): metric depth supervision from the dataset's own depth
@@ -199,6 +219,7 @@ impl SurfaceConfig {
         if !((0.0..=1.0).contains(&sd.from) && sd.weight.is_finite() && sd.weight >= 0.0) {
             return Err("sensor_depth: from is a fraction of the run (0–1) and weight must be finite and ≥ 0".into());
         }
+        self.mono.validate()?;
         if self.mesh_resolution < 8 {
             return Err("mesh_resolution must be at least 8".into());
         }

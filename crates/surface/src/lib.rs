@@ -11,6 +11,7 @@
 pub mod config;
 pub mod depth;
 pub mod field;
+pub mod mono;
 pub mod multiview;
 pub mod neus;
 pub mod train;

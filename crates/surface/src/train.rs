@@ -32,6 +32,8 @@ use std::path::Path;
 const RAY_CHUNK: usize = 64;
 /// Fixed inverse deviation of the up-sampling pass (NeuS's first round uses 64).
 pub const UPSAMPLE_S: f32 = 64.0;
+/// Points (× 6 central-difference probes) per parallel task.
+const PROBE_CHUNK: usize = 128;
 /// Steps between snapshots of the last good state.
 pub const GOOD_EVERY: usize = 50;
 
@@ -74,6 +76,11 @@ pub struct StepLog {
     pub sensor_depth_rays: usize,
     /// Mean hinge max(0, m − f) at the training cameras (0 when they are all in free space).
     pub camera_free_space: f32,
+    /// `+mono`: scale-and-shift invariant depth loss (mean over the groups with a
+    /// determined fit), normal loss (mean over the rays with a normal) and the rays drawn.
+    pub mono_depth: f32,
+    pub mono_normal: f32,
+    pub mono_rays: usize,
 }
 
 pub struct Trainer<'a> {
@@ -93,6 +100,18 @@ pub struct Trainer<'a> {
     sources: crate::multiview::SourceViews,
     /// Training camera centres, normalised frame (n × 3).
     camera_points: Vec<f32>,
+    /// Training frames with a depth map or normals (`+mono` draws its groups from them).
+    mono_frames: Vec<usize>,
+}
+
+/// The `+mono` cues of a step's groups.
+#[derive(Default)]
+struct MonoTargets {
+    depth: Vec<Option<f32>>,
+    normal: Vec<Option<[f32; 3]>>,
+    /// Groups with at least three depths (the fit's minimum), rays with a normal.
+    depth_groups: usize,
+    normal_rays: usize,
 }
 
 /// Per-chunk results.
@@ -104,6 +123,11 @@ struct Chunk {
     color: f64,
     depth: f64,
     sensor_depth: f64,
+    mono_depth: f64,
+    mono_normal: f64,
+    /// ∂L/∂g of the central-difference SDF gradient at each `+mono` section in the chunk
+    /// (its global index among them, then the three values).
+    mono_d_g: Vec<(usize, [f32; 3])>,
     d_feat: Vec<f32>,
     g_sdf: Vec<f32>,
     g_col: Vec<f32>,
@@ -173,7 +197,19 @@ impl<'a> Trainer<'a> {
                 scene.normalization.to_normalized(scene.frames[i].pose.center()).to_array().map(|v| v as f32)
             })
             .collect();
+        let mono_frames: Vec<usize> = sampler
+            .train_frames()
+            .iter()
+            .copied()
+            .filter(|&i| matches!(scene.depths.get(i), Some(Some(_))) || matches!(scene.normals.get(i), Some(Some(_))))
+            .collect();
+        if config.mono.enabled && mono_frames.is_empty() {
+            return Err(TrainError::Invalid(
+                "mono: no training frame has a depth map or normals (monocular cues, e.g. MonoSDF's *_depth.npy and *_normal.npy)".into(),
+            ));
+        }
         Ok(Trainer {
+            mono_frames,
             camera_points,
             sources,
             opt,
@@ -238,6 +274,38 @@ impl<'a> Trainer<'a> {
         let w = self.field.sdf_mlp.effective_weights();
         let od = 1 + self.field.config.geo_features;
         let field = &self.field;
+        // With `fine_sampler = "prior"` the fine points follow the prior's rendering weights
+        // along the coarse sections instead of the SDF's (fixed-s) ones.
+        let prior_alpha: Option<Vec<f32>> = match (self.config.fine_sampler, self.prior) {
+            (crate::config::FineSampler::Prior, Some(prior)) => {
+                let mut mids = Vec::with_capacity(ts.len() * 3);
+                for r in 0..n {
+                    for e in ends[r] as usize..(ends[r + 1] as usize).saturating_sub(1) {
+                        let t = 0.5 * (ts[e] + ts[e + 1]);
+                        for a in 0..3 {
+                            mids.push(origins[3 * r + a] + t * dirs[3 * r + a]);
+                        }
+                    }
+                }
+                let sigma = prior.density(&mids);
+                let ds = prior.field.config.distance_scale;
+                let mut alpha = Vec::with_capacity(ts.len());
+                let mut k = 0;
+                for r in 0..n {
+                    // One entry per point (the last of each ray unused) to index like `ts`.
+                    for e in ends[r] as usize..ends[r + 1] as usize {
+                        if e + 1 < ends[r + 1] as usize {
+                            alpha.push(1.0 - (-sigma[k] * ds * (ts[e + 1] - ts[e])).exp());
+                            k += 1;
+                        } else {
+                            alpha.push(0.0);
+                        }
+                    }
+                }
+                Some(alpha)
+            }
+            _ => None,
+        };
         let chunks: Vec<(usize, usize)> = (0..n).step_by(RAY_CHUNK).map(|a| (a, (a + RAY_CHUNK).min(n))).collect();
         let parts: Vec<(Vec<u32>, Vec<f32>)> = chunks
             .par_iter()
@@ -253,7 +321,7 @@ impl<'a> Trainer<'a> {
                 }
                 let mut counts = Vec::with_capacity(rb - ra);
                 let mut out_t = Vec::with_capacity((eb - ea) + (rb - ra) * nf);
-                let sdf: Vec<f32> = if pos.is_empty() {
+                let sdf: Vec<f32> = if pos.is_empty() || prior_alpha.is_some() {
                     vec![]
                 } else {
                     let o = field.sdf_forward(&w, &pos, ws);
@@ -266,13 +334,15 @@ impl<'a> Trainer<'a> {
                         out_t.extend_from_slice(&ts[a..b]);
                         continue;
                     }
-                    let f = &sdf[a - ea..b - ea];
                     let mut cdf = Vec::with_capacity(b - a);
                     let mut trans = 1.0f32;
                     let mut acc = 0.0f32;
                     cdf.push(0.0);
                     for k in 0..b - a - 1 {
-                        let al = neus::alpha(f[k], f[k + 1], UPSAMPLE_S);
+                        let al = match &prior_alpha {
+                            Some(pa) => pa[a + k],
+                            None => neus::alpha(sdf[a - ea + k], sdf[a - ea + k + 1], UPSAMPLE_S),
+                        };
                         acc += trans * al + 1e-5;
                         trans *= 1.0 - al;
                         cdf.push(acc);
@@ -506,6 +576,44 @@ impl<'a> Trainer<'a> {
             .collect()
     }
 
+    /// `+mono`: `groups` images drawn from the frames with cues, `rays_per_group` random
+    /// pixels of each, one group after the other.
+    fn mono_rays(&self, rng: &mut Rng) -> Result<render::RayBatch, TrainError> {
+        let mc = &self.config.mono;
+        let mut batch = render::RayBatch::with_capacity(mc.groups * mc.rays_per_group);
+        for _ in 0..mc.groups {
+            let f = self.mono_frames[(rng.next_u64() % self.mono_frames.len() as u64) as usize];
+            let k = &self.scene().frames[f].intrinsics;
+            let pixels: Vec<[u32; 2]> = (0..mc.rays_per_group)
+                .map(|_| {
+                    let c = ((rng.uniform() * k.width as f32) as u32).min(k.width - 1);
+                    let r = ((rng.uniform() * k.height as f32) as u32).min(k.height - 1);
+                    [c, r]
+                })
+                .collect();
+            batch.append(&self.sampler.rays_at(f, &pixels)?);
+        }
+        Ok(batch)
+    }
+
+    /// The cues of rays `n0..` (the `+mono` groups): depth (any kind; only its affine
+    /// relation to the rendered depth is used) and camera-space unit normals.
+    fn mono_targets(&self, rays: &render::RayBatch, n0: usize) -> MonoTargets {
+        let scene = self.scene();
+        let gs = self.config.mono.rays_per_group.max(1);
+        let mut t = MonoTargets::default();
+        for k in n0..rays.len() {
+            let f = rays.frames[k] as usize;
+            let [col, row] = rays.pixels[k];
+            t.depth.push(scene.depths.get(f).and_then(|d| d.as_ref()).and_then(|d| d.get(col, row)).map(|v| v as f32));
+            let n = scene.normals.get(f).and_then(|n| n.as_ref()).map(|n| glam::Vec3::from(n.get(col, row)));
+            t.normal.push(n.and_then(|n| n.try_normalize()).map(|n| n.into()));
+        }
+        t.normal_rays = t.normal.iter().filter(|n| n.is_some()).count();
+        t.depth_groups = t.depth.chunks(gs).filter(|g| g.iter().filter(|d| d.is_some()).count() >= 3).count();
+        t
+    }
+
     /// One training step.
     pub fn train_step(&mut self) -> Result<StepLog, TrainError> {
         self.set_active_levels();
@@ -529,6 +637,13 @@ impl<'a> Trainer<'a> {
             rays.append(&pb);
         }
         let n_active = patch_cos.iter().filter(|c| c.is_some()).count();
+        // `+mono` groups go after the patches, one group per chunk.
+        let n_mono0 = rays.len();
+        let mc = &cfg.mono;
+        if mc.enabled && self.progress() >= mc.from {
+            rays.append(&self.mono_rays(&mut rng)?);
+        }
+        let mono = self.mono_targets(&rays, n_mono0);
         // `+depth`: the measured depth of each plain ray's pixel as a ray parameter.
         let sensor_t: Vec<Option<f32>> = if cfg.sensor_depth.enabled && self.progress() >= cfg.sensor_depth.from {
             self.sensor_targets(&rays, cfg.batch_rays.min(n_plain))
@@ -579,11 +694,26 @@ impl<'a> Trainer<'a> {
         for r in 0..n_rays {
             sec_off.push(sec_off[r] + ((ends[r + 1] - ends[r]) as usize).saturating_sub(1));
         }
+        // `+mono` normals: the central-difference SDF gradient at every section of the
+        // groups' rays (forward only; the backward follows the rendering).
+        let mono_sec0 = sec_off[n_mono0];
+        let mono_g: Vec<f32> = if mono.normal_rays > 0 && mc.normal_weight > 0.0 {
+            let pts: Vec<f32> =
+                sec_first[mono_sec0..].iter().flat_map(|&e| pos[e * 3..e * 3 + 3].iter().copied()).collect();
+            self.fd_gradients(&w_sdf, &crate::field::central_difference_probes(&pts, self.fd_step()))
+        } else {
+            Vec::new()
+        };
+        let lam_md = mc.depth_weight / mono.depth_groups.max(1) as f32;
+        let lam_mn = mc.normal_weight / mono.normal_rays.max(1) as f32;
         let per = (RAY_CHUNK / p2.max(1)).max(1) * p2.max(1);
         let chunks: Vec<(usize, usize)> = (0..n_plain)
             .step_by(RAY_CHUNK)
             .map(|a| (a, (a + RAY_CHUNK).min(n_plain)))
-            .chain((n_plain..n_rays).step_by(per).map(|a| (a, (a + per).min(n_rays))))
+            .chain((n_plain..n_mono0).step_by(per).map(|a| (a, (a + per).min(n_mono0))))
+            .chain(
+                (n_mono0..n_rays).step_by(mc.rays_per_group.max(1)).map(|a| (a, (a + mc.rays_per_group).min(n_rays))),
+            )
             .collect();
         let parts: Vec<Chunk> = chunks
             .par_iter()
@@ -647,10 +777,64 @@ impl<'a> Trainer<'a> {
                         ddepth[k - ra] += lam_z * e.signum();
                     }
                 }
-                let rg = RenderGrads { color: Some(&dcol), depth: Some(&ddepth), ..Default::default() };
+                let mut d_w = Vec::new();
+                if ra >= n_mono0 {
+                    let z: Vec<f32> = (ra..rb).map(|k| r_out.depth[k - ra] * rays.z_scales[k]).collect();
+                    let with_depth: Vec<usize> =
+                        (0..rb - ra).filter(|&i| mono.depth[ra + i - n_mono0].is_some()).collect();
+                    if mc.depth_weight > 0.0 && with_depth.len() >= 3 {
+                        let pred: Vec<f32> = with_depth.iter().map(|&i| z[i]).collect();
+                        let cue: Vec<f32> = with_depth.iter().filter_map(|&i| mono.depth[ra + i - n_mono0]).collect();
+                        let (l, g) = crate::mono::ssi_depth_loss(&pred, &cue);
+                        ch.mono_depth += l as f64;
+                        for (&i, gi) in with_depth.iter().zip(g) {
+                            ddepth[i] += lam_md * gi * rays.z_scales[ra + i];
+                        }
+                    }
+                    if !mono_g.is_empty() {
+                        d_w = vec![0.0f32; sb - sa];
+                        for k in ra..rb {
+                            let Some(cue) = mono.normal[k - n_mono0] else { continue };
+                            let secs = sec_off[k] - sa..sec_off[k + 1] - sa;
+                            let g0 = sa + secs.start - mono_sec0;
+                            let r = self.scene().frames[rays.frames[k] as usize].pose.rotation.as_mat3();
+                            let (l, dw, dg) = crate::mono::ray_normal_loss(
+                                &r_out.weights[secs.clone()],
+                                &mono_g[g0 * 3..(g0 + secs.len()) * 3],
+                                r,
+                                cue,
+                            );
+                            ch.mono_normal += l as f64;
+                            for (j, (w, g)) in secs.zip(dw.iter().zip(dg.chunks(3))) {
+                                d_w[j] = lam_mn * w;
+                                if r_out.weights[j] > 0.0 {
+                                    ch.mono_d_g.push((sa + j - mono_sec0, [g[0], g[1], g[2]].map(|v| lam_mn * v)));
+                                }
+                            }
+                        }
+                    }
+                }
+                let rg = RenderGrads {
+                    color: Some(&dcol),
+                    depth: Some(&ddepth),
+                    weights: (!d_w.is_empty()).then_some(&d_w[..]),
+                    ..Default::default()
+                };
                 let sg = render_alpha_backward(&sec_local, &t_mid, &alpha, &rgb, &opts, &rg);
                 let mut d_alpha = sg.opacity;
                 let mut d_rgb = sg.color;
+                if cfg.near_gradient_distance > 0.0 {
+                    // The rendering terms' gradients scaled by the squared distance to the
+                    // camera, as in the prior (PriorConfig::near_gradient_distance).
+                    let d0 = cfg.near_gradient_distance;
+                    for (j, &t) in t_mid.iter().enumerate() {
+                        let f = (t * t / (d0 * d0)).min(1.0);
+                        d_alpha[j] *= f;
+                        for a in 0..3 {
+                            d_rgb[j * 3 + a] *= f;
+                        }
+                    }
+                }
                 // L_σ: L1 between SDF and prior alphas where the prior is convincing.
                 for j in 0..sb - sa {
                     let w = prior_w[sa + j];
@@ -703,11 +887,29 @@ impl<'a> Trainer<'a> {
         let (cam_loss, cam_pts, cam_feat, cam_g) = self.camera_free_space(&w_sdf);
         eik_probes.extend(cam_pts);
         eik_feat.extend(cam_feat);
-        // Reduce.
+        // `+mono` normals: the backward through the central differences, at the sections
+        // that carried rendering weight.
+        let mono_d_g: Vec<(usize, [f32; 3])> = parts.iter().flat_map(|p| p.mono_d_g.iter().copied()).collect();
         let mut g_sdf = eik_g;
+        if !mono_d_g.is_empty() {
+            let pts: Vec<f32> = mono_d_g
+                .iter()
+                .flat_map(|&(j, _)| {
+                    let e = sec_first[mono_sec0 + j];
+                    [pos[e * 3], pos[e * 3 + 1], pos[e * 3 + 2]]
+                })
+                .collect();
+            let probes = crate::field::central_difference_probes(&pts, h);
+            let (_, feat, g) = self.probe_pass(&w_sdf, &probes, |i, _| mono_d_g[i].1);
+            eik_probes.extend(probes);
+            eik_feat.extend(feat);
+            engine::parallel::add_assign(&mut g_sdf, &g);
+        }
+        // Reduce.
         engine::parallel::add_assign(&mut g_sdf, &cam_g);
         let mut g_col = vec![0.0f32; self.field.color_mlp.grad_len()];
         let (mut l1, mut sse, mut sig, mut col, mut dls, mut dep, mut sdep) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut mdep, mut mnor) = (0.0f64, 0.0f64);
         let mut d_feat = Vec::with_capacity(pos.len() / 3 * fd_dim + eik_feat.len());
         for p in parts {
             engine::parallel::add_assign(&mut g_sdf, &p.g_sdf);
@@ -719,6 +921,8 @@ impl<'a> Trainer<'a> {
             dls += p.d_log_s;
             dep += p.depth;
             sdep += p.sensor_depth;
+            mdep += p.mono_depth;
+            mnor += p.mono_normal;
             d_feat.extend(p.d_feat);
         }
         d_feat.extend(eik_feat);
@@ -733,13 +937,17 @@ impl<'a> Trainer<'a> {
         let color = (col / (3.0 * n_occ as f64)) as f32;
         let depth = (dep / n_active.max(1) as f64) as f32;
         let sensor_depth = (sdep / n_sensor.max(1) as f64) as f32;
+        let mono_depth = (mdep / mono.depth_groups.max(1) as f64) as f32;
+        let mono_normal = (mnor / mono.normal_rays.max(1) as f64) as f32;
         let loss = rgb
             + lam_s * sigma
             + lam_c * color
             + cfg.lambda_eikonal * eik_loss
             + cfg.depth.weight * depth
             + cfg.sensor_depth.weight * sensor_depth
-            + cfg.camera_free_space * cam_loss;
+            + cfg.camera_free_space * cam_loss
+            + mc.depth_weight * mono_depth
+            + mc.normal_weight * mono_normal;
         let finite =
             loss.is_finite() && dls.is_finite() && g_grid.iter().chain(&g_sdf_p).chain(&g_col_p).all(|v| v.is_finite());
         let mut log = StepLog {
@@ -761,6 +969,9 @@ impl<'a> Trainer<'a> {
             sensor_depth,
             sensor_depth_rays: n_sensor,
             camera_free_space: cam_loss,
+            mono_depth,
+            mono_normal,
+            mono_rays: n_rays - n_mono0,
         };
         if !finite {
             self.roll_back();
@@ -901,44 +1112,80 @@ impl<'a> Trainer<'a> {
         let n = pts.len() / 3;
         let lam = self.config.lambda_eikonal;
         let probes = crate::field::central_difference_probes(pts, h);
-        let fd_dim = self.field.encoder.output_dim();
+        let len = |g: [f32; 3]| (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt().max(1e-12);
+        let (g_fd, d_feat, g) = self.probe_pass(w, &probes, |_, g| {
+            let l = len(g);
+            g.map(|v| lam * 2.0 * (l - 1.0) / l / n as f32 * v)
+        });
+        let loss: f64 = g_fd.chunks(3).map(|g| ((len([g[0], g[1], g[2]]) - 1.0) as f64).powi(2)).sum();
+        ((loss / n.max(1) as f64) as f32, probes, d_feat, g)
+    }
+
+    /// Central-difference SDF gradients at the points whose six probes are `probes`
+    /// ([`crate::field::central_difference_probes`], step [`Self::fd_step`]).
+    fn fd_gradients(&self, w: &[f32], probes: &[f32]) -> Vec<f32> {
+        let h = self.fd_step();
         let od = 1 + self.field.config.geo_features;
-        let field = &self.field;
-        let chunk = 128; // points (× 6 probes) per task
-        let parts: Vec<(f64, Vec<f32>, Vec<f32>)> = probes
-            .par_chunks(chunk * 18)
+        probes
+            .par_chunks(PROBE_CHUNK * 18)
             .map_init(FieldWs::default, |ws, pr| {
+                let out = self.field.sdf_forward(w, pr, ws);
+                (0..pr.len() / 18)
+                    .flat_map(|i| {
+                        [0, 1, 2].map(|a| (out[(i * 6 + 2 * a) * od] - out[(i * 6 + 2 * a + 1) * od]) / (2.0 * h))
+                    })
+                    .collect::<Vec<f32>>()
+            })
+            .flatten()
+            .collect()
+    }
+
+    /// One pass over the points whose six probes are `probes`: their central-difference
+    /// gradients g, and the backward of a loss on them, `d_g(i, g)` giving ∂L/∂g of point
+    /// i. Returns the gradients (3 per point), the probes' feature gradients (in probe
+    /// order) and the SDF MLP's gradient.
+    fn probe_pass(
+        &self,
+        w: &[f32],
+        probes: &[f32],
+        d_g: impl Fn(usize, [f32; 3]) -> [f32; 3] + Sync,
+    ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+        let h = self.fd_step();
+        let field = &self.field;
+        let fd_dim = field.encoder.output_dim();
+        let od = 1 + field.config.geo_features;
+        let parts: Vec<(Vec<f32>, Vec<f32>, Vec<f32>)> = probes
+            .par_chunks(PROBE_CHUNK * 18)
+            .enumerate()
+            .map_init(FieldWs::default, |ws, (c, pr)| {
                 let m = pr.len() / 18;
                 let out = field.sdf_forward(w, pr, ws).to_vec();
-                let mut loss = 0.0f64;
+                let mut g_fd = Vec::with_capacity(m * 3);
                 let mut d_out = vec![0.0f32; m * 6 * od];
                 for i in 0..m {
-                    let f = |k: usize| out[(i * 6 + k) * od];
-                    let g = [0, 1, 2].map(|a| (f(2 * a) - f(2 * a + 1)) / (2.0 * h));
-                    let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt().max(1e-12);
-                    loss += ((len - 1.0) * (len - 1.0)) as f64;
-                    let c = lam * 2.0 * (len - 1.0) / len / n as f32;
+                    let g = [0, 1, 2].map(|a| (out[(i * 6 + 2 * a) * od] - out[(i * 6 + 2 * a + 1) * od]) / (2.0 * h));
+                    g_fd.extend_from_slice(&g);
+                    let dg = d_g(c * PROBE_CHUNK + i, g);
                     for a in 0..3 {
-                        let dg = c * g[a] / (2.0 * h);
-                        d_out[(i * 6 + 2 * a) * od] = dg;
-                        d_out[(i * 6 + 2 * a + 1) * od] = -dg;
+                        d_out[(i * 6 + 2 * a) * od] = dg[a] / (2.0 * h);
+                        d_out[(i * 6 + 2 * a + 1) * od] = -dg[a] / (2.0 * h);
                     }
                 }
                 let mut gm = vec![0.0f32; field.sdf_mlp.grad_len()];
                 let mut d_feat = vec![0.0f32; m * 6 * fd_dim];
                 field.sdf_backward(w, &d_out, ws, &mut gm, &mut d_feat);
-                (loss, d_feat, gm)
+                (g_fd, d_feat, gm)
             })
             .collect();
         let mut g = vec![0.0f32; field.sdf_mlp.grad_len()];
-        let mut loss = 0.0;
-        let mut d_feat = Vec::with_capacity(n * 6 * fd_dim);
-        for (l, d, gm) in parts {
-            loss += l;
+        let mut g_fd = Vec::with_capacity(probes.len() / 6);
+        let mut d_feat = Vec::with_capacity(probes.len() / 3 * fd_dim);
+        for (gf, d, gm) in parts {
+            g_fd.extend(gf);
             d_feat.extend(d);
             engine::parallel::add_assign(&mut g, &gm);
         }
-        ((loss / n.max(1) as f64) as f32, probes, d_feat, g)
+        (g_fd, d_feat, g)
     }
 
     /// Renders one frame (any index): colour (H·W × 3), z-depth in world units where the
@@ -1052,5 +1299,77 @@ impl<'a> Trainer<'a> {
         self.set_active_levels();
         self.good = Some((self.field.clone(), self.opt.clone()));
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::FineSampler;
+
+    /// `fine_sampler = "prior"`: the fine points are an inverse-CDF sample of the prior's
+    /// rendering weights over the coarse sections, so each section receives its share of
+    /// them to within one point.
+    #[test]
+    fn prior_guided_fine_points_follow_the_prior_weights() {
+        let mut sc = synth::SynthConfig::room();
+        sc.views = 6;
+        sc.width = 32;
+        sc.height = 24;
+        let scene = synth::generate(&sc).to_scene();
+        let mut pc = prior::config::PriorConfig::preset(prior::config::Preset::Indoor);
+        pc.iterations = 150;
+        pc.batch_rays = 512;
+        pc.density_components = 4;
+        pc.appearance_components = 8;
+        pc.max_samples_per_ray = 128;
+        pc.depth_weight = 2.0;
+        let mut pt = prior::train::Trainer::new(&scene, pc, 3).unwrap();
+        while pt.step < 150 {
+            pt.train_step().unwrap();
+        }
+        let prior = pt.prior();
+        let mut cfg = SurfaceConfig::preset(crate::Preset::Indoor);
+        cfg.sections = 16;
+        cfg.fine_samples = 32;
+        cfg.fine_sampler = FineSampler::Prior;
+        let t = Trainer::new(&scene, cfg, Some(&prior), 1).unwrap();
+        let rays = t.sampler.frame_rays(0).unwrap();
+        let n = 60;
+        let (o, d) = (&rays.origins[..n * 3], &rays.directions[..n * 3]);
+        let jitter = vec![0.37f32; n];
+        let (ce, ct) = t.coarse_points(o, d, &jitter);
+        let (fe, ft) = t.ray_points(o, d, &jitter);
+        let ds = prior.field.config.distance_scale;
+        let mut peaked = 0;
+        for r in 0..n {
+            let coarse = &ct[ce[r] as usize..ce[r + 1] as usize];
+            let all = &ft[fe[r] as usize..fe[r + 1] as usize];
+            assert_eq!(all.len(), coarse.len() + 32);
+            assert!(all.windows(2).all(|w| w[0] <= w[1]), "ray {r}: points sorted");
+            let mids: Vec<f32> = coarse
+                .windows(2)
+                .flat_map(|w| {
+                    let tm = 0.5 * (w[0] + w[1]);
+                    [0, 1, 2].map(|a| o[3 * r + a] + tm * d[3 * r + a])
+                })
+                .collect();
+            let sigma = prior.density(&mids);
+            let (mut trans, mut weights) = (1.0f32, Vec::new());
+            for (k, w) in coarse.windows(2).enumerate() {
+                let a = 1.0 - (-sigma[k] * ds * (w[1] - w[0])).exp();
+                weights.push(trans * a + 1e-5);
+                trans *= 1.0 - a;
+            }
+            let total: f32 = weights.iter().sum();
+            for (k, w) in coarse.windows(2).enumerate() {
+                let inside = all.iter().filter(|&&x| x > w[0] && x < w[1]).count() as f32;
+                let expected = 32.0 * weights[k] / total;
+                assert!((inside - expected).abs() <= 1.01, "ray {r} section {k}: {inside} points, expected {expected}");
+            }
+            peaked += (weights.iter().cloned().fold(0.0, f32::max) > 0.3 * total) as usize;
+        }
+        println!("{peaked} of {n} rays with a section holding > 30 % of the prior's weight");
+        assert!(peaked > n / 4, "the test needs a prior with surfaces: {peaked} of {n} rays peaked");
     }
 }

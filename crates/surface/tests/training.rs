@@ -230,3 +230,40 @@ fn camera_free_space_moves_cameras_out_of_the_solid() {
     let mean = f.iter().sum::<f32>() / f.len() as f32;
     assert!(mean > 0.0, "mean SDF at the cameras {mean} ({f:?})");
 }
+
+/// `+mono` on cues known only up to a per-image scale and shift: the room's depth maps
+/// remapped by a different affine map in every frame and marked relative, and its normals.
+/// Both terms fall; a scene without cues is refused by name.
+#[test]
+fn mono_cues_supervise_the_surface() {
+    let mut scene = tiny_room();
+    for (i, d) in scene.depths.iter_mut().enumerate() {
+        let d = d.as_mut().expect("the built-in room has depth");
+        d.kind = data::DepthKind::Relative;
+        d.world_per_unit *= 0.3 + 0.1 * i as f64;
+        let shift = 500 + 97 * i as u16;
+        for v in d.data.iter_mut().filter(|v| **v > 0) {
+            *v = (*v / 2).saturating_add(shift);
+        }
+    }
+    assert!(scene.normals.iter().all(|n| n.is_some()), "the built-in room has normals");
+    let mut cfg = tiny_config(120);
+    cfg.mono.enabled = true;
+    cfg.mono.depth_weight = 1.0;
+    cfg.mono.normal_weight = 0.1;
+    let mut t = Trainer::new(&scene, cfg.clone(), None, 1).unwrap();
+    let logs: Vec<surface::StepLog> = (0..120).map(|_| t.train_step().unwrap()).collect();
+    assert!(logs.iter().all(|l| l.mono_rays == cfg.mono.groups * cfg.mono.rays_per_group && !l.rolled_back));
+    let mean = |r: std::ops::Range<usize>, f: fn(&surface::StepLog) -> f32| logs[r].iter().map(f).sum::<f32>() / 15.0;
+    let (d0, d1) = (mean(0..15, |l| l.mono_depth), mean(105..120, |l| l.mono_depth));
+    let (n0, n1) = (mean(0..15, |l| l.mono_normal), mean(105..120, |l| l.mono_normal));
+    println!("mono depth: {d0:.5} → {d1:.5}; mono normal: {n0:.4} → {n1:.4}");
+    assert!(d0 > 0.0 && d1 < 0.5 * d0, "the scale-and-shift invariant depth loss falls: {d0} → {d1}");
+    assert!(n0 > 0.0 && n1 < 0.7 * n0, "the normal loss falls: {n0} → {n1}");
+    for (d, n) in scene.depths.iter_mut().zip(scene.normals.iter_mut()) {
+        *d = None;
+        *n = None;
+    }
+    let err = Trainer::new(&scene, cfg, None, 1).err().expect("no cues: refused").to_string();
+    assert!(err.contains("mono") && err.contains("normal"), "{err}");
+}
