@@ -38,6 +38,20 @@ pub struct PriorConfig {
     /// rays, with distances in the normalised frame; 0 turns it off.
     #[serde(default)]
     pub distortion_weight: f32,
+    /// Train against a random background colour per ray.
+    #[serde(default)]
+    pub random_background: bool,
+    /// Distance from the camera (normalised units) within which the gradients of each
+    /// sample are scaled by (t / d)² (the gradient scaling of "Floaters No More", EGSR
+    /// 2023): the volume just in front of a camera is crossed by all of its rays and
+    /// otherwise learns fastest, growing the haze seen from the other cameras; 0 turns it off.
+    #[serde(default)]
+    pub near_gradient_distance: f32,
+    /// Weight of depth supervision where the dataset has metric depth (RGB-D captures,
+    /// the synthetic scenes): L1 between each ray's Σ w t and the measured depth
+    /// (normalised units, mean over the rays with a depth); 0 turns it off.
+    #[serde(default)]
+    pub depth_weight: f32,
     /// Ray-march step as a fraction of the voxel size.
     pub step_ratio: f32,
     /// Cells whose alpha (at the march step) is below this are empty in the mask.

@@ -13,6 +13,7 @@ pub mod field;
 pub mod frozen;
 pub mod regularizers;
 pub mod run;
+pub mod terms;
 pub mod train;
 
 pub use field::{FieldConfig, FieldGrads, RadianceField, Samples};

@@ -38,6 +38,11 @@ pub struct PriorMetrics {
     pub depth_median_abs_error: Option<f64>,
     /// The same relative to the diagonal of the scene bounds.
     pub depth_median_abs_error_rel_diagonal: Option<f64>,
+    /// The median error split by the texture of the photograph around the pixel (standard
+    /// deviation of the grey level over 5 × 5 pixels above or below 0.03): photometric
+    /// consistency fixes depth where there is texture and cannot on plain walls.
+    pub depth_median_abs_error_textured: Option<f64>,
+    pub depth_median_abs_error_plain: Option<f64>,
     pub iterations: usize,
     pub train_seconds: f64,
     pub rays_per_s: f64,
@@ -45,6 +50,23 @@ pub struct PriorMetrics {
     pub heldout_views: usize,
     pub final_train_psnr: f64,
     pub resolution: [usize; 3],
+}
+
+/// Grey-level standard deviation above which a pixel's neighbourhood counts as textured.
+const TEXTURED_STD: f32 = 0.03;
+
+/// Standard deviation of the grey level (mean of R, G, B) over the 5 × 5 pixels around
+/// (col, row) of an RGB image (n × 3, row-major), clamped at the borders.
+fn texture_std(rgb: &[f32], w: usize, h: usize, col: usize, row: usize) -> f32 {
+    let mut v = [0.0f32; 25];
+    for (k, (dy, dx)) in (-2i32..=2).flat_map(|dy| (-2i32..=2).map(move |dx| (dy, dx))).enumerate() {
+        let c = (col as i32 + dx).clamp(0, w as i32 - 1) as usize;
+        let r = (row as i32 + dy).clamp(0, h as i32 - 1) as usize;
+        let i = (r * w + c) * 3;
+        v[k] = (rgb[i] + rgb[i + 1] + rgb[i + 2]) / 3.0;
+    }
+    let mean = v.iter().sum::<f32>() / 25.0;
+    (v.iter().map(|x| (x - mean) * (x - mean)).sum::<f32>() / 25.0).sqrt()
 }
 
 fn io_err(path: &Path, e: std::io::Error) -> TrainError {
@@ -119,6 +141,7 @@ fn evaluate(
     let mut psnrs = Vec::new();
     let mut ssims = Vec::new();
     let mut depth_err = Vec::new();
+    let (mut err_textured, mut err_plain) = (Vec::new(), Vec::new());
     let renders = opts.out.join("renders");
     if opts.renders {
         std::fs::create_dir_all(&renders).map_err(|e| io_err(&renders, e))?;
@@ -137,7 +160,13 @@ fn evaluate(
                     for col in 0..w as u32 {
                         let j = row as usize * w + col as usize;
                         if let (Some(gt), true) = (d.get(col, row), fr.depth[j] > 0.0) {
-                            depth_err.push((fr.depth[j] as f64 - gt).abs());
+                            let e = (fr.depth[j] as f64 - gt).abs();
+                            depth_err.push(e);
+                            if texture_std(&fr.target, w, h, col as usize, row as usize) > TEXTURED_STD {
+                                err_textured.push(e);
+                            } else {
+                                err_plain.push(e);
+                            }
                         }
                     }
                 }
@@ -173,11 +202,14 @@ fn evaluate(
         Some(v[v.len() / 2])
     };
     let dmed = median(depth_err);
+    let (dtex, dplain) = (median(err_textured), median(err_plain));
     Ok(PriorMetrics {
         heldout_psnr: mean(&psnrs),
         heldout_ssim: mean(&ssims),
         depth_median_abs_error: dmed,
         depth_median_abs_error_rel_diagonal: dmed.map(|d| d / scene.bounds.diagonal()),
+        depth_median_abs_error_textured: dtex,
+        depth_median_abs_error_plain: dplain,
         iterations: t.step,
         train_seconds,
         rays_per_s: t.rays_done as f64 / train_seconds.max(1e-9),

@@ -36,10 +36,24 @@ struct ChunkGrads {
     sse: f64,
     /// Distortion loss of the chunk (weighted, mean over the batch's rays).
     dist: f64,
+    /// Summed |Σ w t − t_measured| of the chunk's rays with a depth.
+    depth_l1: f64,
     out: Option<render::RenderOutput>,
     grads: Option<FieldGrads>,
     unit_app: Vec<f32>,
     d_app: Vec<f32>,
+}
+
+/// The terms a training chunk adds to the colour loss, with their weights already divided
+/// by the number of rays they are averaged over.
+struct ChunkTerms<'s> {
+    /// Per-sample gradient of the density features, filled by the chunk.
+    d_dens: &'s mut [f32],
+    distortion: f32,
+    random_background: bool,
+    depth: f32,
+    /// Measured depth of rays `ra..rb` as ray parameters (empty: none).
+    depth_targets: &'s [Option<f32>],
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -62,6 +76,10 @@ pub struct StepLog {
     pub l1: f32,
     pub tv: f32,
     pub distortion: f32,
+    /// Depth supervision: mean L1 between rendered and measured depth (normalised units)
+    /// over the rays with a depth, and how many had one.
+    pub depth: f32,
+    pub depth_rays: usize,
 }
 
 /// The prior's training state.
@@ -167,20 +185,23 @@ impl<'a> Trainer<'a> {
         let w = self.field.mlp.effective_weights();
         let mut grads = self.field.zero_grads();
         let n_rays = rays.len();
+        let depth_t = if cfg.depth_weight > 0.0 { self.depth_targets(&rays) } else { Vec::new() };
+        let n_depth = depth_t.iter().filter(|t| t.is_some()).count();
         // Sub-batches of whole rays holding at most SUB_BATCH_SAMPLES samples.
-        let mut sse = 0.0f64;
-        let mut dist = 0.0f64;
+        let mut sums = [0.0f64; 3]; // squared error, distortion, depth L1
         let mut r0 = 0;
         while r0 < n_rays {
             let mut r1 = r0 + 1;
             while r1 < n_rays && (s.offsets[r1 + 1] - s.offsets[r0]) as usize <= SUB_BATCH_SAMPLES {
                 r1 += 1;
             }
-            let (e, d) = self.sub_batch(&w, &rays, &s, r0, r1, n_rays, &mut grads);
-            sse += e;
-            dist += d;
+            let part = self.sub_batch(&w, &rays, &s, (r0, r1), (&depth_t, n_depth), &mut grads);
+            for (a, b) in sums.iter_mut().zip(part) {
+                *a += b;
+            }
             r0 = r1;
         }
+        let [sse, dist, depth_l1] = sums;
         let l1_w = if self.masks_done == 0 { cfg.l1_weight_initial } else { cfg.l1_weight_rest };
         let l1 = regularizers::l1(&self.field.density, l1_w, &mut grads.density);
         let tv = regularizers::tv(&self.field.density, cfg.tv_weight_density, &mut grads.density)
@@ -196,31 +217,50 @@ impl<'a> Trainer<'a> {
         self.rays_done += n_rays as u64;
         self.apply_schedule()?;
         let mse = (sse / (3 * n_rays.max(1)) as f64) as f32;
-        let distortion = dist as f32;
+        let depth = (depth_l1 / n_depth.max(1) as f64) as f32;
         Ok(StepLog {
             step: self.step,
-            loss: mse + l1 + tv + distortion,
+            loss: mse + l1 + tv + dist as f32 + cfg.depth_weight * depth,
             psnr: render::losses::psnr(mse),
             samples: s.len(),
             l1,
             tv,
-            distortion,
+            distortion: dist as f32,
+            depth,
+            depth_rays: n_depth,
         })
     }
 
-    /// Forward and backward of rays `r0..r1`; adds gradients, returns the summed squared
-    /// error and the distortion loss.
-    #[allow(clippy::too_many_arguments)]
+    /// The measured metric depth of each ray's pixel as its ray parameter (normalised
+    /// units); `None` where the frame has no metric depth or the pixel none.
+    fn depth_targets(&self, rays: &RayBatch) -> Vec<Option<f32>> {
+        let scene = self.sampler.scene();
+        let scale = scene.normalization.scale;
+        (0..rays.len())
+            .map(|i| {
+                let d = scene.depths.get(rays.frames[i] as usize)?.as_ref()?;
+                if d.kind != data::DepthKind::Metric {
+                    return None;
+                }
+                let [col, row] = rays.pixels[i];
+                Some((d.get(col, row)? * scale) as f32 / rays.z_scales[i])
+            })
+            .collect()
+    }
+
+    /// Forward and backward of rays `r0..r1` (`rays.len()` in the batch, `depth` the
+    /// batch's depth targets and how many rays have one); adds gradients, returns the
+    /// summed squared error, the distortion loss and the summed depth L1.
     fn sub_batch(
         &self,
         w: &[f32],
         rays: &RayBatch,
         s: &render::Samples,
-        r0: usize,
-        r1: usize,
-        n_total: usize,
+        (r0, r1): (usize, usize),
+        (depth_t, n_depth): (&[Option<f32>], usize),
         grads: &mut FieldGrads,
-    ) -> (f64, f64) {
+    ) -> [f64; 3] {
+        let n_total = rays.len();
         let dc = 3 * self.field.config.density_components;
         let base = s.offsets[r0] as usize;
         let m = s.offsets[r1] as usize - base;
@@ -229,7 +269,7 @@ impl<'a> Trainer<'a> {
             let sse = (r0..r1)
                 .map(|r| (0..3).map(|k| ((self.background[k] - rays.colors[r * 3 + k]) as f64).powi(2)).sum::<f64>())
                 .sum();
-            return (sse, 0.0);
+            return [sse, 0.0, 0.0];
         }
         let mut d_dens = vec![0.0f32; m * dc];
         // Split the per-sample buffer at ray-chunk boundaries so tasks own disjoint slices.
@@ -245,7 +285,7 @@ impl<'a> Trainer<'a> {
             ra = rb;
         }
         let inv = 2.0 / (3 * n_total) as f32;
-        let dist_w = self.config.distortion_weight / n_total as f32;
+        let cfg = &self.config;
         let parts: Vec<ChunkGrads> = tasks
             .into_par_iter()
             .map_init(FieldWorkspace::default, |ws, (ra, rb, dd)| {
@@ -266,34 +306,40 @@ impl<'a> Trainer<'a> {
                         }
                         sse
                     },
-                    Some((dd, dist_w)),
+                    Some(ChunkTerms {
+                        d_dens: dd,
+                        distortion: cfg.distortion_weight / n_total as f32,
+                        random_background: cfg.random_background,
+                        depth: cfg.depth_weight / n_depth.max(1) as f32,
+                        depth_targets: depth_t.get(ra..rb).unwrap_or(&[]),
+                    }),
                 )
             })
             .collect();
-        let mut sse = 0.0;
-        let mut dist = 0.0;
+        let mut sums = [0.0f64; 3];
         let (mut unit_app, mut d_app) = (Vec::new(), Vec::new());
         for p in parts {
             let g = p.grads.expect("training chunks return gradients");
             engine::parallel::add_assign(&mut grads.basis, &g.basis);
             engine::parallel::add_assign(&mut grads.mlp, &g.mlp);
-            sse += p.sse;
-            dist += p.dist;
+            for (a, b) in sums.iter_mut().zip([p.sse, p.dist, p.depth_l1]) {
+                *a += b;
+            }
             unit_app.extend(p.unit_app);
             d_app.extend(p.d_app);
         }
         let mut unit = vec![0.0f32; m * 3];
         self.field.to_unit(&s.positions[base * 3..(base + m) * 3], &mut unit);
         self.field.backward_tables_split(&unit, &d_dens, &unit_app, &d_app, grads);
-        (sse, dist)
+        sums
     }
 
     /// Forward (and, when `d_dens` is given, backward) of rays `ra..rb`. Densities are
     /// evaluated at every sample, appearance only where the rendering weight exceeds
     /// [`WEIGHT_THRESHOLD`] (TensoRF's `rayMarch_weight_thres`): the colour MLP is most of
     /// the cost and the other samples contribute nothing visible. `loss(color, d_color)`
-    /// fills the colour gradient and returns the summed squared error. With
-    /// `backward = Some((d_dens, distortion_weight))` the gradients are computed too.
+    /// fills the colour gradient and returns the summed squared error. With `backward` the
+    /// gradients of the colour loss and of the [`ChunkTerms`] are computed too.
     #[allow(clippy::too_many_arguments)]
     fn chunk(
         &self,
@@ -304,7 +350,7 @@ impl<'a> Trainer<'a> {
         rb: usize,
         ws: &mut FieldWorkspace,
         loss: impl Fn(&[f32], &mut [f32]) -> f64,
-        backward: Option<(&mut [f32], f32)>,
+        backward: Option<ChunkTerms<'_>>,
     ) -> ChunkGrads {
         let opts = self.render_options();
         let ds = self.field.config.distance_scale;
@@ -334,11 +380,34 @@ impl<'a> Trainer<'a> {
         for (k, &j) in selected.iter().enumerate() {
             colors[j * 3..j * 3 + 3].copy_from_slice(&ws.rgb()[k * 3..k * 3 + 3]);
         }
-        let out = render_density(&local, t, deltas, &sigma, &colors, &opts);
+        let mut out = render_density(&local, t, deltas, &sigma, &colors, &opts);
+        // A random background per ray (training only): what the rays leave unexplained
+        // cannot be painted with a fixed colour, so closed rooms must become opaque.
+        let bg_shift: Vec<f32> = match &backward {
+            Some(ChunkTerms { random_background: true, .. }) => (ra..rb)
+                .flat_map(|r| {
+                    let mut h = Rng::new((self.step as u64) << 32 ^ r as u64);
+                    let b = opts.background;
+                    [h.uniform() - b[0], h.uniform() - b[1], h.uniform() - b[2]]
+                })
+                .collect(),
+            _ => Vec::new(),
+        };
+        if !bg_shift.is_empty() {
+            crate::terms::shift_background(&mut out.color, &out.opacity, &bg_shift);
+        }
         let mut dcol = vec![0.0f32; (rb - ra) * 3];
         let sse = loss(&out.color, &mut dcol);
-        let Some((dd, dist_w)) = backward else {
-            return ChunkGrads { sse, dist: 0.0, out: Some(out), grads: None, unit_app: vec![], d_app: vec![] };
+        let Some(ChunkTerms { d_dens: dd, distortion: dist_w, depth: depth_w, depth_targets, .. }) = backward else {
+            return ChunkGrads {
+                sse,
+                dist: 0.0,
+                depth_l1: 0.0,
+                out: Some(out),
+                grads: None,
+                unit_app: vec![],
+                d_app: vec![],
+            };
         };
         let mut d_w = vec![0.0f32; m];
         let dist = if dist_w > 0.0 {
@@ -346,8 +415,29 @@ impl<'a> Trainer<'a> {
         } else {
             0.0
         };
-        let rg = RenderGrads { color: Some(&dcol), weights: (dist_w > 0.0).then_some(&d_w[..]), ..Default::default() };
-        let sg = render_density_backward(&local, t, deltas, &sigma, &colors, &opts, &rg);
+        let d_op = crate::terms::shift_background_backward(&dcol, &bg_shift);
+        // Depth supervision: L1 between Σ w t and the measured depth (ray parameter).
+        let (depth_l1, d_depth) = crate::terms::depth_l1(&out.depth, depth_targets, 1.0);
+        let d_depth: Vec<f32> = d_depth.iter().map(|g| g * depth_w).collect();
+        let rg = RenderGrads {
+            color: Some(&dcol),
+            weights: (dist_w > 0.0).then_some(&d_w[..]),
+            opacity: (!bg_shift.is_empty()).then_some(&d_op[..]),
+            depth: (depth_w > 0.0).then_some(&d_depth[..]),
+        };
+        let mut sg = render_density_backward(&local, t, deltas, &sigma, &colors, &opts, &rg);
+        let d0 = self.config.near_gradient_distance;
+        if d0 > 0.0 {
+            // Gradient scaling by the squared distance to the camera: the volume just in
+            // front of a camera is crossed by all its rays and would otherwise learn fastest.
+            for j in 0..m {
+                let f = (t[j] * t[j] / (d0 * d0)).min(1.0);
+                sg.opacity[j] *= f;
+                for k in 0..3 {
+                    sg.color[j * 3 + k] *= f;
+                }
+            }
+        }
         let d_sigma: Vec<f32> = sg.opacity.iter().map(|v| v * ds).collect();
         self.field.backward_density(&d_sigma, ws, dd);
         let mut d_rgb_sel = Vec::with_capacity(selected.len() * 3);
@@ -363,7 +453,7 @@ impl<'a> Trainer<'a> {
             mlp: vec![0.0; self.field.mlp.grad_len()],
         };
         self.field.backward_color(w, &d_rgb_sel, ws, &mut g, &mut d_app);
-        ChunkGrads { sse, dist, out: None, grads: Some(g), unit_app: unit_sel, d_app }
+        ChunkGrads { sse, dist, depth_l1, out: None, grads: Some(g), unit_app: unit_sel, d_app }
     }
 
     /// Upsampling and mask updates due at the current step.

@@ -77,3 +77,34 @@ fn resume_continues_where_it_stopped() {
     let e = c.load_checkpoint(&ckpt).expect_err("different configuration").to_string();
     assert!(e.contains("checkpoint.safetensors") && e.contains("different configuration"), "{e}");
 }
+
+/// Depth supervision (`depth_weight`) on a scene with metric depth: the term covers every
+/// ray, falls, and the rendered depth ends closer to the truth than without it.
+#[test]
+fn depth_supervision_pins_the_depth() {
+    let scene = tiny_room();
+    let run = |w: f32| {
+        let mut c = tiny_config(150);
+        c.depth_weight = w;
+        let mut t = Trainer::new(&scene, c, 4).unwrap();
+        let logs: Vec<_> = (0..150).map(|_| t.train_step().unwrap()).collect();
+        let fr = t.render_frame(0).unwrap();
+        let d = scene.depths[0].as_ref().unwrap();
+        let mut err: Vec<f64> = (0..fr.depth.len())
+            .filter_map(|j| {
+                let gt = d.get((j % 40) as u32, (j / 40) as u32)?;
+                (fr.depth[j] > 0.0).then(|| (fr.depth[j] as f64 - gt).abs())
+            })
+            .collect();
+        err.sort_by(f64::total_cmp);
+        (logs, err.get(err.len() / 2).copied().unwrap_or(f64::INFINITY))
+    };
+    let (logs, with) = run(2.0);
+    assert!(logs.iter().all(|l| l.depth_rays == 512), "every ray of the room has a depth");
+    let mean = |r: std::ops::Range<usize>| logs[r].iter().map(|l| l.depth).sum::<f32>() / 10.0;
+    let (a, b) = (mean(0..10), mean(140..150));
+    let (_, without) = run(0.0);
+    println!("depth term {a:.4} → {b:.4}; median depth error {with:.3} m with, {without:.3} m without");
+    assert!(b < 0.5 * a, "the depth term falls: {a} → {b}");
+    assert!(with < 0.5 * without, "depth supervision pins the depth: {with} vs {without}");
+}

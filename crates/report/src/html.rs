@@ -27,6 +27,8 @@ fn label(key: &str) -> Option<&'static str> {
         "final_train_psnr" => "final training PSNR (dB)",
         "depth_median_abs_error" => "depth median |error| (world units)",
         "depth_median_abs_error_rel_diagonal" => "depth median |error| / scene diagonal",
+        "depth_median_abs_error_textured" => "depth median |error|, textured pixels (world units)",
+        "depth_median_abs_error_plain" => "depth median |error|, plain pixels (world units)",
         "iterations" => "iterations",
         "train_seconds" => "training time (s)",
         "rays_per_s" => "rays / s",
