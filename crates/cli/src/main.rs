@@ -357,7 +357,7 @@ enum Command {
         /// Surface configuration file (TOML, as in a surface run's config.toml) instead of the preset; --quality does not scale it.
         #[arg(long)]
         surface_config: Option<PathBuf>,
-        /// Supervise the surface with the dataset's metric depth maps (the paper's "+depth"; RGB-D captures).
+        /// Use the dataset's metric depth maps (RGB-D captures): as supervision of the surface (the paper's "+depth") and of the prior (its depth_weight, 0.1 unless the prior configuration sets one).
         #[arg(long)]
         sensor_depth: bool,
         /// Supervise the surface with the dataset's monocular cues (the paper's "+mono", after MonoSDF): its depth maps up to a per-image scale and shift, and its normals (e.g. MonoSDF's *_depth.npy and *_normal.npy).
@@ -779,6 +779,9 @@ fn run(cli: Cli) -> Result<()> {
             }
             if sensor_depth {
                 opts.surface.sensor_depth.enabled = true;
+                if opts.prior.depth_weight == 0.0 {
+                    opts.prior.depth_weight = 0.1;
+                }
             }
             if mono {
                 opts.surface.mono.enabled = true;

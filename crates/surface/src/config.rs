@@ -57,10 +57,6 @@ pub struct SurfaceConfig {
     pub camera_free_space: f32,
     #[serde(default = "default_camera_margin")]
     pub camera_free_space_margin: f32,
-    /// Distance from the camera (normalised units) within which the gradients of the
-    /// rendering terms at each section are scaled by (t / d)², as in the prior; 0: off.
-    #[serde(default)]
-    pub near_gradient_distance: f32,
     /// Multi-view consistency (paper §3.2): rays from source views towards each reference
     /// ray's surface crossing join the batch when the visibility check passes.
     #[serde(default)]

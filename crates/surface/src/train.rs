@@ -823,18 +823,6 @@ impl<'a> Trainer<'a> {
                 let sg = render_alpha_backward(&sec_local, &t_mid, &alpha, &rgb, &opts, &rg);
                 let mut d_alpha = sg.opacity;
                 let mut d_rgb = sg.color;
-                if cfg.near_gradient_distance > 0.0 {
-                    // The rendering terms' gradients scaled by the squared distance to the
-                    // camera, as in the prior (PriorConfig::near_gradient_distance).
-                    let d0 = cfg.near_gradient_distance;
-                    for (j, &t) in t_mid.iter().enumerate() {
-                        let f = (t * t / (d0 * d0)).min(1.0);
-                        d_alpha[j] *= f;
-                        for a in 0..3 {
-                            d_rgb[j * 3 + a] *= f;
-                        }
-                    }
-                }
                 // L_σ: L1 between SDF and prior alphas where the prior is convincing.
                 for j in 0..sb - sa {
                     let w = prior_w[sa + j];
