@@ -821,3 +821,27 @@ fn main() {
         std::process::exit(1);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    /// Every configuration shipped in `configs/` parses and validates as the stage its
+    /// name says (`prior-*.toml`, `surface-*.toml`).
+    #[test]
+    fn shipped_configs_parse() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let mut seen = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let name = path.file_name().unwrap().to_string_lossy().to_string();
+            if name.starts_with("prior-") {
+                super::read_prior_config(&path).unwrap();
+            } else if name.starts_with("surface-") {
+                super::read_surface_config(&path).unwrap();
+            } else {
+                panic!("{name}: configs/ files are named prior-*.toml or surface-*.toml");
+            }
+            seen += 1;
+        }
+        assert!(seen >= 2, "{seen} configurations in {}", dir.display());
+    }
+}
