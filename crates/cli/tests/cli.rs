@@ -319,6 +319,38 @@ fn reconstruct_resumes_after_a_kill_and_writes_metrics_and_report() {
     assert!(stderr(&o).contains("ultra"), "{}", stderr(&o));
 }
 
+/// The cue flags end to end: `--mono` on the MonoSDF copy of a built-in room (relative
+/// depth and normals from `_depth.npy` / `_normal.npy`) and `--sensor-depth` on the room
+/// itself (metric depth for the prior and the surface); each term shows in the logs.
+#[test]
+fn reconstruct_uses_the_cues_it_is_given() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("room");
+    assert!(synth(&data, "room", 9, 40, 30).status.success());
+    let last_line = |p: std::path::PathBuf| -> serde_json::Value {
+        let text = std::fs::read_to_string(&p).unwrap();
+        serde_json::from_str(text.lines().last().unwrap()).unwrap()
+    };
+    let small = ["--prior-iters", "20", "--surface-iters", "30", "--mesh-res", "32"];
+    let mono_out = dir.path().join("mono");
+    let monosdf = data.join("monosdf");
+    let mut args = vec!["reconstruct", monosdf.to_str().unwrap(), "--out", mono_out.to_str().unwrap(), "--mono"];
+    args.extend(small);
+    let o = nerfprior(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let l = last_line(mono_out.join("surface/log.jsonl"));
+    assert!(l["mono_rays"].as_u64().unwrap() > 0 && l["mono_normal"].as_f64().unwrap() > 0.0, "{l}");
+    let depth_out = dir.path().join("depth");
+    let mut args = vec!["reconstruct", data.to_str().unwrap(), "--out", depth_out.to_str().unwrap(), "--sensor-depth"];
+    args.extend(small);
+    let o = nerfprior(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let l = last_line(depth_out.join("prior/log.jsonl"));
+    assert!(l["depth_rays"].as_u64().unwrap() > 0 && l["depth"].as_f64().unwrap() > 0.0, "{l}");
+    let l = last_line(depth_out.join("surface/log.jsonl"));
+    assert!(l["sensor_depth_rays"].as_u64().unwrap() > 0, "{l}");
+}
+
 #[test]
 fn ablate_prints_every_row_as_json() {
     let dir = tempfile::tempdir().unwrap();
