@@ -185,7 +185,8 @@ impl<'a> Trainer<'a> {
         let w = self.field.mlp.effective_weights();
         let mut grads = self.field.zero_grads();
         let n_rays = rays.len();
-        let depth_t = if cfg.depth_weight > 0.0 { self.depth_targets(&rays) } else { Vec::new() };
+        let depth_t =
+            if cfg.depth_weight > 0.0 { self.sampler.metric_depth_targets(&rays, rays.len()) } else { Vec::new() };
         let n_depth = depth_t.iter().filter(|t| t.is_some()).count();
         // Sub-batches of whole rays holding at most SUB_BATCH_SAMPLES samples.
         let mut sums = [0.0f64; 3]; // squared error, distortion, depth L1
@@ -229,23 +230,6 @@ impl<'a> Trainer<'a> {
             depth,
             depth_rays: n_depth,
         })
-    }
-
-    /// The measured metric depth of each ray's pixel as its ray parameter (normalised
-    /// units); `None` where the frame has no metric depth or the pixel none.
-    fn depth_targets(&self, rays: &RayBatch) -> Vec<Option<f32>> {
-        let scene = self.sampler.scene();
-        let scale = scene.normalization.scale;
-        (0..rays.len())
-            .map(|i| {
-                let d = scene.depths.get(rays.frames[i] as usize)?.as_ref()?;
-                if d.kind != data::DepthKind::Metric {
-                    return None;
-                }
-                let [col, row] = rays.pixels[i];
-                Some((d.get(col, row)? * scale) as f32 / rays.z_scales[i])
-            })
-            .collect()
     }
 
     /// Forward and backward of rays `r0..r1` (`rays.len()` in the batch, `depth` the

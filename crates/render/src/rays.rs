@@ -357,6 +357,24 @@ impl<'a> RaySampler<'a> {
         Ok(batch)
     }
 
+    /// The dataset's metric depth at the pixels of rays `0..n` of `rays` as the parameter
+    /// `t` along each ray (normalised units: a z-depth `d` is reached at `t = d·scale /
+    /// z_scale`); `None` where the frame has no metric depth or the pixel none.
+    pub fn metric_depth_targets(&self, rays: &RayBatch, n: usize) -> Vec<Option<f32>> {
+        let scene = self.scene;
+        let scale = scene.normalization.scale;
+        (0..n.min(rays.len()))
+            .map(|i| {
+                let d = scene.depths.get(rays.frames[i] as usize)?.as_ref()?;
+                if d.kind != data::DepthKind::Metric {
+                    return None;
+                }
+                let [col, row] = rays.pixels[i];
+                Some((d.get(col, row)? * scale) as f32 / rays.z_scales[i])
+            })
+            .collect()
+    }
+
     /// The rays through the given pixels (col, row) of frame `index`.
     pub fn rays_at(&self, index: usize, pixels: &[[u32; 2]]) -> Result<RayBatch, RenderError> {
         let cam = self.camera(index)?;

@@ -558,24 +558,6 @@ impl<'a> Trainer<'a> {
         (ends, ts)
     }
 
-    /// The measured depth of the pixels of rays `0..n` as the parameter `t` along each ray
-    /// (normalised units); `None` where the frame has no metric depth or the pixel none.
-    fn sensor_targets(&self, rays: &render::RayBatch, n: usize) -> Vec<Option<f32>> {
-        let scene = self.sampler.scene();
-        let scale = scene.normalization.scale;
-        (0..n)
-            .map(|i| {
-                let d = scene.depths.get(rays.frames[i] as usize)?.as_ref()?;
-                if d.kind != data::DepthKind::Metric {
-                    return None;
-                }
-                let [col, row] = rays.pixels[i];
-                let z = d.get(col, row)?;
-                Some((z * scale) as f32 / rays.z_scales[i])
-            })
-            .collect()
-    }
-
     /// `+mono`: `groups` images drawn from the frames with cues, `rays_per_group` random
     /// pixels of each, one group after the other.
     fn mono_rays(&self, rng: &mut Rng) -> Result<render::RayBatch, TrainError> {
@@ -646,7 +628,7 @@ impl<'a> Trainer<'a> {
         let mono = self.mono_targets(&rays, n_mono0);
         // `+depth`: the measured depth of each plain ray's pixel as a ray parameter.
         let sensor_t: Vec<Option<f32>> = if cfg.sensor_depth.enabled && self.progress() >= cfg.sensor_depth.from {
-            self.sensor_targets(&rays, cfg.batch_rays.min(n_plain))
+            self.sampler.metric_depth_targets(&rays, cfg.batch_rays.min(n_plain))
         } else {
             Vec::new()
         };
