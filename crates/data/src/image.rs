@@ -27,6 +27,21 @@ impl Image8 {
         [self.data[i] as f32 / 255.0, self.data[i + 1] as f32 / 255.0, self.data[i + 2] as f32 / 255.0]
     }
 
+    /// Standard deviation of the grey level (mean of R, G, B, in [0, 1]) over the 5 × 5
+    /// pixels around (col, row), clamped at the borders: how textured the neighbourhood is.
+    pub fn texture_std(&self, col: u32, row: u32) -> f32 {
+        let (w, h) = (self.width as i64, self.height as i64);
+        let mut v = [0.0f32; 25];
+        for (k, (dy, dx)) in (-2i64..=2).flat_map(|dy| (-2i64..=2).map(move |dx| (dy, dx))).enumerate() {
+            let c = (col as i64 + dx).clamp(0, w - 1) as u32;
+            let r = (row as i64 + dy).clamp(0, h - 1) as u32;
+            let [a, b, cc] = self.get(c, r);
+            v[k] = (a + b + cc) / 3.0;
+        }
+        let mean = v.iter().sum::<f32>() / 25.0;
+        (v.iter().map(|x| (x - mean) * (x - mean)).sum::<f32>() / 25.0).sqrt()
+    }
+
     pub fn set(&mut self, col: u32, row: u32, rgb: [u8; 3]) {
         let i = (row as usize * self.width as usize + col as usize) * 3;
         self.data[i..i + 3].copy_from_slice(&rgb);

@@ -55,20 +55,6 @@ pub struct PriorMetrics {
 /// Grey-level standard deviation above which a pixel's neighbourhood counts as textured.
 const TEXTURED_STD: f32 = 0.03;
 
-/// Standard deviation of the grey level (mean of R, G, B) over the 5 × 5 pixels around
-/// (col, row) of an RGB image (n × 3, row-major), clamped at the borders.
-fn texture_std(rgb: &[f32], w: usize, h: usize, col: usize, row: usize) -> f32 {
-    let mut v = [0.0f32; 25];
-    for (k, (dy, dx)) in (-2i32..=2).flat_map(|dy| (-2i32..=2).map(move |dx| (dy, dx))).enumerate() {
-        let c = (col as i32 + dx).clamp(0, w as i32 - 1) as usize;
-        let r = (row as i32 + dy).clamp(0, h as i32 - 1) as usize;
-        let i = (r * w + c) * 3;
-        v[k] = (rgb[i] + rgb[i + 1] + rgb[i + 2]) / 3.0;
-    }
-    let mean = v.iter().sum::<f32>() / 25.0;
-    (v.iter().map(|x| (x - mean) * (x - mean)).sum::<f32>() / 25.0).sqrt()
-}
-
 fn io_err(path: &Path, e: std::io::Error) -> TrainError {
     TrainError::Invalid(format!("{}: {e}", path.display()))
 }
@@ -162,7 +148,7 @@ fn evaluate(
                         if let (Some(gt), true) = (d.get(col, row), fr.depth[j] > 0.0) {
                             let e = (fr.depth[j] as f64 - gt).abs();
                             depth_err.push(e);
-                            if texture_std(&fr.target, w, h, col as usize, row as usize) > TEXTURED_STD {
+                            if scene.images[i].texture_std(col, row) > TEXTURED_STD {
                                 err_textured.push(e);
                             } else {
                                 err_plain.push(e);
