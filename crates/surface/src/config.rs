@@ -38,6 +38,15 @@ pub struct SurfaceConfig {
     pub prior_final_factor: f32,
     /// λ3 of the eikonal term.
     pub lambda_eikonal: f32,
+    /// Weight of the curvature term (0: off): mean |Δf| of the SDF's Laplacian by central
+    /// differences at the eikonal step (Neuralangelo, CVPR 2023), at one point per opaque
+    /// ray drawn from its rendering weights, i.e. on the surface. It penalises bends the
+    /// photometry does not ask for, which on plain walls is all of them. On the surface
+    /// only: a room's distance field bends sharply on its medial axis, far from any wall,
+    /// and penalising that resists the walls moving out to the corners (measured in
+    /// BENCHMARKS.md).
+    #[serde(default)]
+    pub lambda_curvature: f32,
     /// L_σ supervises a sample where the prior's alpha at its own march step is above
     /// `sigma_occupied_alpha` (weight 1) or below `sigma_empty_alpha` (weight 0.5).
     pub sigma_occupied_alpha: f32,
@@ -194,7 +203,15 @@ impl SurfaceConfig {
         if self.iterations == 0 || self.batch_rays == 0 || self.sections < 2 {
             return Err("iterations and batch_rays must be ≥ 1 and sections ≥ 2".into());
         }
-        let rates = [self.lr_grid, self.lr_mlp, self.lr_s, self.lambda_sigma, self.lambda_color, self.lambda_eikonal];
+        let rates = [
+            self.lr_grid,
+            self.lr_mlp,
+            self.lr_s,
+            self.lambda_sigma,
+            self.lambda_color,
+            self.lambda_eikonal,
+            self.lambda_curvature,
+        ];
         if rates.iter().any(|v| !v.is_finite() || *v < 0.0) {
             return Err("learning rates and loss weights must be finite and ≥ 0".into());
         }

@@ -57,6 +57,8 @@ pub struct StepLog {
     pub sigma: f32,
     pub color: f32,
     pub eikonal: f32,
+    /// Mean |Δf| at the eikonal points (computed when `lambda_curvature` > 0, else 0).
+    pub curvature: f32,
     pub lambda_sigma: f32,
     pub lambda_color: f32,
     pub s: f32,
@@ -128,6 +130,9 @@ struct Chunk {
     /// ∂L/∂g of the central-difference SDF gradient at each `+mono` section in the chunk
     /// (its global index among them, then the three values).
     mono_d_g: Vec<(usize, [f32; 3])>,
+    /// One point per opaque ray drawn from its rendering weights (the curvature term's
+    /// points, when it is on).
+    surface_points: Vec<f32>,
     d_feat: Vec<f32>,
     g_sdf: Vec<f32>,
     g_col: Vec<f32>,
@@ -730,6 +735,22 @@ impl<'a> Trainer<'a> {
                 let t_mid: Vec<f32> = firsts.iter().map(|&i| 0.5 * (ts[ea + i] + ts[ea + i + 1])).collect();
                 let sec_local: Vec<u32> = sec_off[ra..=rb].iter().map(|o| (o - sa) as u32).collect();
                 let r_out = render_alpha(&sec_local, &t_mid, &alpha, &rgb, &opts);
+                if cfg.lambda_curvature > 0.0 {
+                    for k in ra..rb {
+                        let wk = &r_out.weights[sec_local[k - ra] as usize..sec_local[k - ra + 1] as usize];
+                        let op: f32 = wk.iter().sum();
+                        if op < 0.5 {
+                            continue;
+                        }
+                        let (mut u, mut j) = (eik_pick[k] * op, 0);
+                        while j + 1 < wk.len() && u > wk[j] {
+                            u -= wk[j];
+                            j += 1;
+                        }
+                        let tm = t_mid[sec_local[k - ra] as usize + j];
+                        ch.surface_points.extend((0..3).map(|a| ro[3 * k + a] + tm * rd[3 * k + a]));
+                    }
+                }
                 // L1 on colour (mean over the batch's values).
                 let inv = 1.0 / (3 * n_rays) as f32;
                 let mut dcol = vec![0.0f32; (rb - ra) * 3];
@@ -853,7 +874,21 @@ impl<'a> Trainer<'a> {
                 eik_pts.push(self.bbox.min[a] + eik_box[r * 3 + a] * (self.bbox.max[a] - self.bbox.min[a]));
             }
         }
-        let (eik_loss, mut eik_probes, mut eik_feat, eik_g) = self.eikonal(&w_sdf, &eik_pts, h);
+        let (eik_loss, _, mut eik_probes, mut eik_feat, mut eik_g) =
+            self.eikonal(&w_sdf, &eik_pts, h, cfg.lambda_eikonal, 0.0);
+        // Curvature: at points on the surface, where a room's SDF is smooth (a distance
+        // field bends sharply far from it, on the medial axis of the room).
+        let mut curv_loss = 0.0;
+        if cfg.lambda_curvature > 0.0 {
+            let sp: Vec<f32> = parts.iter().flat_map(|p| p.surface_points.iter().copied()).collect();
+            if !sp.is_empty() {
+                let (_, c, probes, feat, g) = self.eikonal(&w_sdf, &sp, h, 0.0, cfg.lambda_curvature);
+                curv_loss = c;
+                eik_probes.extend(probes);
+                eik_feat.extend(feat);
+                engine::parallel::add_assign(&mut eik_g, &g);
+            }
+        }
         let (cam_loss, cam_pts, cam_feat, cam_g) = self.camera_free_space(&w_sdf);
         eik_probes.extend(cam_pts);
         eik_feat.extend(cam_feat);
@@ -870,7 +905,7 @@ impl<'a> Trainer<'a> {
                 })
                 .collect();
             let probes = crate::field::central_difference_probes(&pts, h);
-            let (_, feat, g) = self.probe_pass(&w_sdf, &probes, |i, _| mono_d_g[i].1);
+            let (_, _, feat, g) = self.probe_pass(&w_sdf, &probes, |i, _, _| (mono_d_g[i].1, 0.0));
             eik_probes.extend(probes);
             eik_feat.extend(feat);
             engine::parallel::add_assign(&mut g_sdf, &g);
@@ -913,6 +948,7 @@ impl<'a> Trainer<'a> {
             + lam_s * sigma
             + lam_c * color
             + cfg.lambda_eikonal * eik_loss
+            + cfg.lambda_curvature * curv_loss
             + cfg.depth.weight * depth
             + cfg.sensor_depth.weight * sensor_depth
             + cfg.camera_free_space * cam_loss
@@ -928,6 +964,7 @@ impl<'a> Trainer<'a> {
             sigma,
             color,
             eikonal: eik_loss,
+            curvature: curv_loss,
             lambda_sigma: lam_s,
             lambda_color: lam_c,
             s,
@@ -1075,20 +1112,80 @@ impl<'a> Trainer<'a> {
         ((loss / n as f64) as f32, pts.clone(), d_feat, g)
     }
 
-    /// Eikonal loss mean (|∇f| − 1)² over `pts` with central differences of step `h`;
-    /// returns the loss, the probe positions, their feature gradients and the SDF MLP's
-    /// (effective-weight) gradient, all already multiplied by λ3.
-    fn eikonal(&self, w: &[f32], pts: &[f32], h: f32) -> (f32, Vec<f32>, Vec<f32>, Vec<f32>) {
+    /// Eikonal loss mean (|∇f| − 1)² over `pts` with central differences of step `h`, and
+    /// (when its weight `lc` > 0) the curvature loss mean |Δf| with the Laplacian from
+    /// the same six probes and the point itself, Δf = (Σ± f(x ± h eₐ) − 6 f(x)) / h².
+    /// Returns both losses, the positions evaluated (probes, then the points when the
+    /// curvature is on), their feature gradients and the SDF MLP's (effective-weight)
+    /// gradient, all already multiplied by the weights `lam` and `lc`.
+    #[allow(clippy::type_complexity)]
+    fn eikonal(&self, w: &[f32], pts: &[f32], h: f32, lam: f32, lc: f32) -> (f32, f32, Vec<f32>, Vec<f32>, Vec<f32>) {
         let n = pts.len() / 3;
-        let lam = self.config.lambda_eikonal;
         let probes = crate::field::central_difference_probes(pts, h);
+        let centre: Vec<f32> = if lc > 0.0 { self.sdf_values(w, pts) } else { Vec::new() };
+        let laplacian = |i: usize, sum: f32| (sum - 6.0 * centre[i]) / (h * h);
+        let d_lap = |lap: f32| lc * lap.signum() / (n as f32 * h * h);
         let len = |g: [f32; 3]| (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt().max(1e-12);
-        let (g_fd, d_feat, g) = self.probe_pass(w, &probes, |_, g| {
+        let (g_fd, sums, mut d_feat, mut g) = self.probe_pass(w, &probes, |i, g, sum| {
             let l = len(g);
-            g.map(|v| lam * 2.0 * (l - 1.0) / l / n as f32 * v)
+            let dg = g.map(|v| lam * 2.0 * (l - 1.0) / l / n as f32 * v);
+            (dg, if lc > 0.0 { d_lap(laplacian(i, sum)) } else { 0.0 })
         });
         let loss: f64 = g_fd.chunks(3).map(|g| ((len([g[0], g[1], g[2]]) - 1.0) as f64).powi(2)).sum();
-        ((loss / n.max(1) as f64) as f32, probes, d_feat, g)
+        let mut positions = probes;
+        let mut curv = 0.0f64;
+        if lc > 0.0 {
+            let laps: Vec<f32> = (0..n).map(|i| laplacian(i, sums[i])).collect();
+            curv = laps.iter().map(|l| l.abs() as f64).sum();
+            let (feat, gm) = self.sdf_value_backward(w, pts, |i| -6.0 * d_lap(laps[i]));
+            positions.extend_from_slice(pts);
+            d_feat.extend(feat);
+            engine::parallel::add_assign(&mut g, &gm);
+        }
+        let nf = n.max(1) as f64;
+        ((loss / nf) as f32, (curv / nf) as f32, positions, d_feat, g)
+    }
+
+    /// The SDF at `pts` (forward only, in parallel).
+    fn sdf_values(&self, w: &[f32], pts: &[f32]) -> Vec<f32> {
+        let od = 1 + self.field.config.geo_features;
+        pts.par_chunks(PROBE_CHUNK * 3)
+            .map_init(FieldWs::default, |ws, p| {
+                let out = self.field.sdf_forward(w, p, ws);
+                (0..p.len() / 3).map(|i| out[i * od]).collect::<Vec<f32>>()
+            })
+            .flatten()
+            .collect()
+    }
+
+    /// Backward of a loss on the SDF values at `pts`, `d_f(i)` giving ∂L/∂f of point i:
+    /// the points' feature gradients and the SDF MLP's gradient.
+    fn sdf_value_backward(&self, w: &[f32], pts: &[f32], d_f: impl Fn(usize) -> f32 + Sync) -> (Vec<f32>, Vec<f32>) {
+        let field = &self.field;
+        let (od, fd_dim) = (1 + field.config.geo_features, field.encoder.output_dim());
+        let parts: Vec<(Vec<f32>, Vec<f32>)> = pts
+            .par_chunks(PROBE_CHUNK * 3)
+            .enumerate()
+            .map_init(FieldWs::default, |ws, (c, p)| {
+                let m = p.len() / 3;
+                field.sdf_forward(w, p, ws);
+                let mut d_out = vec![0.0f32; m * od];
+                for i in 0..m {
+                    d_out[i * od] = d_f(c * PROBE_CHUNK + i);
+                }
+                let mut gm = vec![0.0f32; field.sdf_mlp.grad_len()];
+                let mut d_feat = vec![0.0f32; m * fd_dim];
+                field.sdf_backward(w, &d_out, ws, &mut gm, &mut d_feat);
+                (d_feat, gm)
+            })
+            .collect();
+        let mut g = vec![0.0f32; field.sdf_mlp.grad_len()];
+        let mut d_feat = Vec::with_capacity(pts.len() / 3 * fd_dim);
+        for (d, gm) in parts {
+            d_feat.extend(d);
+            engine::parallel::add_assign(&mut g, &gm);
+        }
+        (d_feat, g)
     }
 
     /// Central-difference SDF gradients at the points whose six probes are `probes`
@@ -1111,51 +1208,59 @@ impl<'a> Trainer<'a> {
     }
 
     /// One pass over the points whose six probes are `probes`: their central-difference
-    /// gradients g, and the backward of a loss on them, `d_g(i, g)` giving ∂L/∂g of point
-    /// i. Returns the gradients (3 per point), the probes' feature gradients (in probe
-    /// order) and the SDF MLP's gradient.
+    /// gradients g and probe sums S = Σ± f(x ± h eₐ), and the backward of a loss on them,
+    /// `d_g(i, g, S)` giving (∂L/∂g, ∂L/∂S) of point i. Returns the gradients (3 per
+    /// point), the sums, the probes' feature gradients (in probe order) and the SDF MLP's
+    /// gradient.
+    #[allow(clippy::type_complexity)]
     fn probe_pass(
         &self,
         w: &[f32],
         probes: &[f32],
-        d_g: impl Fn(usize, [f32; 3]) -> [f32; 3] + Sync,
-    ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+        d_g: impl Fn(usize, [f32; 3], f32) -> ([f32; 3], f32) + Sync,
+    ) -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) {
         let h = self.fd_step();
         let field = &self.field;
         let fd_dim = field.encoder.output_dim();
         let od = 1 + field.config.geo_features;
-        let parts: Vec<(Vec<f32>, Vec<f32>, Vec<f32>)> = probes
+        type Part = (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>);
+        let parts: Vec<Part> = probes
             .par_chunks(PROBE_CHUNK * 18)
             .enumerate()
             .map_init(FieldWs::default, |ws, (c, pr)| {
                 let m = pr.len() / 18;
                 let out = field.sdf_forward(w, pr, ws).to_vec();
                 let mut g_fd = Vec::with_capacity(m * 3);
+                let mut sums = Vec::with_capacity(m);
                 let mut d_out = vec![0.0f32; m * 6 * od];
                 for i in 0..m {
                     let g = [0, 1, 2].map(|a| (out[(i * 6 + 2 * a) * od] - out[(i * 6 + 2 * a + 1) * od]) / (2.0 * h));
+                    let sum: f32 = (0..6).map(|k| out[(i * 6 + k) * od]).sum();
                     g_fd.extend_from_slice(&g);
-                    let dg = d_g(c * PROBE_CHUNK + i, g);
+                    sums.push(sum);
+                    let (dg, ds) = d_g(c * PROBE_CHUNK + i, g, sum);
                     for a in 0..3 {
-                        d_out[(i * 6 + 2 * a) * od] = dg[a] / (2.0 * h);
-                        d_out[(i * 6 + 2 * a + 1) * od] = -dg[a] / (2.0 * h);
+                        d_out[(i * 6 + 2 * a) * od] = dg[a] / (2.0 * h) + ds;
+                        d_out[(i * 6 + 2 * a + 1) * od] = -dg[a] / (2.0 * h) + ds;
                     }
                 }
                 let mut gm = vec![0.0f32; field.sdf_mlp.grad_len()];
                 let mut d_feat = vec![0.0f32; m * 6 * fd_dim];
                 field.sdf_backward(w, &d_out, ws, &mut gm, &mut d_feat);
-                (g_fd, d_feat, gm)
+                (g_fd, sums, d_feat, gm)
             })
             .collect();
         let mut g = vec![0.0f32; field.sdf_mlp.grad_len()];
         let mut g_fd = Vec::with_capacity(probes.len() / 6);
+        let mut sums = Vec::with_capacity(probes.len() / 18);
         let mut d_feat = Vec::with_capacity(probes.len() / 3 * fd_dim);
-        for (gf, d, gm) in parts {
+        for (gf, sm, d, gm) in parts {
             g_fd.extend(gf);
+            sums.extend(sm);
             d_feat.extend(d);
             engine::parallel::add_assign(&mut g, &gm);
         }
-        (g_fd, d_feat, g)
+        (g_fd, sums, d_feat, g)
     }
 
     /// Renders one frame (any index): colour (H·W × 3), z-depth in world units where the
@@ -1276,6 +1381,69 @@ impl<'a> Trainer<'a> {
 mod tests {
     use super::*;
     use crate::config::FineSampler;
+
+    /// The eikonal and curvature terms (central differences of the SDF, then a loss on
+    /// them) against finite differences in the hash-grid parameters and the SDF MLP's
+    /// weights; and the Laplacian of the central differences is exact on a quadratic.
+    #[test]
+    fn eikonal_and_curvature_backward_match_finite_differences() {
+        let mut sc = synth::SynthConfig::room();
+        sc.views = 2;
+        sc.width = 8;
+        sc.height = 6;
+        let scene = synth::generate(&sc).to_scene();
+        let mut cfg = SurfaceConfig::preset(crate::Preset::Indoor);
+        cfg.lambda_eikonal = 0.3;
+        cfg.lambda_curvature = 0.01;
+        let mut t = Trainer::new(&scene, cfg, None, 5).unwrap();
+        let mut rng = Rng::new(9);
+        for v in t.field.encoder.params_mut() {
+            *v = 0.05 * (2.0 * rng.uniform() - 1.0);
+        }
+        let ng = t.field.encoder.params().len();
+        let w0 = t.field.sdf_mlp.effective_weights();
+        let pts: Vec<f32> = (0..24).map(|_| 1.6 * rng.uniform() - 0.8).collect();
+        let h = 0.04;
+        let (_, curv, ..) = t.eikonal(&w0, &pts, h, 0.3, 0.01);
+        assert!(curv > 0.0, "a random field is curved: {curv}");
+        let mut params = t.field.encoder.params().to_vec();
+        params.extend_from_slice(&w0);
+        let cell = std::cell::RefCell::new(t);
+        let eval = |p: &[f32], _: &[f32]| {
+            let mut t = cell.borrow_mut();
+            t.field.encoder.params_mut().copy_from_slice(&p[..ng]);
+            let (le, lc) = (t.config.lambda_eikonal, t.config.lambda_curvature);
+            let (eik, curv, ..) = t.eikonal(&p[ng..], &pts, h, le, lc);
+            vec![le * eik + lc * curv]
+        };
+        let analytic = |p: &[f32], _: &[f32], r: &[f32]| {
+            let mut t = cell.borrow_mut();
+            t.field.encoder.params_mut().copy_from_slice(&p[..ng]);
+            let (le, lc) = (t.config.lambda_eikonal, t.config.lambda_curvature);
+            let (_, _, positions, d_feat, g_mlp) = t.eikonal(&p[ng..], &pts, h, le, lc);
+            let mut g = vec![0.0f32; ng];
+            t.field.grid_backward(&positions, &d_feat, &mut g);
+            g.extend(g_mlp);
+            (g.iter().map(|v| v * r[0]).collect(), Vec::new())
+        };
+        let tol = engine::gradcheck::Tolerance { h: 2e-3, rtol: 5e-2, atol: 5e-3, max_params: 64 };
+        // Each term alone, then both.
+        for (le, lc) in [(0.3, 0.0), (0.0, 0.01), (0.3, 0.01)] {
+            cell.borrow_mut().config.lambda_eikonal = le;
+            cell.borrow_mut().config.lambda_curvature = lc;
+            let name = format!("eikonal {le} + curvature {lc}");
+            let report = engine::gradcheck::check(&name, &params, &[], eval, analytic, tol).unwrap();
+            println!("{name}: {report:?}");
+            assert!(report.checked >= 40, "{report:?}");
+        }
+
+        // On f = x² + 2y² − z² + xy (Δf = 4) the central-difference Laplacian is exact.
+        let q = |p: [f32; 3]| p[0] * p[0] + 2.0 * p[1] * p[1] - p[2] * p[2] + p[0] * p[1];
+        let x = [0.3f32, -0.2, 0.1];
+        let probes = crate::field::central_difference_probes(&x, 0.05);
+        let sum: f32 = probes.chunks(3).map(|p| q([p[0], p[1], p[2]])).sum();
+        assert!(((sum - 6.0 * q(x)) / (0.05 * 0.05) - 4.0).abs() < 1e-2);
+    }
 
     /// `fine_sampler = "prior"`: the fine points are an inverse-CDF sample of the prior's
     /// rendering weights over the coarse sections, so each section receives its share of
