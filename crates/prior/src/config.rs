@@ -63,8 +63,16 @@ pub struct PriorConfig {
     pub density_components: usize,
     pub appearance_components: usize,
     pub app_features: usize,
+    /// Hidden width of the colour MLP's two layers (TensoRF: 128). The MLP is most of a
+    /// training step's arithmetic (BENCHMARKS.md, "Where the prior's time goes").
+    #[serde(default = "default_mlp_hidden")]
+    pub mlp_hidden: usize,
     /// Cap on samples per ray.
     pub max_samples_per_ray: usize,
+}
+
+fn default_mlp_hidden() -> usize {
+    128
 }
 
 /// A named preset.
@@ -141,6 +149,9 @@ impl PriorConfig {
         }
         if self.density_components == 0 || self.appearance_components == 0 || self.app_features == 0 {
             return Err("component counts must be at least 1".into());
+        }
+        if self.mlp_hidden == 0 {
+            return Err("mlp_hidden must be at least 1".into());
         }
         Ok(())
     }

@@ -135,6 +135,7 @@ impl<'a> Trainer<'a> {
             density_components: config.density_components,
             appearance_components: config.appearance_components,
             app_features: config.app_features,
+            mlp_hidden: config.mlp_hidden,
             density_shift: config.density_shift,
             distance_scale: config.distance_scale,
             ..FieldConfig::default()
