@@ -47,6 +47,10 @@ pub struct SurfaceConfig {
     /// BENCHMARKS.md).
     #[serde(default)]
     pub lambda_curvature: f32,
+    /// The curvature weight falls linearly to 0 at this fraction of the run (0: constant),
+    /// as the finer grid levels that carry edges come in.
+    #[serde(default)]
+    pub curvature_until: f64,
     /// L_σ supervises a sample where the prior's alpha at its own march step is above
     /// `sigma_occupied_alpha` (weight 1) or below `sigma_empty_alpha` (weight 0.5).
     pub sigma_occupied_alpha: f32,
@@ -215,8 +219,11 @@ impl SurfaceConfig {
         if rates.iter().any(|v| !v.is_finite() || *v < 0.0) {
             return Err("learning rates and loss weights must be finite and ≥ 0".into());
         }
-        if !(0.0..=1.0).contains(&self.warmup) || !(0.0..=1.0).contains(&self.coarse_to_fine_until) {
-            return Err("warmup and coarse_to_fine_until are fractions of the run (0–1)".into());
+        if !(0.0..=1.0).contains(&self.warmup)
+            || !(0.0..=1.0).contains(&self.coarse_to_fine_until)
+            || !(0.0..=1.0).contains(&self.curvature_until)
+        {
+            return Err("warmup, coarse_to_fine_until and curvature_until are fractions of the run (0–1)".into());
         }
         let mv = &self.multiview;
         if !(0.0..=1.0).contains(&mv.from) || mv.samples == 0 || !(mv.delta > 0.0) || !(mv.t0 > 0.0) {

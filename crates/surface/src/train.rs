@@ -656,6 +656,10 @@ impl<'a> Trainer<'a> {
             .collect();
         // Prior queries for all sections up front (each call is parallel inside).
         let progress = self.progress();
+        let lam_curv = match cfg.curvature_until {
+            u if u > 0.0 => cfg.lambda_curvature * (1.0 - progress / u).max(0.0) as f32,
+            _ => cfg.lambda_curvature,
+        };
         let lam_s = cfg.prior_weight(cfg.lambda_sigma, progress);
         let lam_c = cfg.prior_weight(cfg.lambda_color, progress);
         let sec_count: usize = (0..n_rays).map(|r| ((ends[r + 1] - ends[r]) as usize).saturating_sub(1)).sum();
@@ -735,7 +739,7 @@ impl<'a> Trainer<'a> {
                 let t_mid: Vec<f32> = firsts.iter().map(|&i| 0.5 * (ts[ea + i] + ts[ea + i + 1])).collect();
                 let sec_local: Vec<u32> = sec_off[ra..=rb].iter().map(|o| (o - sa) as u32).collect();
                 let r_out = render_alpha(&sec_local, &t_mid, &alpha, &rgb, &opts);
-                if cfg.lambda_curvature > 0.0 {
+                if lam_curv > 0.0 {
                     for k in ra..rb {
                         let wk = &r_out.weights[sec_local[k - ra] as usize..sec_local[k - ra + 1] as usize];
                         let op: f32 = wk.iter().sum();
@@ -879,10 +883,10 @@ impl<'a> Trainer<'a> {
         // Curvature: at points on the surface, where a room's SDF is smooth (a distance
         // field bends sharply far from it, on the medial axis of the room).
         let mut curv_loss = 0.0;
-        if cfg.lambda_curvature > 0.0 {
+        if lam_curv > 0.0 {
             let sp: Vec<f32> = parts.iter().flat_map(|p| p.surface_points.iter().copied()).collect();
             if !sp.is_empty() {
-                let (_, c, probes, feat, g) = self.eikonal(&w_sdf, &sp, h, 0.0, cfg.lambda_curvature);
+                let (_, c, probes, feat, g) = self.eikonal(&w_sdf, &sp, h, 0.0, lam_curv);
                 curv_loss = c;
                 eik_probes.extend(probes);
                 eik_feat.extend(feat);
@@ -948,7 +952,7 @@ impl<'a> Trainer<'a> {
             + lam_s * sigma
             + lam_c * color
             + cfg.lambda_eikonal * eik_loss
-            + cfg.lambda_curvature * curv_loss
+            + lam_curv * curv_loss
             + cfg.depth.weight * depth
             + cfg.sensor_depth.weight * sensor_depth
             + cfg.camera_free_space * cam_loss
