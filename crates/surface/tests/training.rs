@@ -49,8 +49,10 @@ fn training_lowers_every_loss_term() {
     // The 200-step prior is faint (its walls reach alpha ~0.05 at its step): call a sample
     // occupied from alpha 0.01 so that L_c has samples to act on.
     cfg.sigma_occupied_alpha = 0.01;
-    // The curvature term rides along (it need not fall: it is measured where surfaces form).
+    // The curvature term rides along, held to the end (it need not fall: it is measured
+    // where surfaces form).
     cfg.lambda_curvature = 1e-3;
+    cfg.curvature_until = 0.0;
     let mut t = Trainer::new(&scene, cfg, Some(&prior), 1).unwrap();
     let logs: Vec<surface::StepLog> = (0..150).map(|_| t.train_step().unwrap()).collect();
     assert!(logs[140..].iter().all(|l| l.curvature > 0.0 && l.curvature.is_finite()), "curvature measured");
