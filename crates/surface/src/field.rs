@@ -321,11 +321,16 @@ impl SdfField {
 
     /// SDF only, for any number of points (parallel; for meshing and probes).
     pub fn sdf(&self, p: &[f32], out: &mut [f32]) {
+        self.sdf_with_weights(&self.sdf_mlp.effective_weights(), p, out);
+    }
+
+    /// [`SdfField::sdf`] with the SDF MLP's effective weights `w` given (as training
+    /// computes them once per step).
+    pub fn sdf_with_weights(&self, w: &[f32], p: &[f32], out: &mut [f32]) {
         use rayon::prelude::*;
-        let w = self.sdf_mlp.effective_weights();
         let od = 1 + self.config.geo_features;
         out.par_chunks_mut(4096).zip(p.par_chunks(4096 * 3)).for_each_init(FieldWs::default, |ws, (o, q)| {
-            let r = self.sdf_forward(&w, q, ws);
+            let r = self.sdf_forward(w, q, ws);
             for (k, v) in o.iter_mut().enumerate() {
                 *v = r[k * od];
             }

@@ -57,7 +57,7 @@ pub struct StepLog {
     pub sigma: f32,
     pub color: f32,
     pub eikonal: f32,
-    /// Mean |Δf| at the eikonal points (computed when `lambda_curvature` > 0, else 0).
+    /// Mean |Δf| at the curvature term's points on the surface (0 while its weight is 0).
     pub curvature: f32,
     pub lambda_sigma: f32,
     pub lambda_color: f32,
@@ -1126,7 +1126,10 @@ impl<'a> Trainer<'a> {
     fn eikonal(&self, w: &[f32], pts: &[f32], h: f32, lam: f32, lc: f32) -> (f32, f32, Vec<f32>, Vec<f32>, Vec<f32>) {
         let n = pts.len() / 3;
         let probes = crate::field::central_difference_probes(pts, h);
-        let centre: Vec<f32> = if lc > 0.0 { self.sdf_values(w, pts) } else { Vec::new() };
+        let mut centre = vec![0.0f32; if lc > 0.0 { n } else { 0 }];
+        if lc > 0.0 {
+            self.field.sdf_with_weights(w, pts, &mut centre);
+        }
         let laplacian = |i: usize, sum: f32| (sum - 6.0 * centre[i]) / (h * h);
         let d_lap = |lap: f32| lc * lap.signum() / (n as f32 * h * h);
         let len = |g: [f32; 3]| (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt().max(1e-12);
@@ -1148,18 +1151,6 @@ impl<'a> Trainer<'a> {
         }
         let nf = n.max(1) as f64;
         ((loss / nf) as f32, (curv / nf) as f32, positions, d_feat, g)
-    }
-
-    /// The SDF at `pts` (forward only, in parallel).
-    fn sdf_values(&self, w: &[f32], pts: &[f32]) -> Vec<f32> {
-        let od = 1 + self.field.config.geo_features;
-        pts.par_chunks(PROBE_CHUNK * 3)
-            .map_init(FieldWs::default, |ws, p| {
-                let out = self.field.sdf_forward(w, p, ws);
-                (0..p.len() / 3).map(|i| out[i * od]).collect::<Vec<f32>>()
-            })
-            .flatten()
-            .collect()
     }
 
     /// Backward of a loss on the SDF values at `pts`, `d_f(i)` giving ∂L/∂f of point i:
