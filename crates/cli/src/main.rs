@@ -62,6 +62,17 @@ enum Command {
         /// Random seed (textures, camera jitter, furniture placement).
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// The object scene only: photograph this mesh (OBJ or PLY, e.g.
+        /// ../shared/data/meshes/bunny.obj) instead of the composite object; it gets a solid
+        /// colour texture, stands on the ground and is its own exact ground truth.
+        #[arg(long)]
+        mesh: Option<PathBuf>,
+        /// Which axis of the mesh file points up (x, y or z).
+        #[arg(long, default_value = "y")]
+        up: synth::UpAxis,
+        /// The mesh's largest extent in the scene, metres (at most 1.2).
+        #[arg(long, default_value_t = 0.6)]
+        size: f64,
     },
     /// Score a mesh against a ground-truth mesh with a named protocol (world frame, metres
     /// for rooms): accuracy, completeness, Chamfer, normal consistency, precision, recall,
@@ -425,10 +436,19 @@ fn run(cli: Cli) -> Result<()> {
                 print!("{report}");
             }
         }
-        Command::Synth { kind, out, views, width, height, seed } => {
+        Command::Synth { kind, out, views, width, height, seed, mesh, up, size } => {
             let cfg = synth_config(kind, views, width, height, seed);
-            let summary = synth::write(&synth::generate(&cfg), &out)
-                .with_context(|| format!("writing the scene to {}", out.display()))?;
+            let scene = match (&mesh, kind) {
+                (None, _) => synth::generate(&cfg),
+                (Some(path), SynthKind::Object) => {
+                    synth::generate_object(&cfg, &synth::ObjectMesh::load(path, up, size)?)
+                }
+                (Some(_), SynthKind::Room) => {
+                    anyhow::bail!("--mesh places a mesh in the object scene: use `nerfprior synth object --mesh …`")
+                }
+            };
+            let summary =
+                synth::write(&scene, &out).with_context(|| format!("writing the scene to {}", out.display()))?;
             println!("{summary}");
         }
         Command::Eval { mesh, gt, scene, protocol, min_views, seed, out, json } => {

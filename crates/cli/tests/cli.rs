@@ -86,6 +86,41 @@ fn synth_writes_both_formats_and_inspect_reads_them() {
 }
 
 #[test]
+fn synth_object_photographs_a_given_mesh() {
+    let dir = tempfile::tempdir().unwrap();
+    // A tetrahedron, z up in the file.
+    let obj = dir.path().join("tetra.obj");
+    std::fs::write(&obj, "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n").unwrap();
+    let out = dir.path().join("tetra");
+    let args = ["--views", "3", "--width", "32", "--height", "24", "--up", "z", "--size", "0.4"];
+    let o = nerfprior(
+        &[&["synth", "object", "--out", out.to_str().unwrap(), "--mesh", obj.to_str().unwrap()][..], &args].concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let info: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("scene.json")).unwrap()).unwrap();
+    assert_eq!(info["object"]["up"], "z");
+    assert_eq!(info["object"]["size"], 0.4);
+    assert_eq!(info["label_face_counts"]["object"], 4);
+    let v = json(&nerfprior(&["inspect", out.to_str().unwrap(), "--json"]));
+    assert_eq!((v["frames"].as_u64(), v["kind"].as_str()), (Some(3), Some("object")));
+
+    // Bad meshes and misuse are errors naming the problem, and write nothing.
+    let bad = dir.path().join("empty.obj");
+    std::fs::write(&bad, "# nothing\n").unwrap();
+    let out2 = dir.path().join("never");
+    let o = nerfprior(&["synth", "object", "--out", out2.to_str().unwrap(), "--mesh", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("empty.obj") && stderr(&o).contains("no faces"), "{}", stderr(&o));
+    let o = nerfprior(&["synth", "room", "--out", out2.to_str().unwrap(), "--mesh", obj.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("object scene"), "{}", stderr(&o));
+    let o =
+        nerfprior(&["synth", "object", "--out", out2.to_str().unwrap(), "--mesh", obj.to_str().unwrap(), "--up", "w"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(!out2.exists());
+}
+
+#[test]
 fn synth_into_an_unwritable_place_fails_cleanly() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("a-file");

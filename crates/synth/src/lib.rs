@@ -6,7 +6,8 @@
 //!   hand-held-like loop of cameras (textureless east wall and ceiling, faint plaster on
 //!   the other walls, wooden floor with a rug, occluding furniture, glossy highlights);
 //! * [`SceneKindSynth::Object`]: a composite object on a tiled ground, cameras on an upper
-//!   spherical cap.
+//!   spherical cap; [`generate_object`] puts any mesh (an [`ObjectMesh`]: OBJ or PLY,
+//!   solid-textured) in the composite's place, so real shapes get exact ground truth too.
 //!
 //! World frame of both: metres, z up, floor/ground at z = 0. Poses are camera-to-world,
 //! OpenCV axes. Each view has an RGB image, z-depth (metres, 0 where nothing is hit),
@@ -23,6 +24,7 @@
 //! ```
 
 pub mod object;
+pub use object::{ObjectMesh, UpAxis};
 mod render;
 pub mod rng;
 pub mod room;
@@ -125,6 +127,17 @@ pub struct SynthScene {
     /// Index of the mesh face seen by each pixel-centre ray, `u32::MAX` for none (exact
     /// visibility, e.g. for checking a visibility test).
     pub face_ids: Vec<Vec<u32>>,
+    /// The mesh photographed in place of the composite object, if any.
+    pub object: Option<ObjectInfo>,
+}
+
+/// Where a scene's object mesh came from and how it was placed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ObjectInfo {
+    pub source: PathBuf,
+    pub up: UpAxis,
+    /// Largest extent after scaling (metres).
+    pub size: f64,
 }
 
 /// A scene's geometry and cameras before rendering.
@@ -151,17 +164,28 @@ pub(crate) fn camera_pose(eye: DVec3, yaw: f64, pitch: f64) -> Pose {
     Pose::new(DMat3::from_cols(right, down, forward), eye)
 }
 
-fn layout(cfg: &SynthConfig) -> Layout {
+fn layout(cfg: &SynthConfig, object: Option<&ObjectMesh>) -> Layout {
     let (w, h) = (cfg.width.max(1), cfg.height.max(1));
     match cfg.kind {
         SceneKindSynth::Room => room::build(cfg.views, w, h, cfg.seed),
-        SceneKindSynth::Object => object::build(cfg.views, w, h, cfg.seed),
+        SceneKindSynth::Object => object::build(cfg.views, w, h, cfg.seed, object),
     }
 }
 
 /// Builds and renders a scene (in parallel over views and rows).
 pub fn generate(cfg: &SynthConfig) -> SynthScene {
-    let lay = layout(cfg);
+    render_layout(cfg, layout(cfg, None), None)
+}
+
+/// The object scene with `object` in place of the composite object (`cfg.kind` is taken
+/// to be [`SceneKindSynth::Object`]; views, size and seed as given).
+pub fn generate_object(cfg: &SynthConfig, object: &ObjectMesh) -> SynthScene {
+    let cfg = SynthConfig { kind: SceneKindSynth::Object, ..cfg.clone() };
+    let info = ObjectInfo { source: object.source.clone(), up: object.up, size: object.size };
+    render_layout(&cfg, layout(&cfg, Some(object)), Some(info))
+}
+
+fn render_layout(cfg: &SynthConfig, lay: Layout, object: Option<ObjectInfo>) -> SynthScene {
     let k = lay.intrinsics;
     let renders: Vec<render::ViewRender> = lay.poses.par_iter().map(|p| lay.world.render(&k, p)).collect();
     let labels = lay.world.mesh.face_labels.clone().unwrap_or_default();
@@ -181,6 +205,7 @@ pub fn generate(cfg: &SynthConfig) -> SynthScene {
         normals: Vec::with_capacity(renders.len()),
         masks: Vec::with_capacity(renders.len()),
         face_ids: Vec::with_capacity(renders.len()),
+        object,
     };
     for r in renders {
         scene.masks.push(r.face.iter().map(|&f| foreground(f) as u8).collect());
@@ -291,6 +316,8 @@ pub enum SynthError {
     Data(#[from] data::DataError),
     #[error("{}: cannot encode the scene description: {source}", path.display())]
     Json { path: PathBuf, source: serde_json::Error },
+    #[error("{}: cannot use this mesh as the object: {reason}", path.display())]
+    InvalidMesh { path: PathBuf, reason: String },
 }
 
 /// What [`write`] produced.
@@ -336,6 +363,8 @@ impl std::fmt::Display for SynthSummary {
 struct SceneInfo<'a> {
     kind: SceneKindSynth,
     seed: u64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    object: Option<&'a ObjectInfo>,
     views: usize,
     width: u32,
     height: u32,
@@ -369,6 +398,7 @@ pub fn write(scene: &SynthScene, dir: &Path) -> Result<SynthSummary, SynthError>
     let info = SceneInfo {
         kind: scene.config.kind,
         seed: scene.config.seed,
+        object: scene.object.as_ref(),
         views: scene.poses.len(),
         width: scene.intrinsics.width,
         height: scene.intrinsics.height,

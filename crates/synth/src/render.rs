@@ -213,7 +213,7 @@ mod tests {
     #[test]
     fn occluder_tree_gives_the_same_shadows() {
         for cfg in [SynthConfig::room(), SynthConfig::object()] {
-            let lay = layout(&SynthConfig { views: 6, width: 40, height: 30, ..cfg });
+            let lay = layout(&SynthConfig { views: 6, width: 40, height: 30, ..cfg }, None);
             let w = &lay.world;
             let (mut tested, mut shadowed) = (0, 0);
             for pose in &lay.poses {

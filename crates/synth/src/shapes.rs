@@ -212,6 +212,27 @@ impl Builder {
         }
     }
 
+    /// An arbitrary triangle mesh (vertices already placed in the world frame), shaded
+    /// smoothly with area-weighted vertex normals.
+    pub fn mesh(&mut self, vertices: &[DVec3], faces: &[[u32; 3]], label: u8, material: u16) {
+        let base = self.vertices.len() as u32;
+        let mut normals = vec![DVec3::ZERO; vertices.len()];
+        for f in faces {
+            let [a, b, c] = f.map(|i| vertices[i as usize]);
+            // |cross| is twice the area: the sum weights each face by its area.
+            let n = (b - a).cross(c - a);
+            for &i in f {
+                normals[i as usize] += n;
+            }
+        }
+        for (&p, n) in vertices.iter().zip(normals) {
+            self.vertex(p, n.normalize_or_zero());
+        }
+        for f in faces {
+            self.face(f.map(|i| base + i), label, material);
+        }
+    }
+
     /// The labelled triangle mesh (vertex normals are the shading normals).
     pub fn to_mesh(&self) -> TriMesh {
         let f32x3 = |v: &DVec3| [v.x as f32, v.y as f32, v.z as f32];

@@ -80,7 +80,7 @@ fn depth_and_normals_are_those_of_the_mesh() {
 #[test]
 fn room_cameras_are_inside_and_clear_of_furniture() {
     for seed in [0, 1, 2] {
-        let lay = layout(&SynthConfig { seed, ..SynthConfig::room() });
+        let lay = layout(&SynthConfig { seed, ..SynthConfig::room() }, None);
         assert_eq!(lay.poses.len(), 80);
         let inner = lay.bounds.padded(-0.5);
         for (i, p) in lay.poses.iter().enumerate() {
@@ -114,7 +114,7 @@ fn room_cameras_are_inside_and_clear_of_furniture() {
 
 #[test]
 fn object_cameras_look_at_the_object_from_above() {
-    let lay = layout(&SynthConfig::object());
+    let lay = layout(&SynthConfig::object(), None);
     let center = lay.bounds.center();
     for p in &lay.poses {
         let c = p.center();
@@ -286,6 +286,111 @@ fn writes_both_formats() {
     assert!(summary.transforms_path.is_file());
     assert!(dir.path().join("rgb/0000.png").is_file());
     assert!(summary.monosdf_dir.is_dir());
+}
+
+/// An octahedron stretched along y (a y-up file's "height"), faces counter-clockwise
+/// from outside.
+fn tall_octahedron() -> TriMesh {
+    let vertices =
+        vec![[0.5, 0.0, 0.0], [-0.5, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, -2.0, 0.0], [0.0, 0.0, 0.5], [0.0, 0.0, -0.5]];
+    let (px, nx, py, ny, pz, nz) = (0, 1, 2, 3, 4, 5);
+    let faces = vec![
+        [px, py, pz],
+        [py, nx, pz],
+        [nx, ny, pz],
+        [ny, px, pz],
+        [py, px, nz],
+        [nx, py, nz],
+        [ny, nx, nz],
+        [px, ny, nz],
+    ];
+    TriMesh { vertices, faces, ..Default::default() }
+}
+
+#[test]
+fn a_mesh_object_stands_on_the_ground_at_its_size_and_keeps_its_orientation() {
+    let m = tall_octahedron();
+    // The file's faces point outwards.
+    for f in 0..m.faces.len() {
+        let [a, b, c] = m.triangle(f);
+        assert!(m.face_normal_scaled(f).dot((a + b + c) / 3.0) > 0.0);
+    }
+    let o = ObjectMesh::new(&m, Path::new("tall.obj"), UpAxis::Y, 0.5).unwrap();
+    let (lo, hi) =
+        o.vertices().iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &p| (lo.min(p), hi.max(p)));
+    // y was the long axis: it is now z, 0.5 m tall, standing on z = 0, centred on the z axis.
+    assert!((hi.z - 0.5).abs() < 1e-12 && lo.z.abs() < 1e-12, "{lo:?} {hi:?}");
+    assert!((hi.x - 0.0625).abs() < 1e-12 && (lo.x + 0.0625).abs() < 1e-12);
+    assert!((hi.y + lo.y).abs() < 1e-12 && (hi.y - 0.0625).abs() < 1e-12);
+
+    let cfg = SynthConfig { views: 6, width: 64, height: 48, ..SynthConfig::object() };
+    let s = generate_object(&cfg, &o);
+    assert!(s.mesh.validate().is_ok());
+    let labels = s.mesh.face_labels.as_ref().unwrap();
+    let object: Vec<usize> = (0..labels.len()).filter(|&f| labels[f] == label::OBJECT).collect();
+    assert_eq!(object.len(), 8, "the octahedron's 8 faces and nothing else are the object");
+    let centre = DVec3::new(0.0, 0.0, 0.25);
+    for &f in &object {
+        let [a, b, c] = s.mesh.triangle(f);
+        assert!(s.mesh.face_normal_scaled(f).dot((a + b + c) / 3.0 - centre) > 0.0, "face {f} turned inside out");
+    }
+    assert!(s.bounds.contains(centre) && s.bounds.max.z < 0.7);
+    let info = s.object.as_ref().unwrap();
+    assert_eq!((info.up, info.size), (UpAxis::Y, 0.5));
+    // Every camera sees it, with texture on it, from outside its box.
+    for (i, (mask, p)) in s.masks.iter().zip(&s.poses).enumerate() {
+        let seen = mask.iter().filter(|&&v| v == 1).count();
+        assert!(seen > 20, "view {i}: {seen} object pixels");
+        assert!(!s.bounds.contains(p.center()));
+    }
+    // Solid texture: the object's pixels are not one colour.
+    let img = &s.images[0];
+    let grey: Vec<f32> = s.masks[0]
+        .iter()
+        .enumerate()
+        .filter(|(_, &v)| v == 1)
+        .map(|(i, _)| img.data[i * 3..i * 3 + 3].iter().map(|&c| c as f32).sum::<f32>() / 3.0)
+        .collect();
+    let mean = grey.iter().sum::<f32>() / grey.len() as f32;
+    let var = grey.iter().map(|g| (g - mean).powi(2)).sum::<f32>() / grey.len() as f32;
+    assert!(var.sqrt() > 5.0, "object pixels' grey-level std {}", var.sqrt());
+}
+
+#[test]
+fn unusable_object_meshes_are_refused_with_the_file_named() {
+    let m = tall_octahedron();
+    let check = |mesh: &TriMesh, size: f64, expect: &str| {
+        let e = ObjectMesh::new(mesh, Path::new("bad.obj"), UpAxis::Z, size).unwrap_err().to_string();
+        assert!(e.contains("bad.obj") && e.contains(expect), "{e}");
+    };
+    check(&TriMesh::default(), 0.5, "no faces");
+    check(&m, 0.0, "size");
+    check(&m, 5.0, "size");
+    check(&m, f64::NAN, "size");
+    let mut nan = m.clone();
+    nan.vertices[4][2] = f32::NAN;
+    check(&nan, 0.5, "not finite");
+    let mut out = m.clone();
+    out.faces[0][1] = 99;
+    check(&out, 0.5, "vertex 99");
+    let flat = TriMesh { vertices: vec![[1.0; 3]; 3], faces: vec![[0, 1, 2]], ..Default::default() };
+    check(&flat, 0.5, "no extent");
+    let e = ObjectMesh::load(Path::new("/nonexistent/bunny.obj"), UpAxis::Y, 0.5).unwrap_err().to_string();
+    assert!(e.contains("/nonexistent/bunny.obj"), "{e}");
+}
+
+#[test]
+fn the_shared_meshes_load_as_objects() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/meshes");
+    if !dir.is_dir() {
+        println!("skipping: ../shared/data/meshes not found");
+        return;
+    }
+    for name in ["bunny.obj", "armadillo.obj", "cow.obj"] {
+        let o = ObjectMesh::load(&dir.join(name), UpAxis::Y, 0.6).unwrap();
+        let hi = o.vertices().iter().fold(DVec3::NEG_INFINITY, |hi, &p| hi.max(p));
+        assert!(hi.max_element() <= 0.6 + 1e-9 && o.faces().len() > 1000, "{name}");
+    }
 }
 
 /// The default scenes' render times (run with `--ignored --nocapture`); with

@@ -100,6 +100,10 @@ pub enum Albedo {
     Painting,
     /// Stone tiles of size `tile` with grout lines, per-tile tint and noise.
     Tiles { tile: f64, base: Rgb },
+    /// A solid texture for meshes without texture coordinates: colourful blobs of about
+    /// `feature` metres in three dimensions with fine speckle, so photographs of any
+    /// shape have something to match between views.
+    Solid { feature: f64 },
 }
 
 /// A surface's appearance: albedo, Blinn-Phong specular strength and exponent.
@@ -186,6 +190,17 @@ impl Material {
                 let c2: Rgb = [0.05, 0.20, 0.45];
                 let c3: Rgb = [0.55, 0.52, 0.45];
                 mix(mix(c1, c2, smoothstep(0.40, 0.60, a as f64)), c3, smoothstep(0.55, 0.70, b as f64))
+            }
+            Albedo::Solid { feature } => {
+                let q = p / *feature;
+                let a = fbm(q, seed, 3);
+                let b = fbm(q * 1.7 + DVec3::splat(5.0), seed ^ 0x5, 3);
+                let speckle = value_noise(p * (8.0 / *feature), seed ^ 0x9) - 0.5;
+                let c1: Rgb = [0.70, 0.42, 0.12];
+                let c2: Rgb = [0.10, 0.30, 0.55];
+                let c3: Rgb = [0.78, 0.76, 0.70];
+                let c = mix(mix(c1, c2, smoothstep(0.35, 0.65, a as f64)), c3, smoothstep(0.50, 0.70, b as f64));
+                scale(c, 1.0 + 0.35 * speckle)
             }
             Albedo::Tiles { tile, base } => {
                 let grout = dist_to_grid(p.x, *tile).min(dist_to_grid(p.y, *tile));
