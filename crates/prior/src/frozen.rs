@@ -7,7 +7,8 @@
 //!
 //! Queries take positions in the scene's **normalised frame** and are batched and parallel:
 //! [`Prior::density`], [`Prior::alpha`], [`Prior::color`], [`Prior::render_segments`] (the
-//! local-prior volume rendering of Eq. 5 used by the multi-view visibility check) and
+//! local-prior volume rendering of Eq. 5 used by the multi-view visibility check),
+//! [`Prior::transmittance_segments`] (whether the prior holds anything along a segment) and
 //! [`Prior::density_variance`] (the confidence of the depth-consistency loss, Eq. 8).
 
 use crate::field::{FieldConfig, FieldWorkspace, RadianceField, Samples};
@@ -145,6 +146,33 @@ impl Prior {
                         (c, 1.0 - trans)
                     })
                     .collect::<Vec<_>>()
+            })
+            .collect()
+    }
+
+    /// Transmittance of each segment, exp(−Σ σ δ · distance_scale) marched at the prior's
+    /// own step (density only, no colour): how much of what lies beyond the segment's end
+    /// the prior lets through to its start. With the segment from a source camera to just
+    /// before a surface point, it says whether the prior has anything in between.
+    pub fn transmittance_segments(&self, segments: &[Segment]) -> Vec<f32> {
+        let step = self.step;
+        let k = step * self.field.config.distance_scale;
+        segments
+            .par_iter()
+            .map(|s| {
+                let n = (((s.t1 - s.t0) / step).ceil().max(0.0) as usize).min(1 << 16);
+                if n == 0 {
+                    return 1.0;
+                }
+                let dt = (s.t1 - s.t0) / n as f32;
+                let mut pos = Vec::with_capacity(n * 3);
+                for i in 0..n {
+                    let t = s.t0 + (i as f32 + 0.5) * dt;
+                    pos.extend((0..3).map(|a| s.origin[a] + t * s.direction[a]));
+                }
+                let mut sigma = vec![0.0f32; n];
+                self.field.density_at(&pos, &mut sigma);
+                (-sigma.iter().sum::<f32>() * k * (dt / step)).exp()
             })
             .collect()
     }

@@ -60,6 +60,16 @@ fn segment_rendering_matches_constant_density_transmittance() {
     for ch in 0..3 {
         assert!((rgb[ch] - c[ch] * want).abs() < 1e-4);
     }
+    // Transmittance: the complement of the same opacity, whatever the segment's length
+    // against the step; an empty segment lets everything through.
+    for (t0, t1) in [(0.4f32, 0.6f32), (0.1, 0.1013), (0.0, 1.0)] {
+        let seg = [Segment { origin: [0.0, 0.0, -0.5], direction: dir, t0, t1 }];
+        let t = p.transmittance_segments(&seg)[0];
+        let want = (-sigma * (t1 - t0) * p.field.config.distance_scale).exp();
+        assert!((t - want).abs() < 1e-4 * want.max(1e-3), "[{t0}, {t1}]: {t} vs {want}");
+    }
+    let empty = [Segment { origin: [0.0; 3], direction: dir, t0: 0.3, t1: 0.3 }];
+    assert_eq!(p.transmittance_segments(&empty), vec![1.0]);
     // Constant density has no variance on any plane; a varying one has some.
     let v = p.density_variance(&[0.1, 0.2, 0.3], &[0.0, 0.0, 1.0], 0.05, 8);
     assert!(v[0].abs() < 1e-8);

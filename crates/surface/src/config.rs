@@ -132,6 +132,11 @@ pub enum VisibilityMethod {
     /// The reference pixel's colour against the source pixel's (as MVS does); also what
     /// runs without a prior.
     Projection,
+    /// The prior's geometry instead of its colour: visible when the prior's transmittance
+    /// from the source camera to Δ before p* is at least ½ (the prior holds nothing in
+    /// between). With a prior whose density sits on the surfaces it is the most accurate
+    /// check measured (BENCHMARKS.md, "Visibility check"); a hazy prior blocks every ray.
+    PriorTransmittance,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

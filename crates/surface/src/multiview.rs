@@ -12,7 +12,9 @@
 //!   what the source camera sees there, and an occluder shows up as a different colour);
 //!   the two reference checks compare the reference pixel's colour with the source
 //!   pixel's (as MVS does), or a patch's normalised cross-correlation (as Geo-NeuS does).
-//! * [`evaluate_visibility`]: precision, recall and accuracy of "visible" for the three
+//!   [`Check::prior_transmittance`] asks the prior's geometry instead: how much of p* the
+//!   prior's density between the source camera and p* − Δ lets through.
+//! * [`evaluate_visibility`]: precision, recall and accuracy of "visible" for these
 //!   checks against the truth from a scene's depth maps (the paper's Fig. 5).
 //!
 //! Colours are compared by the mean absolute difference over R, G, B in [0, 1].
@@ -206,6 +208,26 @@ impl Check {
             .collect();
         prior.render_segments(&segs, self.samples)
     }
+
+    /// The prior's transmittance from each source camera centre to Δ before the point
+    /// (normalised frame, `(origin, point)` pairs): near 1 when the prior holds nothing
+    /// between the camera and the point, near 0 when something occludes it.
+    pub fn prior_transmittance(&self, prior: &prior::Prior, pairs: &[([f32; 3], [f32; 3])]) -> Vec<f32> {
+        let segs: Vec<prior::frozen::Segment> = pairs
+            .iter()
+            .map(|(o, p)| {
+                let d = glam::Vec3::from_array(*p) - glam::Vec3::from_array(*o);
+                let len = d.length().max(1e-9);
+                prior::frozen::Segment {
+                    origin: *o,
+                    direction: (d / len).to_array(),
+                    t0: 0.0,
+                    t1: (len - self.delta).max(0.0),
+                }
+            })
+            .collect();
+        prior.transmittance_segments(&segs)
+    }
 }
 
 /// Normalised cross-correlation of grey `size`×`size` patches centred on two pixel
@@ -378,6 +400,7 @@ pub fn evaluate_visibility(
     let seg: Vec<([f32; 3], [f32; 3])> =
         pairs.iter().map(|q| (to_n(scene.frames[q.s].pose.center()), to_n(q.p))).collect();
     let rendered = check.prior_colors(prior, &seg);
+    let trans = check.prior_transmittance(prior, &seg);
     let rendered_norm: Vec<[f32; 3]> = rendered.iter().map(|&(c, a)| by_opacity(c, a)).collect();
     let rendered: Vec<[f32; 3]> = rendered.iter().map(|r| r.0).collect();
     let src_col: Vec<[f32; 3]> = pairs.par_iter().map(|q| bilinear(&scene.images[q.s], q.ps)).collect();
@@ -411,15 +434,26 @@ pub fn evaluate_visibility(
         best(&d_proj, true, &colour_grid),
         best(&ncc_v, false, &ncc_grid),
     );
+    let unit_grid: Vec<f32> = (1..=39).map(|i| i as f32 * 0.025).collect();
+    let bt = best(&trans, false, &unit_grid);
+    let both = |a: Vec<bool>, b: Vec<bool>| a.into_iter().zip(b).map(|(x, y)| x && y).collect::<Vec<bool>>();
     let rows = vec![
         scores("prior-rendered (Eq. 5 as written)", check.t0, &truth, &below(&d_prior, check.t0)),
         scores("prior-rendered, ÷ opacity", check.t0, &truth, &below(&d_norm, check.t0)),
         scores("projection colour", check.t0, &truth, &below(&d_proj, check.t0)),
         scores("patch NCC 7×7", 0.5, &truth, &above(&ncc_v, 0.5)),
+        scores("prior transmittance to p* − Δ ≥ ½", 0.5, &truth, &above(&trans, 0.5)),
+        scores(
+            "prior transmittance ≥ ½ and prior-rendered ÷ opacity",
+            check.t0,
+            &truth,
+            &both(above(&trans, 0.5), below(&d_norm, check.t0)),
+        ),
         scores("prior-rendered, best threshold", bp, &truth, &below(&d_prior, bp)),
         scores("prior-rendered ÷ opacity, best threshold", bq, &truth, &below(&d_norm, bq)),
         scores("projection colour, best threshold", bj, &truth, &below(&d_proj, bj)),
         scores("patch NCC, best threshold", bn, &truth, &above(&ncc_v, bn)),
+        scores("prior transmittance, best threshold", bt, &truth, &above(&trans, bt)),
     ];
     Ok(VisibilityReport {
         pairs: pairs.len(),

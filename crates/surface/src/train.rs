@@ -524,6 +524,11 @@ impl<'a> Trainer<'a> {
                     })
                     .collect()
             }
+            (VisibilityMethod::PriorTransmittance, Some(prior)) => {
+                let check = Check { delta: mv.delta, samples: mv.samples, t0: mv.t0 };
+                let pairs: Vec<([f32; 3], [f32; 3])> = cand.iter().map(|c| (c.3, c.4)).collect();
+                check.prior_transmittance(prior, &pairs).into_iter().map(|t| t >= 0.5).collect()
+            }
             _ => cand.iter().zip(&src).map(|(c, sc)| color_difference(rays.color(c.0), *sc) < mv.t0).collect(),
         };
         for ((c, sc), vis) in cand.iter().zip(&src).zip(&visible) {

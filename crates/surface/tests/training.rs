@@ -133,11 +133,14 @@ fn multiview_rays_and_depth_patches_join_the_batch_once_a_surface_exists() {
     cfg.multiview.rays = 64;
     // A generous threshold: this faint prior and a 30-step surface are far from exact.
     cfg.multiview.t0 = 0.2;
-    for method in [surface::config::VisibilityMethod::Projection, surface::config::VisibilityMethod::PriorNormalized] {
+    use surface::config::VisibilityMethod;
+    for method in
+        [VisibilityMethod::Projection, VisibilityMethod::PriorNormalized, VisibilityMethod::PriorTransmittance]
+    {
         cfg.multiview.visibility = method;
         // Depth consistency alongside, in the first run (the prior's density varies a lot
         // after 200 steps, so sgn_σ is relaxed).
-        cfg.depth.enabled = method == surface::config::VisibilityMethod::Projection;
+        cfg.depth.enabled = method == VisibilityMethod::Projection;
         cfg.depth.from = 0.5;
         cfg.depth.t2 = 1e3;
         let mut t = Trainer::new(&scene, cfg.clone(), Some(&prior), 5).unwrap();
