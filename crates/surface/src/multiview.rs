@@ -192,20 +192,7 @@ impl Check {
     /// The prior's local rendering towards each point from each source camera centre (both
     /// normalised frame): `(origin, point)` pairs in, colours out.
     pub fn prior_colors(&self, prior: &prior::Prior, pairs: &[([f32; 3], [f32; 3])]) -> Vec<([f32; 3], f32)> {
-        let segs: Vec<prior::frozen::Segment> = pairs
-            .iter()
-            .map(|(o, p)| {
-                let d = glam::Vec3::from_array(*p) - glam::Vec3::from_array(*o);
-                let len = d.length().max(1e-9);
-                let dir = (d / len).to_array();
-                prior::frozen::Segment {
-                    origin: *o,
-                    direction: dir,
-                    t0: (len - self.delta).max(0.0),
-                    t1: len + self.delta,
-                }
-            })
-            .collect();
+        let segs = segments_toward(pairs, |len| ((len - self.delta).max(0.0), len + self.delta));
         prior.render_segments(&segs, self.samples)
     }
 
@@ -213,21 +200,23 @@ impl Check {
     /// (normalised frame, `(origin, point)` pairs): near 1 when the prior holds nothing
     /// between the camera and the point, near 0 when something occludes it.
     pub fn prior_transmittance(&self, prior: &prior::Prior, pairs: &[([f32; 3], [f32; 3])]) -> Vec<f32> {
-        let segs: Vec<prior::frozen::Segment> = pairs
-            .iter()
-            .map(|(o, p)| {
-                let d = glam::Vec3::from_array(*p) - glam::Vec3::from_array(*o);
-                let len = d.length().max(1e-9);
-                prior::frozen::Segment {
-                    origin: *o,
-                    direction: (d / len).to_array(),
-                    t0: 0.0,
-                    t1: (len - self.delta).max(0.0),
-                }
-            })
-            .collect();
+        let segs = segments_toward(pairs, |len| (0.0, (len - self.delta).max(0.0)));
         prior.transmittance_segments(&segs)
     }
+}
+
+/// The segment of the ray from each origin through its point, its extent `(t0, t1)` given
+/// by `span` from the distance between the two.
+fn segments_toward(pairs: &[([f32; 3], [f32; 3])], span: impl Fn(f32) -> (f32, f32)) -> Vec<prior::frozen::Segment> {
+    pairs
+        .iter()
+        .map(|(o, p)| {
+            let d = glam::Vec3::from_array(*p) - glam::Vec3::from_array(*o);
+            let len = d.length().max(1e-9);
+            let (t0, t1) = span(len);
+            prior::frozen::Segment { origin: *o, direction: (d / len).to_array(), t0, t1 }
+        })
+        .collect()
 }
 
 /// Normalised cross-correlation of grey `size`×`size` patches centred on two pixel
