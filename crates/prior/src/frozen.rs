@@ -155,8 +155,7 @@ impl Prior {
     /// the prior lets through to its start. With the segment from a source camera to just
     /// before a surface point, it says whether the prior has anything in between.
     pub fn transmittance_segments(&self, segments: &[Segment]) -> Vec<f32> {
-        let step = self.step;
-        let k = step * self.field.config.distance_scale;
+        let (step, scale) = (self.step, self.field.config.distance_scale);
         segments
             .par_iter()
             .map(|s| {
@@ -172,7 +171,7 @@ impl Prior {
                 }
                 let mut sigma = vec![0.0f32; n];
                 self.field.density_at(&pos, &mut sigma);
-                (-sigma.iter().sum::<f32>() * k * (dt / step)).exp()
+                (-sigma.iter().sum::<f32>() * dt * scale).exp()
             })
             .collect()
     }

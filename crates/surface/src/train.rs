@@ -510,24 +510,20 @@ impl<'a> Trainer<'a> {
         }
         let src: Vec<[f32; 3]> = cand.iter().map(|c| bilinear(&scene.images[c.1], c.2)).collect();
         let method = if self.prior.is_none() { VisibilityMethod::Projection } else { mv.visibility };
+        let check = Check { delta: mv.delta, samples: mv.samples, t0: mv.t0 };
+        let pairs = || -> Vec<([f32; 3], [f32; 3])> { cand.iter().map(|c| (c.3, c.4)).collect() };
         let visible: Vec<bool> = match (method, self.prior) {
-            (VisibilityMethod::Prior | VisibilityMethod::PriorNormalized, Some(prior)) => {
-                let check = Check { delta: mv.delta, samples: mv.samples, t0: mv.t0 };
-                let pairs: Vec<([f32; 3], [f32; 3])> = cand.iter().map(|c| (c.3, c.4)).collect();
-                check
-                    .prior_colors(prior, &pairs)
-                    .into_iter()
-                    .zip(&src)
-                    .map(|((c, acc), sc)| {
-                        let c = if method == VisibilityMethod::PriorNormalized { by_opacity(c, acc) } else { c };
-                        color_difference(c, *sc) < mv.t0
-                    })
-                    .collect()
-            }
+            (VisibilityMethod::Prior | VisibilityMethod::PriorNormalized, Some(prior)) => check
+                .prior_colors(prior, &pairs())
+                .into_iter()
+                .zip(&src)
+                .map(|((c, acc), sc)| {
+                    let c = if method == VisibilityMethod::PriorNormalized { by_opacity(c, acc) } else { c };
+                    color_difference(c, *sc) < mv.t0
+                })
+                .collect(),
             (VisibilityMethod::PriorTransmittance, Some(prior)) => {
-                let check = Check { delta: mv.delta, samples: mv.samples, t0: mv.t0 };
-                let pairs: Vec<([f32; 3], [f32; 3])> = cand.iter().map(|c| (c.3, c.4)).collect();
-                check.prior_transmittance(prior, &pairs).into_iter().map(|t| t >= 0.5).collect()
+                check.prior_transmittance(prior, &pairs()).into_iter().map(|t| t >= 0.5).collect()
             }
             _ => cand.iter().zip(&src).map(|(c, sc)| color_difference(rays.color(c.0), *sc) < mv.t0).collect(),
         };

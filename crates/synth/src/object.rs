@@ -112,13 +112,13 @@ impl ObjectMesh {
             }
             faces.push(g);
         }
-        let (lo, hi) = used.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &p| (lo.min(p), hi.max(p)));
-        let extent = (hi - lo).max_element();
+        let b = Aabb::from_points(&used);
+        let extent = b.extent().max_element();
         if !(extent > 1e-9) {
             return Err(invalid("the mesh has no extent (all its vertices coincide)".into()));
         }
         let s = size / extent;
-        let foot = DVec3::new(0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y), lo.z);
+        let foot = DVec3::new(b.center().x, b.center().y, b.min.z);
         let vertices = used.into_iter().map(|p| (p - foot) * s).collect();
         Ok(ObjectMesh { source: source.to_path_buf(), up, size, vertices, faces })
     }
@@ -149,9 +149,8 @@ pub(crate) fn build(views: usize, width: u32, height: u32, seed: u64, object: Op
             // Colour features of about a tenth of the object.
             let solid = b.material(mat(Albedo::Solid { feature: 0.1 * o.size }, 0.2, 40.0));
             b.mesh(o.vertices(), o.faces(), label::OBJECT, solid);
-            let (lo, hi) =
-                o.vertices().iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &p| (lo.min(p), hi.max(p)));
-            (vec![Cuboid { center: 0.5 * (lo + hi), half: 0.5 * (hi - lo), yaw: 0.0 }], Vec::new())
+            let bb = Aabb::from_points(o.vertices());
+            (vec![Cuboid { center: bb.center(), half: 0.5 * bb.extent(), yaw: 0.0 }], Vec::new())
         }
         None => composite(&mut b, &mut rng),
     };

@@ -316,8 +316,7 @@ fn a_mesh_object_stands_on_the_ground_at_its_size_and_keeps_its_orientation() {
         assert!(m.face_normal_scaled(f).dot((a + b + c) / 3.0) > 0.0);
     }
     let o = ObjectMesh::new(&m, Path::new("tall.obj"), UpAxis::Y, 0.5).unwrap();
-    let (lo, hi) =
-        o.vertices().iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &p| (lo.min(p), hi.max(p)));
+    let Aabb { min: lo, max: hi } = Aabb::from_points(o.vertices());
     // y was the long axis: it is now z, 0.5 m tall, standing on z = 0, centred on the z axis.
     assert!((hi.z - 0.5).abs() < 1e-12 && lo.z.abs() < 1e-12, "{lo:?} {hi:?}");
     assert!((hi.x - 0.0625).abs() < 1e-12 && (lo.x + 0.0625).abs() < 1e-12);
@@ -388,7 +387,7 @@ fn the_shared_meshes_load_as_objects() {
     }
     for name in ["bunny.obj", "armadillo.obj", "cow.obj"] {
         let o = ObjectMesh::load(&dir.join(name), UpAxis::Y, 0.6).unwrap();
-        let hi = o.vertices().iter().fold(DVec3::NEG_INFINITY, |hi, &p| hi.max(p));
+        let hi = Aabb::from_points(o.vertices()).max;
         assert!(hi.max_element() <= 0.6 + 1e-9 && o.faces().len() > 1000, "{name}");
     }
 }
