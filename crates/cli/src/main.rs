@@ -282,6 +282,25 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// What a trained prior says of the scene along random training rays: the fraction it
+    /// stops inside its box and how sharply (the opacity's 0.1 → 0.9 rise), and the surface
+    /// start and prior trust `reconstruct` would choose from them.
+    Survey {
+        /// The dataset the prior was trained on.
+        data: PathBuf,
+        /// The prior's run folder (or its prior.safetensors).
+        #[arg(long)]
+        prior: PathBuf,
+        /// Training rays to ask.
+        #[arg(long, default_value_t = 4096)]
+        rays: usize,
+        /// Image downscale factor the prior was trained at.
+        #[arg(long, default_value_t = 1)]
+        downscale: u32,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// The rows of the paper's Table 5 at one budget (base; base+mv+depth; prior; base+prior;
     /// base+prior+mv; full-no-eikonal; full), each scored against the ground truth.
     Ablate {
@@ -374,6 +393,9 @@ enum Command {
         /// Supervise the surface with the dataset's monocular cues (the paper's "+mono", after MonoSDF): its depth maps up to a per-image scale and shift, and its normals (e.g. MonoSDF's *_depth.npy and *_normal.npy).
         #[arg(long)]
         mono: bool,
+        /// Train the surface preset as it is, without the changes the trained prior's survey calls for (an inverted start where the prior stops nearly every training ray inside its box and the cameras were taken for an object capture; the prior's geometry trusted where its rays stop sharply).
+        #[arg(long)]
+        keep_preset: bool,
     },
 }
 
@@ -673,6 +695,23 @@ fn run(cli: Cli) -> Result<()> {
                 print!("{r}");
             }
         }
+        Command::Survey { data: path, prior: prior_path, rays, downscale, json } => {
+            let scene = data::load(&path, &data::LoadOptions { decode: false, downscale, ..Default::default() })?;
+            let file = if prior_path.is_dir() { prior_path.join("prior.safetensors") } else { prior_path.clone() };
+            let frozen = prior::Prior::load(&file).with_context(|| format!("loading {}", file.display()))?;
+            let s = prior::survey::survey(&frozen, &scene, rays, 0)
+                .ok_or_else(|| anyhow::anyhow!("{}: no training views to survey", path.display()))?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&s)?);
+            } else {
+                println!("{s}");
+                println!(
+                    "fills the view: {}; sharp: {}",
+                    if s.fills_view() { "yes" } else { "no" },
+                    if s.sharp() { "yes" } else { "no" }
+                );
+            }
+        }
         Command::Ablate { data: path, out, gt, budget, prior_iters, preset, config, rows, protocol, seed, json } => {
             let indoor = is_indoor(&path, preset.as_deref(), 1)?;
             let gt = gt.unwrap_or_else(|| path.join("mesh_gt.ply"));
@@ -747,6 +786,7 @@ fn run(cli: Cli) -> Result<()> {
                 downscale: 1,
                 seed: 0,
                 quiet: false,
+                adapt: pipeline::Adapt::AUTO,
             };
             quality.apply(&mut opts.prior, &mut opts.surface);
             let report = pipeline::reconstruct(&scene_dir, &opts)?;
@@ -769,6 +809,7 @@ fn run(cli: Cli) -> Result<()> {
             surface_config,
             sensor_depth,
             mono,
+            keep_preset,
         } => {
             let quality: pipeline::Quality = quality.parse()?;
             let indoor = is_indoor(&path, preset.as_deref(), downscale)?;
@@ -789,6 +830,11 @@ fn run(cli: Cli) -> Result<()> {
                 downscale,
                 seed,
                 quiet: false,
+                adapt: if keep_preset || surface_config.is_some() {
+                    pipeline::Adapt::default()
+                } else {
+                    pipeline::Adapt { start: preset.is_none(), trust: !sensor_depth }
+                },
             };
             quality.apply(&mut opts.prior, &mut opts.surface);
             if let Some(f) = &prior_config {
@@ -863,5 +909,16 @@ mod tests {
             seen += 1;
         }
         assert!(seen >= 2, "{seen} configurations in {}", dir.display());
+    }
+
+    /// The shipped trusted-prior file is exactly what `reconstruct` applies to the indoor
+    /// preset when it finds the prior sharp, so the two cannot drift apart.
+    #[test]
+    fn trusted_prior_file_is_the_indoor_preset_trusting_the_prior() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/surface-trusted-prior.toml");
+        let file = super::read_surface_config(&path).unwrap();
+        let mut c = surface::SurfaceConfig::preset(surface::Preset::Indoor);
+        c.trust_prior();
+        assert_eq!(file.to_toml(), c.to_toml());
     }
 }

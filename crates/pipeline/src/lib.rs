@@ -27,6 +27,52 @@ pub struct Options {
     pub downscale: u32,
     pub seed: u64,
     pub quiet: bool,
+    /// What the surface configuration may be changed in once the prior is trained and
+    /// surveyed (see [`Adapt`]).
+    pub adapt: Adapt,
+}
+
+/// The surface configuration's changes [`reconstruct`] may make from what the trained
+/// prior says of the scene ([`prior::survey::Survey`] over the training rays). Both are for
+/// a configuration picked automatically; a configuration the user chose is left as it is.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Adapt {
+    /// A sphere start becomes the inverted start with the camera free-space term when the
+    /// prior stops nearly every training ray inside its box ([`prior::survey::Survey::fills_view`]):
+    /// an object on a ground or before a wall has no background for the sphere's outside.
+    pub start: bool,
+    /// The prior's geometry is trusted ([`surface::SurfaceConfig::trust_prior`]) when the
+    /// rays it stops, it stops sharply ([`prior::survey::Survey::sharp`]). Off where the
+    /// surface gets sensor depth itself (there the preset measured better).
+    pub trust: bool,
+}
+
+impl Adapt {
+    /// Both changes, for a configuration picked automatically.
+    pub const AUTO: Adapt = Adapt { start: true, trust: true };
+
+    /// Applies the changes the survey calls for to `config`; returns what was changed, in
+    /// words, for the log and the run's metrics.
+    pub fn apply(self, survey: &prior::survey::Survey, config: &mut surface::SurfaceConfig) -> Vec<String> {
+        let mut changed = Vec::new();
+        if self.start && !config.inverted && survey.fills_view() {
+            config.start_inside_scene();
+            changed.push(format!(
+                "inverted start with free space at the cameras: the prior stops {:.0} % of the training rays inside its box (≥ {:.0} %), so no background shows",
+                100.0 * survey.coverage,
+                100.0 * prior::survey::Survey::FILLS_VIEW
+            ));
+        }
+        if self.trust && survey.sharp() {
+            config.trust_prior();
+            changed.push(format!(
+                "the prior's geometry trusted (λ1 = 3 held, 32 fine points from the prior, no curvature): its opacity rises over {:.1} % of the box diagonal (< {:.0} %)",
+                100.0 * survey.rise,
+                100.0 * prior::survey::Survey::SHARP
+            ));
+        }
+        changed
+    }
 }
 
 /// `OUT/metrics.json`: the prior's, the surface's and (with a ground truth) the evaluation's figures.
@@ -35,6 +81,10 @@ pub struct Report {
     pub prior: serde_json::Value,
     pub surface: serde_json::Value,
     pub evaluation: Option<serde_json::Value>,
+    /// What the prior says of the scene along the training rays.
+    pub survey: Option<prior::survey::Survey>,
+    /// How the surface configuration was changed because of it (empty: not at all).
+    pub surface_adapted: Vec<String>,
     pub mesh: PathBuf,
     /// The run's `report.html`.
     pub report: PathBuf,
@@ -52,9 +102,23 @@ pub fn reconstruct(data: &Path, opts: &Options) -> Result<Report> {
     let prior_dir = opts.out.join("prior");
     let prior_metrics = prior_dir.join("metrics.json");
     let frozen = finished_prior(&scene, &prior_dir, &opts.prior, opts.seed, true, opts.quiet)?;
+    let survey = prior::survey::survey(&frozen, &scene, SURVEY_RAYS, opts.seed);
+    let mut surface_config = opts.surface.clone();
+    let surface_adapted = match &survey {
+        Some(s) => opts.adapt.apply(s, &mut surface_config),
+        None => Vec::new(),
+    };
+    if !opts.quiet {
+        if let Some(s) = &survey {
+            eprintln!("prior survey: {s}");
+        }
+        for c in &surface_adapted {
+            eprintln!("surface: {c}");
+        }
+    }
     let surf_dir = opts.out.join("surface");
     let surf_metrics = surf_dir.join("metrics.json");
-    finished_surface(&scene, Some(&frozen), &surf_dir, &opts.surface, opts.seed, true, opts.quiet)?;
+    finished_surface(&scene, Some(&frozen), &surf_dir, &surface_config, opts.seed, true, opts.quiet)?;
     let mesh = surf_dir.join("mesh.ply");
     let evaluation = match &opts.gt {
         Some(gt) => {
@@ -71,6 +135,8 @@ pub fn reconstruct(data: &Path, opts: &Options) -> Result<Report> {
         prior: read_json(&prior_metrics)?,
         surface: read_json(&surf_metrics)?,
         evaluation,
+        survey,
+        surface_adapted,
         mesh,
         report: page,
     };
@@ -82,6 +148,10 @@ pub fn reconstruct(data: &Path, opts: &Options) -> Result<Report> {
     report::write(&opts.out, &report::Options { up: Some(camera_up(&scene)), title, ..Default::default() })?;
     Ok(report)
 }
+
+/// Training rays the prior is surveyed along before the surface is configured (under a
+/// second on 2 cores).
+const SURVEY_RAYS: usize = 4096;
 
 /// The frozen prior of run folder `dir`, trained there first unless its finished output
 /// (`metrics.json`) exists; an interrupted run continues from its checkpoint.
@@ -207,6 +277,12 @@ impl std::fmt::Display for Report {
             num(&self.prior, "heldout_ssim"),
             num(&self.prior, "train_seconds")
         )?;
+        if let Some(s) = &self.survey {
+            writeln!(f, "survey   {s}")?;
+        }
+        for c in &self.surface_adapted {
+            writeln!(f, "surface  {c}")?;
+        }
         writeln!(
             f,
             "surface  held-out PSNR {:.2} dB, {:.0} s, {} faces",

@@ -6,13 +6,16 @@
 //!   an appearance basis and a small view-dependent colour MLP — with batched forward and
 //!   analytic backward passes;
 //! * [`frozen`]: the trained field in one file and the surface stage's queries (density,
-//!   alpha, colour, local volume rendering of ray segments, density variance).
+//!   alpha, colour, local volume rendering of ray segments, density variance);
+//! * [`survey`]: what the trained prior says of the scene along the training rays (how
+//!   many it stops, how sharply), for choosing the surface stage's start.
 
 pub mod config;
 pub mod field;
 pub mod frozen;
 pub mod regularizers;
 pub mod run;
+pub mod survey;
 pub mod terms;
 pub mod train;
 

@@ -79,3 +79,88 @@ fn segment_rendering_matches_constant_density_transmittance() {
     let pv = Prior::new(g, 0.004, Normalization::IDENTITY);
     assert!(pv.density_variance(&[0.1, 0.2, 0.3], &[0.0, 0.0, 1.0], 0.2, 8)[0] > 1e-4);
 }
+
+/// A field in [−1, 1]³ (vertices every 0.1) whose density is `sigma` where z lies in
+/// [z0, z1] and 0 elsewhere (one VM component: a constant XY plane times a Z line).
+fn field_with_slab(sigma: f32, z0: f32, z1: f32) -> RadianceField {
+    let cfg = FieldConfig {
+        resolution: [21, 21, 21],
+        density_components: 1,
+        appearance_components: 1,
+        mlp_hidden: 16,
+        ..FieldConfig::default()
+    };
+    let mut f = RadianceField::new(cfg, Aabb::new(DVec3::splat(-1.0), DVec3::splat(1.0)), 3);
+    f.density.params.iter_mut().for_each(|p| *p = 0.0);
+    f.appearance.params.iter_mut().for_each(|p| *p = 0.0);
+    let (p0, l0) = (f.density.plane_offset(0), f.density.line_offset(0));
+    f.density.params[p0..p0 + 21 * 21].iter_mut().for_each(|p| *p = 1.0);
+    for k in 0..21 {
+        let z = -1.0 + k as f32 * 0.1;
+        if z >= z0 - 1e-4 && z <= z1 + 1e-4 {
+            f.density.params[l0 + k] = sigma;
+        }
+    }
+    f
+}
+
+#[test]
+fn opacity_profiles_follow_the_closed_form() {
+    // Constant density σ along the whole segment: opacity 1 − exp(−σ t · scale) at t.
+    let f = field_with_constant_density(2.0);
+    let scale = f.config.distance_scale;
+    let p = Prior::new(f, 0.002, Normalization::IDENTITY);
+    let sigma = p.density(&[0.0, 0.0, 0.0])[0];
+    let seg = Segment { origin: [0.0, 0.0, -0.9], direction: [0.0, 0.0, 1.0], t0: 0.0, t1: 1.8 };
+    let prof = p.opacity_profiles(&[seg])[0];
+    let at = |level: f32| -(1.0 - level).ln() / (sigma * scale);
+    assert!((prof.opacity - (1.0 - (-sigma * scale * 1.8).exp())).abs() < 1e-4, "{prof:?}");
+    for (got, level) in [(prof.t10, 0.1), (prof.t50, 0.5), (prof.t90, 0.9)] {
+        match got {
+            Some(t) if at(level) <= 1.8 => {
+                assert!((t - at(level)).abs() <= 0.0021, "level {level}: {t} vs {}", at(level))
+            }
+            None => assert!(at(level) > 1.8, "level {level} is reached at {}", at(level)),
+            Some(t) => panic!("level {level} reported at {t}, beyond the segment"),
+        }
+    }
+}
+
+#[test]
+fn the_survey_tells_a_wall_from_a_haze_and_from_an_empty_box() {
+    // Cameras below the box's middle looking up +z at whatever is there.
+    let k = geom::Intrinsics::from_fov_x(40f64.to_radians(), 32, 24);
+    let views: Vec<(geom::Intrinsics, geom::Pose)> = (0..4)
+        .map(|i| {
+            let eye = DVec3::new(-0.3 + 0.2 * i as f64, 0.0, -0.8);
+            (k, geom::Pose::look_at(eye, eye + DVec3::Z, DVec3::Y).unwrap())
+        })
+        .collect();
+    let survey = |f: RadianceField| {
+        let p = Prior::new(f, 0.005, Normalization::IDENTITY);
+        prior::survey::survey_views(&p, &views, &Normalization::IDENTITY, 2000, 1).unwrap()
+    };
+    // An opaque wall 0.2 thick at z ∈ [0.5, 0.7]: every ray stopped, within the slab.
+    let wall = survey(field_with_slab(30.0, 0.5, 0.7));
+    assert!(wall.fills_view() && wall.sharp(), "{wall}");
+    assert!(wall.coverage > 0.99 && wall.rise < 0.2 / 12f64.sqrt(), "{wall}");
+    // A faint haze through the whole box (σ ≈ 0.07: opacity 0.95 over the box's height):
+    // stopped, but not sharply.
+    let haze = survey(field_with_constant_density(7.3));
+    assert!(haze.fills_view() && !haze.sharp(), "{haze}");
+    // Nothing: no ray stopped, no rise to measure.
+    let empty = survey(field_with_slab(0.0, 0.5, 0.7));
+    assert!(empty.coverage == 0.0 && !empty.fills_view() && !empty.sharp(), "{empty}");
+    // A wall only over half the view: half the rays stopped.
+    let mut half = field_with_slab(30.0, 0.5, 0.7);
+    let p0 = half.density.plane_offset(0);
+    for y in 0..21 {
+        for x in 0..21 {
+            if x >= 11 {
+                half.density.params[p0 + y * 21 + x] = 0.0;
+            }
+        }
+    }
+    let half = survey(half);
+    assert!(!half.fills_view() && (0.2..0.8).contains(&half.coverage) && half.sharp(), "{half}");
+}

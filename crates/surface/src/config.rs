@@ -251,6 +251,35 @@ impl SurfaceConfig {
         Ok(())
     }
 
+    /// Starts from inside the scene, as the indoor preset does: the inverted sphere grown to
+    /// hold the cameras, and the free-space term at each camera. For scenes that fill every
+    /// view although the cameras look at them from outside (an object standing on a ground,
+    /// a capture with a wall behind it): a sphere start there has no background to stand
+    /// for and the surface becomes a sheet (BENCHMARKS.md, "The bunny in the object scene").
+    pub fn start_inside_scene(&mut self) {
+        let indoor = SurfaceConfig::preset(Preset::Indoor);
+        self.inverted = indoor.inverted;
+        self.init_radius = indoor.init_radius;
+        self.camera_free_space = indoor.camera_free_space;
+        self.camera_free_space_margin = indoor.camera_free_space_margin;
+    }
+
+    /// Trusts the prior's geometry: L_σ held strongly for the whole run (λ1 = 3, no decay),
+    /// 32 fine points per ray drawn from the prior's rendering weights, no curvature term.
+    /// For a prior whose rays stop sharply (a textured scene, or one trained with depth):
+    /// on the small room with a depth-trained prior F @ 5 cm 0.837 against 0.435 with the
+    /// indoor preset; with a hazy photometric prior it is worse (0.281 against 0.332), the
+    /// strong weight then following the haze. `configs/surface-trusted-prior.toml` is the
+    /// indoor preset with this applied.
+    pub fn trust_prior(&mut self) {
+        self.lambda_sigma = 3.0;
+        self.prior_final_factor = 1.0;
+        self.fine_samples = 32;
+        self.fine_sampler = FineSampler::Prior;
+        self.lambda_curvature = 0.0;
+        self.curvature_until = 0.0;
+    }
+
     /// λ(progress) of the prior terms: exponential decay from λ to λ·final_factor.
     pub fn prior_weight(&self, lambda: f32, progress: f64) -> f32 {
         lambda * self.prior_final_factor.max(1e-12).powf(progress.clamp(0.0, 1.0) as f32)

@@ -1,0 +1,165 @@
+//! What a trained prior says about the scene's shape, asked along the training cameras'
+//! rays: how many of them it stops inside its box (a scene that fills every view — a room,
+//! an object on a ground, a capture with a wall behind it — against an object seen in front
+//! of a background), and how sharply it stops them (a surface against a haze spread along
+//! the ray). The pipeline uses both to choose how the surface stage starts and how far it
+//! trusts the prior's geometry.
+
+use crate::frozen::{Prior, Segment};
+use engine::encodings::Rng;
+use glam::DVec3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// How one ray's accumulated opacity 1 − T(t) grows, marched at the prior's step from where
+/// the ray enters the prior's box to where it leaves: its total, and the parameters where it
+/// first reaches 0.1, 0.5 and 0.9 (`None` where it never does).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OpacityProfile {
+    pub opacity: f32,
+    pub t10: Option<f32>,
+    pub t50: Option<f32>,
+    pub t90: Option<f32>,
+}
+
+impl OpacityProfile {
+    /// Distance over which the opacity rises from 0.1 to 0.9: a few steps for an opaque
+    /// surface, much of the ray for a haze. `None` for a ray that never reaches 0.9.
+    pub fn rise(&self) -> Option<f32> {
+        Some(self.t90? - self.t10?)
+    }
+}
+
+impl Prior {
+    /// The opacity profile of each segment (normalised frame), density only.
+    pub fn opacity_profiles(&self, segments: &[Segment]) -> Vec<OpacityProfile> {
+        let (step, scale) = (self.step, self.field.config.distance_scale);
+        segments
+            .par_iter()
+            .map(|s| {
+                let n = (((s.t1 - s.t0) / step).ceil().max(0.0) as usize).min(1 << 16);
+                let mut out = OpacityProfile { opacity: 0.0, t10: None, t50: None, t90: None };
+                if n == 0 {
+                    return out;
+                }
+                let dt = (s.t1 - s.t0) / n as f32;
+                let mut pos = Vec::with_capacity(n * 3);
+                for i in 0..n {
+                    let t = s.t0 + (i as f32 + 0.5) * dt;
+                    pos.extend((0..3).map(|a| s.origin[a] + t * s.direction[a]));
+                }
+                let mut sigma = vec![0.0f32; n];
+                self.field.density_at(&pos, &mut sigma);
+                let mut optical = 0.0f32;
+                for (i, sg) in sigma.iter().enumerate() {
+                    optical += sg.max(0.0) * dt * scale;
+                    let o = 1.0 - (-optical).exp();
+                    let t = s.t0 + (i as f32 + 1.0) * dt;
+                    for (level, slot) in [(0.1, &mut out.t10), (0.5, &mut out.t50), (0.9, &mut out.t90)] {
+                        if slot.is_none() && o >= level {
+                            *slot = Some(t);
+                        }
+                    }
+                }
+                out.opacity = 1.0 - (-optical).exp();
+                out
+            })
+            .collect()
+    }
+}
+
+/// The prior's answer over a sample of training rays.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Survey {
+    /// Rays asked (through random pixels of the training views).
+    pub rays: usize,
+    /// Fraction of them the prior stops (accumulated opacity ≥ ½ inside its box).
+    pub coverage: f64,
+    /// Median distance, as a fraction of the prior box's diagonal, over which the opacity of
+    /// a ray that reaches 0.9 rises from 0.1 to 0.9.
+    pub rise: f64,
+}
+
+impl Survey {
+    /// Rays stopped at least this often: nothing of a background shows, so the scene
+    /// surrounds or underlies the cameras.
+    pub const FILLS_VIEW: f64 = 0.9;
+    /// A median rise below this (about 4 % of a room's 7 m diagonal: 0.3 m) is a surface;
+    /// above it, a haze.
+    pub const SHARP: f64 = 0.04;
+
+    /// True when the prior stops nearly every training ray inside its box.
+    pub fn fills_view(&self) -> bool {
+        self.coverage >= Self::FILLS_VIEW
+    }
+
+    /// True when the rays the prior stops, it stops within a short distance.
+    pub fn sharp(&self) -> bool {
+        self.rise.is_finite() && self.rise < Self::SHARP
+    }
+}
+
+impl std::fmt::Display for Survey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} training rays: {:.1} % stopped inside the box, opacity rising 0.1 → 0.9 over {:.1} % of its diagonal (median)",
+            self.rays,
+            100.0 * self.coverage,
+            100.0 * self.rise
+        )
+    }
+}
+
+/// Asks `prior` along `rays` random training rays of `scene` (the held-out views excluded).
+/// `None` when the scene has no training view.
+pub fn survey(prior: &Prior, scene: &data::Scene, rays: usize, seed: u64) -> Option<Survey> {
+    let views: Vec<(geom::Intrinsics, geom::Pose)> = (0..scene.frames.len())
+        .filter(|i| !scene.heldout.contains(i))
+        .map(|i| (scene.frames[i].intrinsics, scene.frames[i].pose))
+        .collect();
+    survey_views(prior, &views, &scene.normalization, rays, seed)
+}
+
+/// Asks `prior` along `rays` rays through random pixels of `views` (world frame, mapped into
+/// the prior's frame by `normalization`). A ray that misses the prior's box counts as not
+/// stopped. `None` without views or rays.
+pub fn survey_views(
+    prior: &Prior,
+    views: &[(geom::Intrinsics, geom::Pose)],
+    normalization: &geom::Normalization,
+    rays: usize,
+    seed: u64,
+) -> Option<Survey> {
+    if views.is_empty() || rays == 0 {
+        return None;
+    }
+    let bbox = prior.field.bbox;
+    let mut rng = Rng::new(seed ^ 0x5u64);
+    let mut segments = Vec::with_capacity(rays);
+    for _ in 0..rays {
+        let (k, pose) = &views[(rng.next_u64() % views.len() as u64) as usize];
+        let px = glam::DVec2::new(rng.uniform() as f64 * k.width as f64, rng.uniform() as f64 * k.height as f64);
+        let ray = geom::pixel_ray(k, pose, px);
+        // A similarity without rotation: directions keep their meaning, lengths scale.
+        let o = normalization.to_normalized(ray.origin);
+        let d: DVec3 = ray.direction;
+        if let Some((t0, t1)) = bbox.intersect_ray(o, d).filter(|(t0, t1)| t1 > t0) {
+            segments.push(Segment {
+                origin: o.as_vec3().to_array(),
+                direction: d.as_vec3().to_array(),
+                t0: t0 as f32,
+                t1: t1 as f32,
+            });
+        }
+    }
+    let profiles = prior.opacity_profiles(&segments);
+    let stopped = profiles.iter().filter(|p| p.opacity >= 0.5).count();
+    let mut rises: Vec<f32> = profiles.iter().filter_map(OpacityProfile::rise).collect();
+    rises.sort_by(f32::total_cmp);
+    let rise = match rises.len() {
+        0 => f64::NAN,
+        n => rises[n / 2] as f64 / bbox.diagonal().max(1e-12),
+    };
+    Some(Survey { rays, coverage: stopped as f64 / rays as f64, rise })
+}
