@@ -337,6 +337,17 @@ fn reconstruct_resumes_after_a_kill_and_writes_metrics_and_report() {
         assert!(m["evaluation"][k].is_number(), "evaluation lacks {k}: {m}");
     }
     assert!(out.join("surface/mesh.ply").is_file());
+    // The prior's survey and what it changed in the surface preset (perhaps nothing).
+    let cov = m["survey"]["coverage"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&cov) && m["survey"]["rays"] == 4096, "{m}");
+    assert!(m["surface_adapted"].is_array(), "{m}");
+    let o = nerfprior(&["survey", data.to_str().unwrap(), "--prior", out.join("prior").to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["coverage"], m["survey"]["coverage"], "the same rays as reconstruct's survey");
+    let o = nerfprior(&["survey", data.to_str().unwrap(), "--prior", data.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("prior.safetensors") && !stderr(&o).contains("panicked"), "{}", stderr(&o));
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     assert!(html.contains("id=\"mesh-data\"") && html.contains("data-key=\"evaluation.fscore\""));
     assert!(String::from_utf8_lossy(&o.stdout).contains("report.html"));

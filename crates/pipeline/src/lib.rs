@@ -350,3 +350,50 @@ impl std::str::FromStr for Quality {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::Adapt;
+    use prior::survey::Survey;
+    use surface::{Preset, SurfaceConfig};
+
+    fn survey(coverage: f64, rise: f64) -> Survey {
+        Survey { rays: 4096, coverage, rise }
+    }
+
+    #[test]
+    fn the_survey_changes_only_what_it_calls_for() {
+        let object = SurfaceConfig::preset(Preset::Object);
+        let indoor = SurfaceConfig::preset(Preset::Indoor);
+        // An object before a background, a hazy prior: nothing changes.
+        let mut c = object.clone();
+        assert!(Adapt::AUTO.apply(&survey(0.3, 0.2), &mut c).is_empty());
+        assert_eq!(c.to_toml(), object.to_toml());
+        // The view filled (an object on a ground): the indoor start, nothing else.
+        let mut c = object.clone();
+        let changed = Adapt::AUTO.apply(&survey(0.95, 0.2), &mut c);
+        assert_eq!(changed.len(), 1, "{changed:?}");
+        assert!(c.inverted && c.init_radius == indoor.init_radius && c.camera_free_space == indoor.camera_free_space);
+        assert_eq!((c.lambda_sigma, c.fine_samples), (object.lambda_sigma, object.fine_samples));
+        // Sharp as well: the prior trusted on top.
+        let mut c = object.clone();
+        assert_eq!(Adapt::AUTO.apply(&survey(0.95, 0.01), &mut c).len(), 2);
+        assert!(c.inverted && c.lambda_sigma == 3.0 && c.prior_final_factor == 1.0 && c.fine_samples == 32);
+        // A room is already started inside; a sharp prior is trusted; a hazy one is not.
+        let mut c = indoor.clone();
+        assert_eq!(Adapt::AUTO.apply(&survey(1.0, 0.01), &mut c).len(), 1);
+        assert_eq!(c.lambda_sigma, 3.0);
+        let mut c = indoor.clone();
+        assert!(Adapt::AUTO.apply(&survey(1.0, 0.28), &mut c).is_empty());
+        // Switched off, or only in part.
+        let mut c = object.clone();
+        assert!(Adapt::default().apply(&survey(1.0, 0.01), &mut c).is_empty());
+        assert_eq!(c.to_toml(), object.to_toml());
+        let mut c = object.clone();
+        Adapt { start: false, trust: true }.apply(&survey(1.0, 0.01), &mut c);
+        assert!(!c.inverted && c.lambda_sigma == 3.0);
+        // No rise measured (no ray reached 0.9): not sharp.
+        let mut c = indoor.clone();
+        assert!(Adapt::AUTO.apply(&survey(0.0, f64::NAN), &mut c).is_empty());
+    }
+}

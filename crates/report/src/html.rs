@@ -53,6 +53,9 @@ fn label(key: &str) -> Option<&'static str> {
         "objects_fscore_2cm" => "objects: F-score (2 cm)",
         "faces_gt" => "ground-truth faces evaluated",
         "faces_pred" => "predicted faces evaluated",
+        "rays" => "training rays asked",
+        "coverage" => "fraction stopped inside the box",
+        "rise" => "opacity 0.1 → 0.9 over (fraction of the box diagonal, median)",
         _ => return None,
     })
 }
@@ -129,9 +132,12 @@ impl Page {
     /// One table per stage: the labelled figures, then the rest folded away.
     pub fn metrics(&mut self, metrics: &serde_json::Value) {
         self.body.push_str("<section id=\"metrics\"><h2>Metrics</h2><div class=\"tables\">");
-        for (section, title) in
-            [("evaluation", "Mesh against the ground truth"), ("prior", "Prior"), ("surface", "Surface")]
-        {
+        for (section, title) in [
+            ("evaluation", "Mesh against the ground truth"),
+            ("prior", "Prior"),
+            ("survey", "The prior along the training rays"),
+            ("surface", "Surface"),
+        ] {
             let Some(v) = metrics.get(section).filter(|v| v.is_object()) else { continue };
             let mut rows = Vec::new();
             leaves("", v, &mut rows);
@@ -163,7 +169,18 @@ impl Page {
             }
             self.body.push_str("</div>");
         }
-        self.body.push_str("</div></section>");
+        self.body.push_str("</div>");
+        let adapted: Vec<&str> = metrics
+            .get("surface_adapted")
+            .and_then(|v| v.as_array())
+            .map(|a| a.iter().filter_map(|x| x.as_str()).collect())
+            .unwrap_or_default();
+        if !adapted.is_empty() {
+            self.body.push_str("<p class=\"note\" id=\"surface-adapted\">Surface preset adapted to the prior: ");
+            self.body.push_str(&adapted.iter().map(|a| escape(a)).collect::<Vec<_>>().join("; "));
+            self.body.push_str(".</p>");
+        }
+        self.body.push_str("</section>");
     }
 
     fn row(&mut self, section: &str, key: &str, name: &str, value: &str) {

@@ -31,6 +31,8 @@ fn tiny_run(dir: &Path) {
         "prior": {"heldout_psnr": 29.25, "heldout_ssim": 0.861, "iterations": 500, "train_seconds": 201.5},
         "surface": {"heldout_psnr": 27.5, "iterations": 2000, "train_seconds": 210.0, "final_terms": {"rgb": 0.017}},
         "evaluation": {"fscore": 0.4321, "chamfer": 0.0789, "normal_consistency": 0.812, "objects_fscore": 0.3456},
+        "survey": {"rays": 4096, "coverage": 0.9375, "rise": 0.0156},
+        "surface_adapted": ["inverted start with free space at the cameras"],
         "mesh": "surface/mesh.ply",
     });
     std::fs::write(dir.join("metrics.json"), serde_json::to_string_pretty(&metrics).unwrap()).unwrap();
@@ -86,6 +88,8 @@ fn report_draws_the_mesh_and_shows_the_metrics_in_chromium() {
         assert!(!html.contains(pat), "the page refers to something outside itself: {pat}");
     }
     assert!(html.contains("data-key=\"evaluation.fscore\""));
+    assert!(html.contains("data-key=\"survey.coverage\"") && html.contains("0.9375"), "the prior's survey is shown");
+    assert!(html.contains("id=\"surface-adapted\"") && html.contains("inverted start"), "and what it changed");
 
     let Some(browser) = chromium() else {
         assert!(
