@@ -155,25 +155,32 @@ impl Prior {
     /// the prior lets through to its start. With the segment from a source camera to just
     /// before a surface point, it says whether the prior has anything in between.
     pub fn transmittance_segments(&self, segments: &[Segment]) -> Vec<f32> {
-        let (step, scale) = (self.step, self.field.config.distance_scale);
+        let scale = self.field.config.distance_scale;
         segments
             .par_iter()
             .map(|s| {
-                let n = (((s.t1 - s.t0) / step).ceil().max(0.0) as usize).min(1 << 16);
-                if n == 0 {
-                    return 1.0;
-                }
-                let dt = (s.t1 - s.t0) / n as f32;
-                let mut pos = Vec::with_capacity(n * 3);
-                for i in 0..n {
-                    let t = s.t0 + (i as f32 + 0.5) * dt;
-                    pos.extend((0..3).map(|a| s.origin[a] + t * s.direction[a]));
-                }
-                let mut sigma = vec![0.0f32; n];
-                self.field.density_at(&pos, &mut sigma);
+                let (sigma, dt) = self.densities_along(s);
                 (-sigma.iter().sum::<f32>() * dt * scale).exp()
             })
             .collect()
+    }
+
+    /// The densities at the centres of equal intervals of about the prior's step along a
+    /// segment (at most 2^16 of them), and that interval; none for an empty segment.
+    pub(crate) fn densities_along(&self, s: &Segment) -> (Vec<f32>, f32) {
+        let n = (((s.t1 - s.t0) / self.step).ceil().max(0.0) as usize).min(1 << 16);
+        if n == 0 {
+            return (Vec::new(), 0.0);
+        }
+        let dt = (s.t1 - s.t0) / n as f32;
+        let mut pos = Vec::with_capacity(n * 3);
+        for i in 0..n {
+            let t = s.t0 + (i as f32 + 0.5) * dt;
+            pos.extend((0..3).map(|a| s.origin[a] + t * s.direction[a]));
+        }
+        let mut sigma = vec![0.0f32; n];
+        self.field.density_at(&pos, &mut sigma);
+        (sigma, dt)
     }
 
     /// Variance of the prior density over `k` points on a circle of `radius` around each

@@ -33,23 +33,12 @@ impl OpacityProfile {
 impl Prior {
     /// The opacity profile of each segment (normalised frame), density only.
     pub fn opacity_profiles(&self, segments: &[Segment]) -> Vec<OpacityProfile> {
-        let (step, scale) = (self.step, self.field.config.distance_scale);
+        let scale = self.field.config.distance_scale;
         segments
             .par_iter()
             .map(|s| {
-                let n = (((s.t1 - s.t0) / step).ceil().max(0.0) as usize).min(1 << 16);
                 let mut out = OpacityProfile { opacity: 0.0, t10: None, t50: None, t90: None };
-                if n == 0 {
-                    return out;
-                }
-                let dt = (s.t1 - s.t0) / n as f32;
-                let mut pos = Vec::with_capacity(n * 3);
-                for i in 0..n {
-                    let t = s.t0 + (i as f32 + 0.5) * dt;
-                    pos.extend((0..3).map(|a| s.origin[a] + t * s.direction[a]));
-                }
-                let mut sigma = vec![0.0f32; n];
-                self.field.density_at(&pos, &mut sigma);
+                let (sigma, dt) = self.densities_along(s);
                 let mut optical = 0.0f32;
                 for (i, sg) in sigma.iter().enumerate() {
                     optical += sg.max(0.0) * dt * scale;
