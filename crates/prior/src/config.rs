@@ -38,6 +38,13 @@ pub struct PriorConfig {
     /// rays, with distances in the normalised frame; 0 turns it off.
     #[serde(default)]
     pub distortion_weight: f32,
+    /// Apply the distortion loss only to rays whose pixel is textured: grey-level standard
+    /// deviation over its 5 × 5 neighbourhood at least this (0: every ray). On a textured
+    /// pixel the photographs pin the surface, so compacting the weights there clears the
+    /// haze in front of it; on a plain wall they do not, and the loss alone would compact
+    /// the weights onto whatever lies nearest the camera.
+    #[serde(default)]
+    pub distortion_min_texture: f32,
     /// Train against a random background colour per ray.
     #[serde(default)]
     pub random_background: bool,
@@ -152,6 +159,16 @@ impl PriorConfig {
         }
         if self.mlp_hidden == 0 {
             return Err("mlp_hidden must be at least 1".into());
+        }
+        for (name, v) in [
+            ("distortion_weight", self.distortion_weight),
+            ("distortion_min_texture", self.distortion_min_texture),
+            ("depth_weight", self.depth_weight),
+            ("near_gradient_distance", self.near_gradient_distance),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(format!("{name} must be finite and ≥ 0, got {v}"));
+            }
         }
         Ok(())
     }

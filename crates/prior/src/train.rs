@@ -54,6 +54,8 @@ struct ChunkTerms<'s> {
     depth: f32,
     /// Measured depth of rays `ra..rb` as ray parameters (empty: none).
     depth_targets: &'s [Option<f32>],
+    /// Which of rays `ra..rb` the distortion loss applies to (empty: all).
+    distortion_rays: &'s [bool],
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -189,6 +191,17 @@ impl<'a> Trainer<'a> {
         let depth_t =
             if cfg.depth_weight > 0.0 { self.sampler.metric_depth_targets(&rays, rays.len()) } else { Vec::new() };
         let n_depth = depth_t.iter().filter(|t| t.is_some()).count();
+        let dist_rays: Vec<bool> = if cfg.distortion_weight > 0.0 && cfg.distortion_min_texture > 0.0 {
+            let images = &self.sampler.scene().images;
+            (0..n_rays)
+                .map(|r| {
+                    let [c, row] = rays.pixels[r];
+                    images[rays.frames[r] as usize].texture_std(c, row) >= cfg.distortion_min_texture
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         // Sub-batches of whole rays holding at most SUB_BATCH_SAMPLES samples.
         let mut sums = [0.0f64; 3]; // squared error, distortion, depth L1
         let mut r0 = 0;
@@ -197,7 +210,7 @@ impl<'a> Trainer<'a> {
             while r1 < n_rays && (s.offsets[r1 + 1] - s.offsets[r0]) as usize <= SUB_BATCH_SAMPLES {
                 r1 += 1;
             }
-            let part = self.sub_batch(&w, &rays, &s, (r0, r1), (&depth_t, n_depth), &mut grads);
+            let part = self.sub_batch(&w, &rays, &s, (r0, r1), (&depth_t, n_depth), &dist_rays, &mut grads);
             for (a, b) in sums.iter_mut().zip(part) {
                 *a += b;
             }
@@ -243,6 +256,7 @@ impl<'a> Trainer<'a> {
         s: &render::Samples,
         (r0, r1): (usize, usize),
         (depth_t, n_depth): (&[Option<f32>], usize),
+        dist_rays: &[bool],
         grads: &mut FieldGrads,
     ) -> [f64; 3] {
         let n_total = rays.len();
@@ -297,6 +311,7 @@ impl<'a> Trainer<'a> {
                         random_background: cfg.random_background,
                         depth: cfg.depth_weight / n_depth.max(1) as f32,
                         depth_targets: depth_t.get(ra..rb).unwrap_or(&[]),
+                        distortion_rays: dist_rays.get(ra..rb).unwrap_or(&[]),
                     }),
                 )
             })
@@ -383,7 +398,9 @@ impl<'a> Trainer<'a> {
         }
         let mut dcol = vec![0.0f32; (rb - ra) * 3];
         let sse = loss(&out.color, &mut dcol);
-        let Some(ChunkTerms { d_dens: dd, distortion: dist_w, depth: depth_w, depth_targets, .. }) = backward else {
+        let Some(ChunkTerms { d_dens: dd, distortion: dist_w, depth: depth_w, depth_targets, distortion_rays, .. }) =
+            backward
+        else {
             return ChunkGrads {
                 sse,
                 dist: 0.0,
@@ -395,8 +412,23 @@ impl<'a> Trainer<'a> {
             };
         };
         let mut d_w = vec![0.0f32; m];
-        let dist = if dist_w > 0.0 {
+        let dist = if dist_w > 0.0 && distortion_rays.is_empty() {
             render::losses::distortion(&local, t, deltas, &out.weights, dist_w, &mut d_w)
+        } else if dist_w > 0.0 {
+            let mut sum = 0.0;
+            for (r, _) in distortion_rays.iter().enumerate().filter(|(_, on)| **on) {
+                let (a, b) = (local[r] as usize, local[r + 1] as usize);
+                let w = &out.weights[a..b];
+                sum += render::losses::distortion(
+                    &[0, (b - a) as u32],
+                    &t[a..b],
+                    &deltas[a..b],
+                    w,
+                    dist_w,
+                    &mut d_w[a..b],
+                );
+            }
+            sum
         } else {
             0.0
         };

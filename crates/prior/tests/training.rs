@@ -108,3 +108,24 @@ fn depth_supervision_pins_the_depth() {
     assert!(b < 0.5 * a, "the depth term falls: {a} → {b}");
     assert!(with < 0.5 * without, "depth supervision pins the depth: {with} vs {without}");
 }
+
+/// The distortion loss restricted to textured pixels: none of it where no pixel is that
+/// textured, all of it with no threshold, and in between with a threshold the room's
+/// texture crosses (its plain walls below, the objects' edges above).
+#[test]
+fn distortion_applies_only_to_textured_rays() {
+    let scene = tiny_room();
+    let distortion_after = |min_texture: f32| {
+        let mut c = tiny_config(30);
+        c.distortion_weight = 0.01;
+        c.distortion_min_texture = min_texture;
+        let mut t = Trainer::new(&scene, c, 4).unwrap();
+        (0..30).map(|_| t.train_step().unwrap().distortion).last().unwrap()
+    };
+    let (all, some, none) = (distortion_after(0.0), distortion_after(0.01), distortion_after(2.0));
+    assert_eq!(none, 0.0, "no pixel has a grey-level deviation of 2");
+    assert!(all > 0.0 && some > 0.0 && some < all, "all rays {all}, textured ones {some}");
+    let mut c = tiny_config(30);
+    c.distortion_min_texture = -1.0;
+    assert!(c.validate().unwrap_err().contains("distortion_min_texture"));
+}
