@@ -73,9 +73,11 @@ impl Survey {
     /// Rays stopped at least this often: nothing of a background shows, so the scene
     /// surrounds or underlies the cameras.
     pub const FILLS_VIEW: f64 = 0.9;
-    /// A median rise below this (about 4 % of a room's 7 m diagonal: 0.3 m) is a surface;
-    /// above it, a haze.
-    pub const SHARP: f64 = 0.04;
+    /// A median rise below this is a surface; above it, a haze. Measured (BENCHMARKS.md):
+    /// priors trained with depth and textured synthetic scenes 0.6–1.6 %, the fox capture
+    /// 5.7 % (its surface gains 2.9 dB from trusting it), the photometric priors of plain
+    /// rooms 18–38 %.
+    pub const SHARP: f64 = 0.10;
 
     /// True when the prior stops nearly every training ray inside its box.
     pub fn fills_view(&self) -> bool {
