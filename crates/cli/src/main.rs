@@ -297,6 +297,9 @@ enum Command {
         /// Image downscale factor the prior was trained at.
         #[arg(long, default_value_t = 1)]
         downscale: u32,
+        /// Random seed of the rays (reconstruct surveys with its own --seed).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -695,11 +698,14 @@ fn run(cli: Cli) -> Result<()> {
                 print!("{r}");
             }
         }
-        Command::Survey { data: path, prior: prior_path, rays, downscale, json } => {
+        Command::Survey { data: path, prior: prior_path, rays, downscale, seed, json } => {
+            if rays == 0 {
+                anyhow::bail!("--rays must be at least 1");
+            }
             let scene = data::load(&path, &data::LoadOptions { decode: false, downscale, ..Default::default() })?;
             let file = if prior_path.is_dir() { prior_path.join("prior.safetensors") } else { prior_path.clone() };
             let frozen = prior::Prior::load(&file).with_context(|| format!("loading {}", file.display()))?;
-            let s = prior::survey::survey(&frozen, &scene, rays, 0)
+            let s = prior::survey::survey(&frozen, &scene, rays, seed)
                 .ok_or_else(|| anyhow::anyhow!("{}: no training views to survey", path.display()))?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&s)?);

@@ -67,7 +67,7 @@ impl Adapt {
             config.trust_prior();
             changed.push(format!(
                 "the prior's geometry trusted (λ1 = 3 held, 32 fine points from the prior, no curvature): its opacity rises over {:.1} % of the box diagonal (< {:.0} %)",
-                100.0 * survey.rise,
+                100.0 * survey.rise.unwrap_or(f64::NAN),
                 100.0 * prior::survey::Survey::SHARP
             ));
         }
@@ -118,6 +118,22 @@ pub fn reconstruct(data: &Path, opts: &Options) -> Result<Report> {
     }
     let surf_dir = opts.out.join("surface");
     let surf_metrics = surf_dir.join("metrics.json");
+    // A surface finished by an earlier call is kept as it is: say so where its configuration
+    // is not the one this call would train.
+    let mut surface_adapted = surface_adapted;
+    if surf_metrics.exists() {
+        let stored = std::fs::read_to_string(surf_dir.join("config.toml")).unwrap_or_default();
+        if stored != surface_config.to_toml() {
+            let note = format!(
+                "not applied: the surface in {} was finished earlier with its own configuration (its config.toml); remove that folder to train it again",
+                surf_dir.display()
+            );
+            if !opts.quiet {
+                eprintln!("surface: {note}");
+            }
+            surface_adapted = vec![note];
+        }
+    }
     finished_surface(&scene, Some(&frozen), &surf_dir, &surface_config, opts.seed, true, opts.quiet)?;
     let mesh = surf_dir.join("mesh.ply");
     let evaluation = match &opts.gt {
@@ -358,7 +374,7 @@ mod tests {
     use surface::{Preset, SurfaceConfig};
 
     fn survey(coverage: f64, rise: f64) -> Survey {
-        Survey { rays: 4096, coverage, rise }
+        Survey { rays: 4096, coverage, opaque: coverage, rise: rise.is_finite().then_some(rise) }
     }
 
     #[test]
@@ -392,7 +408,7 @@ mod tests {
         let mut c = object.clone();
         Adapt { start: false, trust: true }.apply(&survey(1.0, 0.01), &mut c);
         assert!(!c.inverted && c.lambda_sigma == 3.0);
-        // No rise measured (no ray reached 0.9): not sharp.
+        // No rise measured (too few rays reached 0.9): not sharp.
         let mut c = indoor.clone();
         assert!(Adapt::AUTO.apply(&survey(0.0, f64::NAN), &mut c).is_empty());
     }

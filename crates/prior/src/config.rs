@@ -42,7 +42,8 @@ pub struct PriorConfig {
     /// deviation over its 5 × 5 neighbourhood at least this (0: every ray). On a textured
     /// pixel the photographs pin the surface, so compacting the weights there clears the
     /// haze in front of it; on a plain wall they do not, and the loss alone would compact
-    /// the weights onto whatever lies nearest the camera.
+    /// the weights onto whatever lies nearest the camera. The loss stays a mean over all
+    /// the batch's rays, so its strength follows the share of textured ones.
     #[serde(default)]
     pub distortion_min_texture: f32,
     /// Train against a random background colour per ray.

@@ -64,9 +64,13 @@ pub struct Survey {
     pub rays: usize,
     /// Fraction of them the prior stops (accumulated opacity ≥ ½ inside its box).
     pub coverage: f64,
+    /// Fraction of them whose opacity reaches 0.9 inside the box.
+    pub opaque: f64,
     /// Median distance, as a fraction of the prior box's diagonal, over which the opacity of
-    /// a ray that reaches 0.9 rises from 0.1 to 0.9.
-    pub rise: f64,
+    /// a ray that reaches 0.9 rises from 0.1 to 0.9; `None` unless enough rays reach 0.9
+    /// for it to speak for the scene ([`Survey::MIN_OPAQUE_RAYS`], and a quarter of the
+    /// stopped ones).
+    pub rise: Option<f64>,
 }
 
 impl Survey {
@@ -78,6 +82,8 @@ impl Survey {
     /// 5.7 % (its surface gains 2.9 dB from trusting it), the photometric priors of plain
     /// rooms 18–38 %.
     pub const SHARP: f64 = 0.10;
+    /// Rays reaching opacity 0.9 needed before their rise is reported.
+    pub const MIN_OPAQUE_RAYS: usize = 32;
 
     /// True when the prior stops nearly every training ray inside its box.
     pub fn fills_view(&self) -> bool {
@@ -86,30 +92,29 @@ impl Survey {
 
     /// True when the rays the prior stops, it stops within a short distance.
     pub fn sharp(&self) -> bool {
-        self.rise.is_finite() && self.rise < Self::SHARP
+        self.rise.is_some_and(|r| r.is_finite() && r < Self::SHARP)
     }
 }
 
 impl std::fmt::Display for Survey {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "{} training rays: {:.1} % stopped inside the box, opacity rising 0.1 → 0.9 over {:.1} % of its diagonal (median)",
-            self.rays,
-            100.0 * self.coverage,
-            100.0 * self.rise
-        )
+        write!(f, "{} training rays: {:.1} % stopped inside the box, ", self.rays, 100.0 * self.coverage)?;
+        match self.rise {
+            Some(r) => write!(f, "opacity rising 0.1 → 0.9 over {:.1} % of its diagonal (median)", 100.0 * r),
+            None => write!(f, "too few reaching opacity 0.9 ({:.1} %) to measure how sharply", 100.0 * self.opaque),
+        }
     }
 }
 
-/// Asks `prior` along `rays` random training rays of `scene` (the held-out views excluded).
-/// `None` when the scene has no training view.
+/// Asks `prior` along `rays` random training rays of `scene` (the held-out views excluded),
+/// mapped into the prior's frame by the normalisation stored with it (so the answer does
+/// not depend on how the scene was loaded). `None` when the scene has no training view.
 pub fn survey(prior: &Prior, scene: &data::Scene, rays: usize, seed: u64) -> Option<Survey> {
     let views: Vec<(geom::Intrinsics, geom::Pose)> = (0..scene.frames.len())
         .filter(|i| !scene.heldout.contains(i))
         .map(|i| (scene.frames[i].intrinsics, scene.frames[i].pose))
         .collect();
-    survey_views(prior, &views, &scene.normalization, rays, seed)
+    survey_views(prior, &views, &prior.normalization, rays, seed)
 }
 
 /// Asks `prior` along `rays` rays through random pixels of `views` (world frame, mapped into
@@ -148,9 +153,8 @@ pub fn survey_views(
     let stopped = profiles.iter().filter(|p| p.opacity >= 0.5).count();
     let mut rises: Vec<f32> = profiles.iter().filter_map(OpacityProfile::rise).collect();
     rises.sort_by(f32::total_cmp);
-    let rise = match rises.len() {
-        0 => f64::NAN,
-        n => rises[n / 2] as f64 / bbox.diagonal().max(1e-12),
-    };
-    Some(Survey { rays, coverage: stopped as f64 / rays as f64, rise })
+    let n = rises.len();
+    let rise =
+        (n >= Survey::MIN_OPAQUE_RAYS.max(stopped / 4)).then(|| rises[n / 2] as f64 / bbox.diagonal().max(1e-12));
+    Some(Survey { rays, coverage: stopped as f64 / rays as f64, opaque: n as f64 / rays as f64, rise })
 }

@@ -143,14 +143,15 @@ fn the_survey_tells_a_wall_from_a_haze_and_from_an_empty_box() {
     // An opaque wall 0.2 thick at z ∈ [0.5, 0.7]: every ray stopped, within the slab.
     let wall = survey(field_with_slab(30.0, 0.5, 0.7));
     assert!(wall.fills_view() && wall.sharp(), "{wall}");
-    assert!(wall.coverage > 0.99 && wall.rise < 0.2 / 12f64.sqrt(), "{wall}");
+    assert!(wall.coverage > 0.99 && wall.rise.unwrap() < 0.2 / 12f64.sqrt(), "{wall}");
     // A faint haze through the whole box (σ ≈ 0.07: opacity 0.95 over the box's height):
     // stopped, but not sharply.
     let haze = survey(field_with_constant_density(7.3));
     assert!(haze.fills_view() && !haze.sharp(), "{haze}");
     // Nothing: no ray stopped, no rise to measure.
     let empty = survey(field_with_slab(0.0, 0.5, 0.7));
-    assert!(empty.coverage == 0.0 && !empty.fills_view() && !empty.sharp(), "{empty}");
+    assert!(empty.coverage == 0.0 && empty.rise.is_none() && !empty.sharp(), "{empty}");
+    assert!(empty.to_string().contains("too few"), "{empty}");
     // A wall only over half the view: half the rays stopped.
     let mut half = field_with_slab(30.0, 0.5, 0.7);
     let p0 = half.density.plane_offset(0);

@@ -252,7 +252,9 @@ impl SurfaceConfig {
     }
 
     /// Starts from inside the scene, as the indoor preset does: the inverted sphere grown to
-    /// hold the cameras, and the free-space term at each camera. For scenes that fill every
+    /// hold the cameras (up to the box's corners, radius √3: cameras farther out, as around
+    /// an object, stay outside it, where the SDF is positive anyway), and the free-space term
+    /// at each camera. For scenes that fill every
     /// view although the cameras look at them from outside (an object standing on a ground,
     /// a capture with a wall behind it): a sphere start there has no background to stand
     /// for and the surface becomes a sheet (BENCHMARKS.md, "The bunny in the object scene").
@@ -264,8 +266,10 @@ impl SurfaceConfig {
         self.camera_free_space_margin = indoor.camera_free_space_margin;
     }
 
-    /// Trusts the prior's geometry: L_σ held strongly for the whole run (λ1 = 3, no decay),
-    /// 32 fine points per ray drawn from the prior's rendering weights, no curvature term.
+    /// Trusts the prior's geometry: L_σ held strongly for the whole run (λ1 = 3; no decay of
+    /// λ1 nor of λ2, the prior colour's weight), 32 fine points per ray drawn from the
+    /// prior's rendering weights, no curvature term (`lambda_curvature` and `curvature_until`
+    /// 0).
     /// For a prior whose rays stop sharply (a textured scene, or one trained with depth):
     /// on the small room with a depth-trained prior F @ 5 cm 0.837 against 0.435 with the
     /// indoor preset; with a hazy photometric prior it is worse (0.281 against 0.332), the
