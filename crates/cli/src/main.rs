@@ -687,8 +687,7 @@ fn run(cli: Cli) -> Result<()> {
                 other => anyhow::bail!("unknown --sources '{other}' (expected nearest or random)"),
             };
             let scene = data::load(&path, &data::LoadOptions::default())?;
-            let file = if prior_path.is_dir() { prior_path.join("prior.safetensors") } else { prior_path.clone() };
-            let frozen = prior::Prior::load(&file).with_context(|| format!("loading {}", file.display()))?;
+            let frozen = load_prior(&prior_path)?;
             let check = surface::multiview::Check { delta, samples, t0 };
             let r = surface::multiview::evaluate_visibility(&scene, &frozen, &check, k, spread, points, seed)
                 .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
@@ -703,8 +702,7 @@ fn run(cli: Cli) -> Result<()> {
                 anyhow::bail!("--rays must be at least 1");
             }
             let scene = data::load(&path, &data::LoadOptions { decode: false, downscale, ..Default::default() })?;
-            let file = if prior_path.is_dir() { prior_path.join("prior.safetensors") } else { prior_path.clone() };
-            let frozen = prior::Prior::load(&file).with_context(|| format!("loading {}", file.display()))?;
+            let frozen = load_prior(&prior_path)?;
             let s = prior::survey::survey(&frozen, &scene, rays, seed)
                 .ok_or_else(|| anyhow::anyhow!("{}: no training views to survey", path.display()))?;
             if json {
@@ -872,6 +870,12 @@ fn run(cli: Cli) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The frozen prior of a run folder (its prior.safetensors) or of the file itself.
+fn load_prior(path: &Path) -> Result<prior::Prior> {
+    let file = if path.is_dir() { path.join("prior.safetensors") } else { path.to_path_buf() };
+    prior::Prior::load(&file).with_context(|| format!("loading {}", file.display()))
 }
 
 /// A prior configuration file (the TOML a run folder's `config.toml` holds).

@@ -104,7 +104,7 @@ pub fn reconstruct(data: &Path, opts: &Options) -> Result<Report> {
     let frozen = finished_prior(&scene, &prior_dir, &opts.prior, opts.seed, true, opts.quiet)?;
     let survey = prior::survey::survey(&frozen, &scene, SURVEY_RAYS, opts.seed);
     let mut surface_config = opts.surface.clone();
-    let surface_adapted = match &survey {
+    let mut surface_adapted = match &survey {
         Some(s) => opts.adapt.apply(s, &mut surface_config),
         None => Vec::new(),
     };
@@ -120,7 +120,6 @@ pub fn reconstruct(data: &Path, opts: &Options) -> Result<Report> {
     let surf_metrics = surf_dir.join("metrics.json");
     // A surface finished by an earlier call is kept as it is: say so where its configuration
     // is not the one this call would train.
-    let mut surface_adapted = surface_adapted;
     if surf_metrics.exists() {
         let stored = std::fs::read_to_string(surf_dir.join("config.toml")).unwrap_or_default();
         if stored != surface_config.to_toml() {

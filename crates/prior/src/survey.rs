@@ -114,19 +114,13 @@ pub fn survey(prior: &Prior, scene: &data::Scene, rays: usize, seed: u64) -> Opt
         .filter(|i| !scene.heldout.contains(i))
         .map(|i| (scene.frames[i].intrinsics, scene.frames[i].pose))
         .collect();
-    survey_views(prior, &views, &prior.normalization, rays, seed)
+    survey_views(prior, &views, rays, seed)
 }
 
 /// Asks `prior` along `rays` rays through random pixels of `views` (world frame, mapped into
-/// the prior's frame by `normalization`). A ray that misses the prior's box counts as not
-/// stopped. `None` without views or rays.
-pub fn survey_views(
-    prior: &Prior,
-    views: &[(geom::Intrinsics, geom::Pose)],
-    normalization: &geom::Normalization,
-    rays: usize,
-    seed: u64,
-) -> Option<Survey> {
+/// the prior's frame by its stored normalisation). A ray that misses the prior's box counts
+/// as not stopped. `None` without views or rays.
+pub fn survey_views(prior: &Prior, views: &[(geom::Intrinsics, geom::Pose)], rays: usize, seed: u64) -> Option<Survey> {
     if views.is_empty() || rays == 0 {
         return None;
     }
@@ -138,7 +132,7 @@ pub fn survey_views(
         let px = glam::DVec2::new(rng.uniform() as f64 * k.width as f64, rng.uniform() as f64 * k.height as f64);
         let ray = geom::pixel_ray(k, pose, px);
         // A similarity without rotation: directions keep their meaning, lengths scale.
-        let o = normalization.to_normalized(ray.origin);
+        let o = prior.normalization.to_normalized(ray.origin);
         let d: DVec3 = ray.direction;
         if let Some((t0, t1)) = bbox.intersect_ray(o, d).filter(|(t0, t1)| t1 > t0) {
             segments.push(Segment {

@@ -138,7 +138,7 @@ fn the_survey_tells_a_wall_from_a_haze_and_from_an_empty_box() {
         .collect();
     let survey = |f: RadianceField| {
         let p = Prior::new(f, 0.005, Normalization::IDENTITY);
-        prior::survey::survey_views(&p, &views, &Normalization::IDENTITY, 2000, 1).unwrap()
+        prior::survey::survey_views(&p, &views, 2000, 1).unwrap()
     };
     // An opaque wall 0.2 thick at z ∈ [0.5, 0.7]: every ray stopped, within the slab.
     let wall = survey(field_with_slab(30.0, 0.5, 0.7));
