@@ -112,12 +112,14 @@ fn decode(scene: &mut Scene, factor: u32) -> Result<()> {
         Option<crate::image::Mask>,
         Option<crate::image::DepthMap>,
         Option<crate::image::NormalMap>,
+        bool,
     );
     let decoded: Vec<Result<Decoded>> = scene
         .frames
         .par_iter()
         .map(|f: &Frame| {
             let (img, alpha) = load_rgb(&f.image_path, factor, background)?;
+            let had_alpha = alpha.is_some();
             let k = &f.intrinsics;
             if (img.width, img.height) != (k.width, k.height) {
                 return Err(DataError::invalid(
@@ -159,14 +161,16 @@ fn decode(scene: &mut Scene, factor: u32) -> Result<()> {
                 }
                 None => alpha,
             };
-            Ok((img, mask, depth, normals))
+            Ok((img, mask, depth, normals, had_alpha))
         })
         .collect();
     let n = scene.frames.len();
     let (mut images, mut masks, mut depths, mut normals) =
         (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+    scene.images_have_alpha = false;
     for d in decoded {
-        let (img, m, dep, nrm) = d?;
+        let (img, m, dep, nrm, had_alpha) = d?;
+        scene.images_have_alpha |= had_alpha;
         images.push(img);
         masks.push(m);
         depths.push(dep);

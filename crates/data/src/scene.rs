@@ -165,7 +165,12 @@ pub struct Scene {
     /// Where the normalisation came from ("cameras.npz scale_mat_0", "camera positions and depth", …).
     pub normalization_source: String,
     pub kind: SceneKind,
+    /// The colour transparent pixels of RGBA images were composited on.
     pub background: Background,
+    /// Whether any decoded image had an alpha channel (composited on [`Scene::background`]).
+    /// Without one, the images show whatever lies behind the scene, so a renderer should
+    /// learn that background rather than assume `background`.
+    pub images_have_alpha: bool,
     /// Decoded images, one per frame (empty when not decoded).
     pub images: Vec<Image8>,
     /// Decoded depth maps (empty when not decoded; `None` where a frame has none).
@@ -193,6 +198,7 @@ impl Scene {
             normalization_source: String::new(),
             kind: SceneKind::Object,
             background: Background::White,
+            images_have_alpha: false,
             images: Vec::new(),
             depths: Vec::new(),
             normals: Vec::new(),

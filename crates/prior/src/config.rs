@@ -46,9 +46,25 @@ pub struct PriorConfig {
     /// the batch's rays, so its strength follows the share of textured ones.
     #[serde(default)]
     pub distortion_min_texture: f32,
-    /// Train against a random background colour per ray.
+    /// Train against a random background colour per ray (then no background is learned).
     #[serde(default)]
     pub random_background: bool,
+    /// What rays that leave the box unstopped see: `"auto"` (learned for a scene seen from
+    /// outside whose images have no alpha channel, else the colour they were composited
+    /// on; never for indoor scenes, see `render::BackgroundModel`), `"fixed"` or
+    /// `"learned"` (spherical harmonics of the ray direction, `render::environment`).
+    /// Learned, a sky or a far wall behind an object needs no haze in the box to paint it.
+    #[serde(default)]
+    pub background: render::BackgroundModel,
+    /// Degree of the learned background's spherical harmonics (0: one colour; at most 3).
+    #[serde(default = "default_background_degree")]
+    pub background_degree: usize,
+    /// Fraction of the run from which the learned background trains; before it, it holds
+    /// the fixed colour. Learned from the first step it takes the images' mean colour while
+    /// the field is still empty, and a field in front of a background that already matches
+    /// the average gets next to no gradient.
+    #[serde(default = "default_background_from")]
+    pub background_from: f64,
     /// Distance from the camera (normalised units) within which the gradients of each
     /// sample are scaled by (t / d)² (the gradient scaling of "Floaters No More", EGSR
     /// 2023): the volume just in front of a camera is crossed by all of its rays and
@@ -81,6 +97,14 @@ pub struct PriorConfig {
 
 fn default_mlp_hidden() -> usize {
     128
+}
+
+fn default_background_degree() -> usize {
+    render::environment::DEFAULT_DEGREE
+}
+
+fn default_background_from() -> f64 {
+    0.1
 }
 
 /// A named preset.
@@ -171,7 +195,25 @@ impl PriorConfig {
                 return Err(format!("{name} must be finite and ≥ 0, got {v}"));
             }
         }
+        if self.background_degree > render::environment::MAX_DEGREE {
+            return Err(format!(
+                "background_degree is at most {}, got {}",
+                render::environment::MAX_DEGREE,
+                self.background_degree
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.background_from) {
+            return Err(format!("background_from is a fraction of the run (0–1), got {}", self.background_from));
+        }
+        if self.random_background && self.background == render::BackgroundModel::Learned {
+            return Err("random_background and background = \"learned\" exclude each other".into());
+        }
         Ok(())
+    }
+
+    /// Whether training on `scene` learns the background.
+    pub fn learns_background(&self, scene: &data::Scene) -> bool {
+        !self.random_background && self.background.learned_for(scene)
     }
 
     /// The step of the run at which a schedule fraction falls.

@@ -45,6 +45,10 @@ pub struct FieldConfig {
     pub distance_scale: f32,
     /// Tensor components are initialised uniformly in ±init_scale (TensoRF: 0.1).
     pub init_scale: f32,
+    /// Degree of the learned environment behind the box ([`render::Environment`]); `None`:
+    /// rays that leave the box see the scene's fixed background colour.
+    #[serde(default)]
+    pub environment_degree: Option<usize>,
 }
 
 impl Default for FieldConfig {
@@ -60,6 +64,7 @@ impl Default for FieldConfig {
             density_shift: -10.0,
             distance_scale: 25.0,
             init_scale: 0.1,
+            environment_degree: None,
         }
     }
 }
@@ -92,6 +97,8 @@ pub struct RadianceField {
     /// `app_features × 3·appearance_components`, row-major.
     pub basis: Vec<f32>,
     pub mlp: Mlp,
+    /// The learned background, when [`FieldConfig::environment_degree`] asks for one.
+    pub environment: Option<render::Environment>,
 }
 
 /// Gradients of every parameter group, laid out like the parameters (MLP: effective-weight
@@ -102,6 +109,7 @@ pub struct FieldGrads {
     pub appearance: Vec<f32>,
     pub basis: Vec<f32>,
     pub mlp: Vec<f32>,
+    pub environment: Vec<f32>,
 }
 
 /// Scratch memory of one chunk, kept from the forward to the backward pass.
@@ -174,16 +182,21 @@ impl RadianceField {
             },
             seed + 3,
         );
-        RadianceField { config, bbox, density, appearance, basis, mlp }
+        let environment = config.environment_degree.map(|d| render::Environment::uniform(d, [0.5; 3]));
+        RadianceField { config, bbox, density, appearance, basis, mlp, environment }
     }
 
     /// Adds the field's parameters to a checkpoint as tensors `density`, `appearance`,
-    /// `basis` (app_features × 3·C_c) and `mlp`; [`RadianceField::read_tensors`] reads them.
+    /// `basis` (app_features × 3·C_c), `mlp` and, when learned, `environment` (basis
+    /// functions × 3); [`RadianceField::read_tensors`] reads them.
     pub fn write_tensors(&self, t: &mut engine::checkpoint::Tensors) {
         t.insert("density", vec![self.density.params.len()], self.density.params.clone());
         t.insert("appearance", vec![self.appearance.params.len()], self.appearance.params.clone());
         t.insert("basis", vec![self.config.app_features, 3 * self.config.appearance_components], self.basis.clone());
         t.insert("mlp", vec![self.mlp.params.len()], self.mlp.params.clone());
+        if let Some(e) = &self.environment {
+            t.insert("environment", vec![e.coeffs.len() / 3, 3], e.coeffs.clone());
+        }
     }
 
     /// Reads the parameters written by [`RadianceField::write_tensors`] into a field of the
@@ -202,6 +215,10 @@ impl RadianceField {
             let n = dst.len();
             dst.copy_from_slice(t.values(name, n, path)?);
         }
+        if let Some(e) = &mut self.environment {
+            let n = e.coeffs.len();
+            e.coeffs.copy_from_slice(t.values("environment", n, path)?);
+        }
         Ok(())
     }
 
@@ -217,6 +234,7 @@ impl RadianceField {
             appearance: vec![0.0; self.appearance.params.len()],
             basis: vec![0.0; self.basis.len()],
             mlp: vec![0.0; self.mlp.grad_len()],
+            environment: vec![0.0; self.environment.as_ref().map_or(0, |e| e.coeffs.len())],
         }
     }
 

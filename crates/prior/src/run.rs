@@ -50,6 +50,8 @@ pub struct PriorMetrics {
     pub heldout_views: usize,
     pub final_train_psnr: f64,
     pub resolution: [usize; 3],
+    /// Whether the background behind the box was learned (`background` in the config).
+    pub learned_background: bool,
 }
 
 /// Grey-level standard deviation above which a pixel's neighbourhood counts as textured.
@@ -203,5 +205,6 @@ fn evaluate(
         heldout_views: scene.heldout.len(),
         final_train_psnr: last_psnr,
         resolution: t.field.config.resolution,
+        learned_background: t.field.environment.is_some(),
     })
 }

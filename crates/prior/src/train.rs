@@ -88,7 +88,8 @@ pub struct StepLog {
 pub struct Trainer<'a> {
     pub config: PriorConfig,
     pub field: RadianceField,
-    opt: [Adam; 4],
+    /// Tensors (density, appearance), basis, MLP, learned background (empty when fixed).
+    opt: [Adam; 5],
     sampler: RaySampler<'a>,
     pub occupancy: Option<OccupancyGrid>,
     pub step: usize,
@@ -105,7 +106,7 @@ fn bbox32(b: &geom::Aabb) -> Aabb32 {
     Aabb32::from_aabb(b)
 }
 
-fn adams(field: &RadianceField, cfg: &PriorConfig, step: usize) -> [Adam; 4] {
+fn adams(field: &RadianceField, cfg: &PriorConfig, step: usize) -> [Adam; 5] {
     let schedule = Schedule::Exponential { total: cfg.iterations, final_factor: cfg.lr_final_factor };
     // The tensors' gradients are tiny at the start (σ = softplus(f − 10) has slope
     // ~4.5e-5 there) and shrink as the grid grows: an ε far below them keeps Adam's step
@@ -122,6 +123,7 @@ fn adams(field: &RadianceField, cfg: &PriorConfig, step: usize) -> [Adam; 4] {
         mk(field.appearance.params.len(), cfg.lr_grid, grid),
         mk(field.basis.len(), cfg.lr_mlp, mlp),
         mk(field.mlp.params.len(), cfg.lr_mlp, mlp),
+        mk(field.environment.as_ref().map_or(0, |e| e.coeffs.len()), render::environment::LEARNING_RATE, mlp),
     ]
 }
 
@@ -140,9 +142,15 @@ impl<'a> Trainer<'a> {
             mlp_hidden: config.mlp_hidden,
             density_shift: config.density_shift,
             distance_scale: config.distance_scale,
+            environment_degree: config.learns_background(scene).then_some(config.background_degree),
             ..FieldConfig::default()
         };
-        let field = RadianceField::new(fc, bbox, seed);
+        let mut field = RadianceField::new(fc, bbox, seed);
+        let background = RenderOptions::background_of(scene.background);
+        if let Some(e) = &mut field.environment {
+            // Until `background_from` the learned background holds the fixed colour.
+            *e = render::Environment::uniform(e.degree, background);
+        }
         let opt = adams(&field, &config, 0);
         let march_step = grid_step(&bbox32(&bbox), res.map(|r| r as u32), config.step_ratio);
         Ok(Trainer {
@@ -155,10 +163,18 @@ impl<'a> Trainer<'a> {
             masks_done: 0,
             rng: Rng::new(seed ^ 0xA11CE),
             march_step,
-            background: RenderOptions::background_of(scene.background),
+            background,
             rays_done: 0,
             config,
         })
+    }
+
+    /// The background colours (n × 3) of rays `ra..rb`: the learned ones, or the fixed.
+    fn backgrounds(&self, rays: &RayBatch, ra: usize, rb: usize) -> Vec<f32> {
+        match &self.field.environment {
+            Some(e) => e.eval(&rays.directions[ra * 3..rb * 3]),
+            None => (ra..rb).flat_map(|_| self.background).collect(),
+        }
     }
 
     fn render_options(&self) -> RenderOptions {
@@ -223,11 +239,14 @@ impl<'a> Trainer<'a> {
             + regularizers::tv(&self.field.appearance, cfg.tv_weight_app, &mut grads.appearance);
         let mlp_grad = self.field.mlp.param_gradient(&grads.mlp);
         let f = &mut self.field;
-        let [o0, o1, o2, o3] = &mut self.opt;
+        let [o0, o1, o2, o3, o4] = &mut self.opt;
         o0.step(&mut f.density.params, &grads.density);
         o1.step(&mut f.appearance.params, &grads.appearance);
         o2.step(&mut f.basis, &grads.basis);
         o3.step(&mut f.mlp.params, &mlp_grad);
+        if let Some(e) = f.environment.as_mut().filter(|_| self.step >= cfg.step_at(cfg.background_from)) {
+            o4.step(&mut e.coeffs, &grads.environment);
+        }
         self.step += 1;
         self.rays_done += n_rays as u64;
         self.apply_schedule()?;
@@ -263,11 +282,16 @@ impl<'a> Trainer<'a> {
         let dc = 3 * self.field.config.density_components;
         let base = s.offsets[r0] as usize;
         let m = s.offsets[r1] as usize - base;
+        let inv = 2.0 / (3 * n_total) as f32;
         if m == 0 {
             // Rays that miss the box or the occupied cells still see the background.
-            let sse = (r0..r1)
-                .map(|r| (0..3).map(|k| ((self.background[k] - rays.colors[r * 3 + k]) as f64).powi(2)).sum::<f64>())
-                .sum();
+            let bg = self.backgrounds(rays, r0, r1);
+            let target = &rays.colors[r0 * 3..r1 * 3];
+            let sse = bg.iter().zip(target).map(|(b, c)| ((b - c) as f64).powi(2)).sum();
+            if let Some(e) = &self.field.environment {
+                let d: Vec<f32> = bg.iter().zip(target).map(|(b, c)| inv * (b - c)).collect();
+                e.backward(&rays.directions[r0 * 3..r1 * 3], &bg, &d, &mut grads.environment);
+            }
             return [sse, 0.0, 0.0];
         }
         let mut d_dens = vec![0.0f32; m * dc];
@@ -283,7 +307,6 @@ impl<'a> Trainer<'a> {
             rest_d = b;
             ra = rb;
         }
-        let inv = 2.0 / (3 * n_total) as f32;
         let cfg = &self.config;
         let parts: Vec<ChunkGrads> = tasks
             .into_par_iter()
@@ -322,6 +345,7 @@ impl<'a> Trainer<'a> {
             let g = p.grads.expect("training chunks return gradients");
             engine::parallel::add_assign(&mut grads.basis, &g.basis);
             engine::parallel::add_assign(&mut grads.mlp, &g.mlp);
+            engine::parallel::add_assign(&mut grads.environment, &g.environment);
             for (a, b) in sums.iter_mut().zip([p.sse, p.dist, p.depth_l1]) {
                 *a += b;
             }
@@ -382,19 +406,20 @@ impl<'a> Trainer<'a> {
         }
         let mut out = render_density(&local, t, deltas, &sigma, &colors, &opts);
         // A random background per ray (training only): what the rays leave unexplained
-        // cannot be painted with a fixed colour, so closed rooms must become opaque.
-        let bg_shift: Vec<f32> = match &backward {
+        // cannot be painted with a fixed colour, so closed rooms must become opaque. Or
+        // the learned one, in training and rendering alike.
+        let bg: Vec<f32> = match &backward {
             Some(ChunkTerms { random_background: true, .. }) => (ra..rb)
                 .flat_map(|r| {
                     let mut h = Rng::new((self.step as u64) << 32 ^ r as u64);
-                    let b = opts.background;
-                    [h.uniform() - b[0], h.uniform() - b[1], h.uniform() - b[2]]
+                    [h.uniform(), h.uniform(), h.uniform()]
                 })
                 .collect(),
+            _ if self.field.environment.is_some() => self.backgrounds(rays, ra, rb),
             _ => Vec::new(),
         };
-        if !bg_shift.is_empty() {
-            crate::terms::shift_background(&mut out.color, &out.opacity, &bg_shift);
+        if !bg.is_empty() {
+            render::environment::composite(&mut out.color, &out.opacity, &bg, opts.background);
         }
         let mut dcol = vec![0.0f32; (rb - ra) * 3];
         let sse = loss(&out.color, &mut dcol);
@@ -432,14 +457,17 @@ impl<'a> Trainer<'a> {
         } else {
             0.0
         };
-        let d_op = crate::terms::shift_background_backward(&dcol, &bg_shift);
+        let (d_op, d_bg) = match bg.is_empty() {
+            true => (Vec::new(), Vec::new()),
+            false => render::environment::composite_backward(&dcol, &out.opacity, &bg, opts.background),
+        };
         // Depth supervision: L1 between Σ w t and the measured depth (ray parameter).
         let (depth_l1, d_depth) = crate::terms::depth_l1(&out.depth, depth_targets, 1.0);
         let d_depth: Vec<f32> = d_depth.iter().map(|g| g * depth_w).collect();
         let rg = RenderGrads {
             color: Some(&dcol),
             weights: (dist_w > 0.0).then_some(&d_w[..]),
-            opacity: (!bg_shift.is_empty()).then_some(&d_op[..]),
+            opacity: (!bg.is_empty()).then_some(&d_op[..]),
             depth: (depth_w > 0.0).then_some(&d_depth[..]),
         };
         let mut sg = render_density_backward(&local, t, deltas, &sigma, &colors, &opts, &rg);
@@ -468,7 +496,11 @@ impl<'a> Trainer<'a> {
             appearance: vec![],
             basis: vec![0.0; self.field.basis.len()],
             mlp: vec![0.0; self.field.mlp.grad_len()],
+            environment: vec![0.0; self.field.environment.as_ref().map_or(0, |e| e.coeffs.len())],
         };
+        if let Some(e) = &self.field.environment {
+            e.backward(&rays.directions[ra * 3..rb * 3], &bg, &d_bg, &mut g.environment);
+        }
         self.field.backward_color(w, &d_rgb_sel, ws, &mut g, &mut d_app);
         ChunkGrads { sse, dist, depth_l1, out: None, grads: Some(g), unit_app: unit_sel, d_app }
     }

@@ -2,7 +2,8 @@
 //! the volume rendering, against central finite differences.
 
 use engine::gradcheck::{check, Tolerance};
-use prior::terms::{depth_l1, shift_background, shift_background_backward};
+use prior::terms::depth_l1;
+use render::environment::{composite, composite_backward};
 use render::volume::{render_density, render_density_backward, RenderGrads, RenderOptions};
 use render::Rng;
 
@@ -25,13 +26,13 @@ fn background_and_depth_terms_match_finite_differences() {
     let (m, n) = (t.len(), counts.len());
     let sigma: Vec<f32> = (0..m).map(|_| rng.range(0.2, 2.0)).collect();
     let colors: Vec<f32> = (0..3 * m).map(|_| rng.range(0.0, 1.0)).collect();
-    let shift: Vec<f32> = (0..3 * n).map(|_| rng.range(-0.8, 0.8)).collect();
+    let bg: Vec<f32> = (0..3 * n).map(|_| rng.range(0.0, 1.0)).collect();
     // Targets away from the rendered depths (the L1 kink), one ray without any.
     let targets = [Some(0.05f32), None, Some(2.5)];
     let opts = RenderOptions { background: [0.2, 0.5, 0.9], termination: 0.0 };
     let eval = |s: &[f32], c: &[f32]| {
         let mut out = render_density(&offsets, &t, &deltas, s, c, &opts);
-        shift_background(&mut out.color, &out.opacity, &shift);
+        composite(&mut out.color, &out.opacity, &bg, opts.background);
         let per_ray: Vec<f32> =
             (0..n).map(|r| depth_l1(&out.depth[r..r + 1], &targets[r..r + 1], 0.7).0 as f32).collect();
         [out.color, per_ray].concat()
@@ -44,7 +45,7 @@ fn background_and_depth_terms_match_finite_differences() {
         |s, c, r| {
             let out = render_density(&offsets, &t, &deltas, s, c, &opts);
             let d_color = &r[..3 * n];
-            let d_op = shift_background_backward(d_color, &shift);
+            let (d_op, _) = composite_backward(d_color, &out.opacity, &bg, opts.background);
             let (_, g) = depth_l1(&out.depth, &targets, 0.7);
             let d_depth: Vec<f32> = g.iter().zip(&r[3 * n..]).map(|(a, b)| a * b).collect();
             let rg = RenderGrads { color: Some(d_color), opacity: Some(&d_op), depth: Some(&d_depth), weights: None };

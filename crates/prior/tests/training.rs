@@ -129,3 +129,46 @@ fn distortion_applies_only_to_textured_rays() {
     c.distortion_min_texture = -1.0;
     assert!(c.validate().unwrap_err().contains("distortion_min_texture"));
 }
+
+/// The object scene's images have no alpha channel and show a sky behind the ground: with
+/// the learned background (`auto` there) the sky's pixels are rendered closer to its colour
+/// and their rays leave the box emptier than against the fixed white background, which the
+/// field can only tint with a haze.
+#[test]
+fn learned_background_takes_the_sky() {
+    let mut sc = synth::SynthConfig::object();
+    sc.views = 8;
+    sc.width = 40;
+    sc.height = 30;
+    let scene = synth::generate(&sc).to_scene();
+    assert!(!scene.images_have_alpha && scene.kind == data::SceneKind::Object);
+    let run = |bg: render::BackgroundModel| {
+        let mut c = tiny_config(200);
+        c.background = bg;
+        let mut t = Trainer::new(&scene, c, 5).unwrap();
+        while t.step < 200 {
+            t.train_step().unwrap();
+        }
+        // Sky pixels: no depth. Their colour error and opacity over every frame.
+        let (mut err, mut opacity, mut n) = (0.0f64, 0.0f64, 0usize);
+        for f in 0..scene.frames.len() {
+            let fr = t.render_frame(f).unwrap();
+            let d = scene.depths[f].as_ref().unwrap();
+            for j in 0..fr.opacity.len() {
+                if d.get((j % 40) as u32, (j / 40) as u32).is_none() {
+                    err += (0..3).map(|k| (fr.color[3 * j + k] - fr.target[3 * j + k]).abs() as f64).sum::<f64>() / 3.0;
+                    opacity += fr.opacity[j] as f64;
+                    n += 1;
+                }
+            }
+        }
+        (t.field.environment.is_some(), err / n.max(1) as f64, opacity / n.max(1) as f64, n)
+    };
+    let (learned, err_l, op_l, n) = run(render::BackgroundModel::Auto);
+    let (fixed, err_f, op_f, _) = run(render::BackgroundModel::Fixed);
+    println!("{n} sky pixels: learned error {err_l:.4}, opacity {op_l:.3}; fixed error {err_f:.4}, opacity {op_f:.3}");
+    assert!(learned && !fixed, "auto learns the background here, fixed does not");
+    assert!(n >= 50, "the views see the sky ({n} pixels)");
+    assert!(err_l < 0.5 * err_f, "the sky is rendered closer to its colour: error {err_l} vs {err_f}");
+    assert!(op_l < 0.5 * op_f, "sky rays leave the box emptier: opacity {op_l} vs {op_f}");
+}

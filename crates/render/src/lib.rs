@@ -9,6 +9,8 @@
 //!   [`OccupancyGrid`] built from any field.
 //! * [`volume`]: NeRF volume rendering from densities or alphas, with the analytic
 //!   backward pass (its derivation is in the module's documentation).
+//! * [`environment`]: a learned background colour by ray direction ([`Environment`]), for
+//!   images that show what lies behind the scene.
 //! * [`losses`]: MSE and L1 with gradients, PSNR and SSIM.
 //!
 //! Data flow of one training step:
@@ -29,6 +31,7 @@
 //! assert_eq!(g.opacity.len(), s.len());
 //! ```
 
+pub mod environment;
 pub mod error;
 pub mod losses;
 pub mod rays;
@@ -36,6 +39,7 @@ pub mod samplers;
 pub mod volume;
 
 pub use engine::encodings::Rng;
+pub use environment::{BackgroundModel, Environment};
 pub use error::RenderError;
 pub use rays::{ray_box, Aabb32, RayBatch, RaySampler};
 pub use samplers::{grid_step, OccupancyGrid, RayRange, Samples, StepSampler};

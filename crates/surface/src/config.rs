@@ -70,6 +70,17 @@ pub struct SurfaceConfig {
     pub camera_free_space: f32,
     #[serde(default = "default_camera_margin")]
     pub camera_free_space_margin: f32,
+    /// What rays that leave the box unstopped see: `"auto"` (learned for a scene seen from
+    /// outside whose images have no alpha channel, else the colour they were composited
+    /// on), `"fixed"` or
+    /// `"learned"` (spherical harmonics of the ray direction, `render::environment`,
+    /// started from the prior's when it learned one). Learned, the sky behind an object
+    /// needs no sheet at the edge of the box to paint it.
+    #[serde(default)]
+    pub background: render::BackgroundModel,
+    /// Degree of the learned background's spherical harmonics (0: one colour; at most 3).
+    #[serde(default = "default_background_degree")]
+    pub background_degree: usize,
     /// Multi-view consistency (paper §3.2): rays from source views towards each reference
     /// ray's surface crossing join the batch when the visibility check passes.
     #[serde(default)]
@@ -113,6 +124,10 @@ impl Default for SensorDepthConfig {
     fn default() -> Self {
         SensorDepthConfig { enabled: false, weight: 0.5, from: 0.0 }
     }
+}
+
+fn default_background_degree() -> usize {
+    render::environment::DEFAULT_DEGREE
 }
 
 fn default_camera_margin() -> f32 {
@@ -209,6 +224,13 @@ impl SurfaceConfig {
     }
 
     pub fn validate(&self) -> Result<(), String> {
+        if self.background_degree > render::environment::MAX_DEGREE {
+            return Err(format!(
+                "background_degree is at most {}, got {}",
+                render::environment::MAX_DEGREE,
+                self.background_degree
+            ));
+        }
         if self.iterations == 0 || self.batch_rays == 0 || self.sections < 2 {
             return Err("iterations and batch_rays must be ≥ 1 and sections ≥ 2".into());
         }

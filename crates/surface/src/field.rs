@@ -63,6 +63,10 @@ pub struct FieldConfig {
     pub inverted: bool,
     /// Initial inverse deviation s (NeuS: e^{10·0.3} = 20).
     pub init_s: f32,
+    /// Degree of the learned environment behind the box ([`render::Environment`]); `None`:
+    /// rays that leave the box see the scene's fixed background colour.
+    #[serde(default)]
+    pub environment_degree: Option<usize>,
 }
 
 fn default_frequencies() -> usize {
@@ -96,6 +100,7 @@ impl Default for FieldConfig {
             init_radius: 0.5,
             inverted: false,
             init_s: 20.0,
+            environment_degree: None,
         }
     }
 }
@@ -170,6 +175,8 @@ pub struct SdfField {
     pub color_mlp: Mlp,
     /// ln s (the inverse deviation is learned in log space).
     pub log_s: f32,
+    /// The learned background, when [`FieldConfig::environment_degree`] asks for one.
+    pub environment: Option<render::Environment>,
 }
 
 /// Gradients of the small parameter groups for one chunk (the hash grid's come from
@@ -221,7 +228,8 @@ impl SdfField {
             weight_norm: config.kind == FieldKind::NeusMlp,
         };
         let color_mlp = Mlp::new(col_cfg, seed ^ 3);
-        SdfField { log_s: config.init_s.ln(), config, min, max, encoder, sdf_mlp, color_mlp }
+        let environment = config.environment_degree.map(|d| render::Environment::uniform(d, [0.5; 3]));
+        SdfField { log_s: config.init_s.ln(), config, min, max, encoder, sdf_mlp, color_mlp, environment }
     }
 
     pub fn s(&self) -> f32 {
@@ -376,6 +384,9 @@ impl SdfField {
         t.insert("color_mlp", vec![self.color_mlp.params.len()], self.color_mlp.params.clone());
         t.insert("log_s", vec![1], vec![self.log_s]);
         t.insert("box", vec![6], [self.min, self.max].concat());
+        if let Some(e) = &self.environment {
+            t.insert("environment", vec![e.coeffs.len() / 3, 3], e.coeffs.clone());
+        }
     }
 
     pub fn read_tensors(&mut self, t: &Tensors, path: &Path) -> Result<(), CheckpointError> {
@@ -391,6 +402,10 @@ impl SdfField {
         let b = t.values("box", 6, path)?;
         self.min = [b[0], b[1], b[2]];
         self.max = [b[3], b[4], b[5]];
+        if let Some(e) = &mut self.environment {
+            let n = e.coeffs.len();
+            e.coeffs.copy_from_slice(t.values("environment", n, path)?);
+        }
         Ok(())
     }
 }

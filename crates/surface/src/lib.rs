@@ -116,6 +116,8 @@ pub struct SurfaceMetrics {
     pub train_seconds: f64,
     pub rays_per_s: f64,
     pub with_prior: bool,
+    /// Whether the background behind the box was learned (`background` in the config).
+    pub learned_background: bool,
     /// The loss terms of the last step.
     pub final_terms: StepLog,
     pub mesh_vertices: usize,
@@ -181,6 +183,7 @@ pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Re
         train_seconds,
         rays_per_s: (trainer.rays_done - start_rays) as f64 / train_seconds.max(1e-9),
         with_prior: prior.is_some(),
+        learned_background: trainer.field.environment.is_some(),
         final_terms: last,
         mesh_vertices: m.vertices.len(),
         mesh_faces: m.faces.len(),

@@ -88,7 +88,8 @@ pub struct StepLog {
 pub struct Trainer<'a> {
     pub config: SurfaceConfig,
     pub field: SdfField,
-    opt: [Adam; 4],
+    /// Hash grid, SDF MLP, colour MLP, ln s, learned background (empty when fixed).
+    opt: [Adam; 5],
     sampler: RaySampler<'a>,
     prior: Option<&'a Prior>,
     bbox: Aabb32,
@@ -98,7 +99,7 @@ pub struct Trainer<'a> {
     pub rays_done: u64,
     /// Learning-rate multiplier (halved at each roll-back).
     pub lr_scale: f32,
-    good: Option<(SdfField, [Adam; 4])>,
+    good: Option<(SdfField, [Adam; 5])>,
     sources: crate::multiview::SourceViews,
     /// Training camera centres, normalised frame (n × 3).
     camera_points: Vec<f32>,
@@ -137,9 +138,11 @@ struct Chunk {
     g_sdf: Vec<f32>,
     g_col: Vec<f32>,
     d_log_s: f64,
+    /// Gradient of the learned background's coefficients.
+    g_env: Vec<f32>,
 }
 
-fn adams(field: &SdfField, cfg: &SurfaceConfig, step: usize, lr_scale: f32) -> [Adam; 4] {
+fn adams(field: &SdfField, cfg: &SurfaceConfig, step: usize, lr_scale: f32) -> [Adam; 5] {
     let total = cfg.iterations;
     let warmup = (cfg.warmup * total as f64) as usize;
     let schedule = Schedule::WarmupCosine { warmup, total, min_factor: cfg.lr_min_factor };
@@ -155,6 +158,7 @@ fn adams(field: &SdfField, cfg: &SurfaceConfig, step: usize, lr_scale: f32) -> [
         mk(field.sdf_mlp.params.len(), cfg.lr_mlp, mlp),
         mk(field.color_mlp.params.len(), cfg.lr_mlp, mlp),
         mk(1, cfg.lr_s, mlp),
+        mk(field.environment.as_ref().map_or(0, |e| e.coeffs.len()), render::environment::LEARNING_RATE, mlp),
     ]
 }
 
@@ -188,9 +192,16 @@ impl<'a> Trainer<'a> {
         let fc = FieldConfig {
             init_radius: initial_radius(scene, &config),
             inverted: config.inverted,
+            environment_degree: config.background.learned_for(scene).then_some(config.background_degree),
             ..FieldConfig::for_kind(config.field)
         };
-        let field = SdfField::new(fc, bbox.min, bbox.max, seed);
+        let mut field = SdfField::new(fc, bbox.min, bbox.max, seed);
+        // A learned background starts from the prior's, where it learned one of the same degree.
+        if let (Some(e), Some(pe)) = (&mut field.environment, prior.and_then(|p| p.field.environment.as_ref())) {
+            if pe.degree == e.degree {
+                e.coeffs.clone_from(&pe.coeffs);
+            }
+        }
         let opt = adams(&field, &config, 0, 1.0);
         let good = Some((field.clone(), opt.clone()));
         let poses: Vec<geom::Pose> = scene.frames.iter().map(|f| f.pose).collect();
@@ -681,6 +692,7 @@ impl<'a> Trainer<'a> {
         let field = &self.field;
         let g_dim = field.config.geo_features;
         let fd_dim = field.encoder.output_dim();
+        let env_len = field.environment.as_ref().map_or(0, |e| e.coeffs.len());
         // Section offsets per ray (K per ray with K + 1 points).
         let mut sec_off = vec![0usize];
         for r in 0..n_rays {
@@ -715,10 +727,28 @@ impl<'a> Trainer<'a> {
                 let mut ch = Chunk {
                     g_sdf: vec![0.0; field.sdf_mlp.grad_len()],
                     g_col: vec![0.0; field.color_mlp.grad_len()],
+                    g_env: vec![0.0; env_len],
                     ..Default::default()
                 };
                 ch.d_feat = vec![0.0; (eb - ea) * fd_dim];
+                let inv = 1.0 / (3 * n_rays) as f32;
+                let ray_dirs = &rays.directions[ra * 3..rb * 3];
                 if eb == ea {
+                    // Rays that miss the box see only the background.
+                    if let Some(e) = &field.environment {
+                        let bg = e.eval(ray_dirs);
+                        let d: Vec<f32> = bg
+                            .iter()
+                            .zip(&rays.colors[ra * 3..rb * 3])
+                            .map(|(b, c)| {
+                                let e = b - c;
+                                ch.rgb_l1 += e.abs() as f64;
+                                ch.sse += (e * e) as f64;
+                                inv * e.signum()
+                            })
+                            .collect();
+                        e.backward(ray_dirs, &bg, &d, &mut ch.g_env);
+                    }
                     return ch;
                 }
                 let out = field.sdf_forward(&w_sdf, &pos[ea * 3..eb * 3], ws).to_vec();
@@ -739,7 +769,11 @@ impl<'a> Trainer<'a> {
                 let rgb = field.color_forward(&w_col, &geo, &dirs, &p_col, ws).to_vec();
                 let t_mid: Vec<f32> = firsts.iter().map(|&i| 0.5 * (ts[ea + i] + ts[ea + i + 1])).collect();
                 let sec_local: Vec<u32> = sec_off[ra..=rb].iter().map(|o| (o - sa) as u32).collect();
-                let r_out = render_alpha(&sec_local, &t_mid, &alpha, &rgb, &opts);
+                let mut r_out = render_alpha(&sec_local, &t_mid, &alpha, &rgb, &opts);
+                let bg = field.environment.as_ref().map(|e| e.eval(ray_dirs));
+                if let Some(bg) = &bg {
+                    render::environment::composite(&mut r_out.color, &r_out.opacity, bg, opts.background);
+                }
                 if lam_curv > 0.0 {
                     for k in ra..rb {
                         let wk = &r_out.weights[sec_local[k - ra] as usize..sec_local[k - ra + 1] as usize];
@@ -757,7 +791,6 @@ impl<'a> Trainer<'a> {
                     }
                 }
                 // L1 on colour (mean over the batch's values).
-                let inv = 1.0 / (3 * n_rays) as f32;
                 let mut dcol = vec![0.0f32; (rb - ra) * 3];
                 for (k, d) in dcol.iter_mut().enumerate() {
                     let e = r_out.color[k] - rays.colors[ra * 3 + k];
@@ -822,11 +855,20 @@ impl<'a> Trainer<'a> {
                         }
                     }
                 }
+                let d_op = match (&field.environment, &bg) {
+                    (Some(e), Some(bg)) => {
+                        let (d_op, d_bg) =
+                            render::environment::composite_backward(&dcol, &r_out.opacity, bg, opts.background);
+                        e.backward(ray_dirs, bg, &d_bg, &mut ch.g_env);
+                        Some(d_op)
+                    }
+                    _ => None,
+                };
                 let rg = RenderGrads {
                     color: Some(&dcol),
                     depth: Some(&ddepth),
                     weights: (!d_w.is_empty()).then_some(&d_w[..]),
-                    ..Default::default()
+                    opacity: d_op.as_deref(),
                 };
                 let sg = render_alpha_backward(&sec_local, &t_mid, &alpha, &rgb, &opts, &rg);
                 let mut d_alpha = sg.opacity;
@@ -918,12 +960,14 @@ impl<'a> Trainer<'a> {
         // Reduce.
         engine::parallel::add_assign(&mut g_sdf, &cam_g);
         let mut g_col = vec![0.0f32; self.field.color_mlp.grad_len()];
+        let mut g_env = vec![0.0f32; env_len];
         let (mut l1, mut sse, mut sig, mut col, mut dls, mut dep, mut sdep) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         let (mut mdep, mut mnor) = (0.0f64, 0.0f64);
         let mut d_feat = Vec::with_capacity(pos.len() / 3 * fd_dim + eik_feat.len());
         for p in parts {
             engine::parallel::add_assign(&mut g_sdf, &p.g_sdf);
             engine::parallel::add_assign(&mut g_col, &p.g_col);
+            engine::parallel::add_assign(&mut g_env, &p.g_env);
             l1 += p.rgb_l1;
             sse += p.sse;
             sig += p.sigma;
@@ -959,8 +1003,9 @@ impl<'a> Trainer<'a> {
             + cfg.camera_free_space * cam_loss
             + mc.depth_weight * mono_depth
             + mc.normal_weight * mono_normal;
-        let finite =
-            loss.is_finite() && dls.is_finite() && g_grid.iter().chain(&g_sdf_p).chain(&g_col_p).all(|v| v.is_finite());
+        let finite = loss.is_finite()
+            && dls.is_finite()
+            && g_grid.iter().chain(&g_sdf_p).chain(&g_col_p).chain(&g_env).all(|v| v.is_finite());
         let mut log = StepLog {
             step: self.step + 1,
             loss,
@@ -992,8 +1037,11 @@ impl<'a> Trainer<'a> {
             return Ok(log);
         }
         let f = &mut self.field;
-        let [o0, o1, o2, o3] = &mut self.opt;
+        let [o0, o1, o2, o3, o4] = &mut self.opt;
         o0.step(f.encoder.params_mut(), &g_grid);
+        if let Some(e) = &mut f.environment {
+            o4.step(&mut e.coeffs, &g_env);
+        }
         o1.step(&mut f.sdf_mlp.params, &g_sdf_p);
         o2.step(&mut f.color_mlp.params, &g_col_p);
         let mut ls = [f.log_s];
@@ -1297,8 +1345,12 @@ impl<'a> Trainer<'a> {
                     }
                     sec_local.push(firsts.len() as u32);
                 }
+                let ray_dirs = &rays.directions[ra * 3..rb * 3];
                 if pos.is_empty() {
-                    let c: Vec<f32> = (ra..rb).flat_map(|_| self.background).collect();
+                    let c: Vec<f32> = match &self.field.environment {
+                        Some(e) => e.eval(ray_dirs),
+                        None => (ra..rb).flat_map(|_| self.background).collect(),
+                    };
                     return (c, vec![0.0; rb - ra], vec![0.0; rb - ra]);
                 }
                 let out = self.field.sdf_forward(&w_sdf, &pos, ws).to_vec();
@@ -1309,7 +1361,15 @@ impl<'a> Trainer<'a> {
                     firsts.iter().flat_map(|&i| out[i * od + 1..(i + 1) * od].iter().copied()).collect();
                 let p_col: Vec<f32> = firsts.iter().flat_map(|&i| pos[i * 3..i * 3 + 3].iter().copied()).collect();
                 let rgb = self.field.color_forward(&w_col, &geo, &dirs, &p_col, ws).to_vec();
-                let r_out = render_alpha(&sec_local, &t_mid, &alpha, &rgb, &opts);
+                let mut r_out = render_alpha(&sec_local, &t_mid, &alpha, &rgb, &opts);
+                if let Some(e) = &self.field.environment {
+                    render::environment::composite(
+                        &mut r_out.color,
+                        &r_out.opacity,
+                        &e.eval(ray_dirs),
+                        opts.background,
+                    );
+                }
                 let depth = (0..rb - ra)
                     .map(|k| {
                         let o = r_out.opacity[k];

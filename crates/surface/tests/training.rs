@@ -275,3 +275,59 @@ fn mono_cues_supervise_the_surface() {
     let err = Trainer::new(&scene, cfg, None, 1).err().expect("no cues: refused").to_string();
     assert!(err.contains("mono") && err.contains("normal"), "{err}");
 }
+
+/// The object scene's images have no alpha channel and show a sky: the surface learns the
+/// background (`auto` there), starting from the prior's when it has one of the same degree,
+/// and renders the sky's pixels closer to their colour than against the fixed white, while
+/// a room (seen from inside) keeps the fixed colour.
+#[test]
+fn learned_background_starts_from_the_prior_and_takes_the_sky() {
+    let mut sc = synth::SynthConfig::object();
+    sc.views = 8;
+    sc.width = 40;
+    sc.height = 30;
+    let scene = synth::generate(&sc).to_scene();
+    let mut cfg = SurfaceConfig::preset(Preset::Object);
+    cfg.iterations = 120;
+    cfg.batch_rays = 256;
+    cfg.sections = 32;
+    cfg.mesh_resolution = 48;
+    // A prior whose learned background is a known colour (no training needed for this).
+    let fc = prior::FieldConfig {
+        resolution: [8, 8, 8],
+        density_components: 2,
+        appearance_components: 2,
+        environment_degree: Some(cfg.background_degree),
+        ..Default::default()
+    };
+    let b = scene.normalization.box_to_normalized(&scene.bounds);
+    let mut field = prior::RadianceField::new(fc, b, 1);
+    field.environment = Some(render::Environment::uniform(cfg.background_degree, [0.8, 0.8, 0.85]));
+    let p = prior::Prior::new(field, 0.01, scene.normalization);
+    let t = Trainer::new(&scene, cfg.clone(), Some(&p), 1).unwrap();
+    assert_eq!(t.field.environment, p.field.environment, "started from the prior's background");
+    assert!(Trainer::new(&tiny_room(), tiny_config(10), None, 1).unwrap().field.environment.is_none());
+    let sky_error = |bg: render::BackgroundModel| {
+        let mut c = cfg.clone();
+        c.background = bg;
+        let mut t = Trainer::new(&scene, c, None, 3).unwrap();
+        while t.step < 120 {
+            t.train_step().unwrap();
+        }
+        let (mut err, mut n) = (0.0f64, 0usize);
+        for f in 0..scene.frames.len() {
+            let fr = t.render_frame(f).unwrap();
+            let d = scene.depths[f].as_ref().unwrap();
+            for j in (0..fr.opacity.len()).filter(|&j| d.get((j % 40) as u32, (j / 40) as u32).is_none()) {
+                err += (0..3).map(|k| (fr.color[3 * j + k] - fr.target[3 * j + k]).abs() as f64).sum::<f64>() / 3.0;
+                n += 1;
+            }
+        }
+        (t.field.environment.is_some(), err / n.max(1) as f64)
+    };
+    let ((learned, e_l), (fixed, e_f)) =
+        (sky_error(render::BackgroundModel::Auto), sky_error(render::BackgroundModel::Fixed));
+    println!("sky pixels' error: learned {e_l:.4}, fixed {e_f:.4}");
+    assert!(learned && !fixed);
+    assert!(e_l < 0.7 * e_f, "the sky is rendered closer to its colour: {e_l} vs {e_f}");
+}
