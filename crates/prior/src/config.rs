@@ -49,9 +49,10 @@ pub struct PriorConfig {
     /// Train against a random background colour per ray (then no background is learned).
     #[serde(default)]
     pub random_background: bool,
-    /// What rays that leave the box unstopped see: `"auto"` (learned for a scene seen from
+    /// What rays that leave the box unstopped see: `"fixed"` (the default: the colour RGBA
+    /// images were composited on), `"auto"` (learned for a scene seen from
     /// outside whose images have no alpha channel, else the colour they were composited
-    /// on; never for indoor scenes, see `render::BackgroundModel`), `"fixed"` or
+    /// on; never for indoor scenes, see `render::BackgroundModel`) or
     /// `"learned"` (spherical harmonics of the ray direction, `render::environment`).
     /// Learned, a sky or a far wall behind an object needs no haze in the box to paint it.
     #[serde(default)]

@@ -19,9 +19,12 @@
 pub enum BackgroundModel {
     /// Learned for a scene seen from outside (not indoor) whose images have no alpha
     /// channel, else the colour they were composited on.
-    #[default]
     Auto,
     /// The colour RGBA images were composited on (white unless the loader was told black).
+    /// The default: on the cow scene a learned background made the prior six times more
+    /// accurate, but the surface trained on it (learning its own) lost the ground and the
+    /// cow (F 0.107 against 0.666; BENCHMARKS.md, "A learned background behind the box").
+    #[default]
     Fixed,
     /// An [`Environment`] trained with the field.
     Learned,

@@ -70,12 +70,13 @@ pub struct SurfaceConfig {
     pub camera_free_space: f32,
     #[serde(default = "default_camera_margin")]
     pub camera_free_space_margin: f32,
-    /// What rays that leave the box unstopped see: `"auto"` (learned for a scene seen from
+    /// What rays that leave the box unstopped see: `"fixed"` (the default: the colour RGBA
+    /// images were composited on), `"auto"` (learned for a scene seen from
     /// outside whose images have no alpha channel, else the colour they were composited
-    /// on), `"fixed"` or
+    /// on) or
     /// `"learned"` (spherical harmonics of the ray direction, `render::environment`,
-    /// started from the prior's when it learned one). Learned, the sky behind an object
-    /// needs no sheet at the edge of the box to paint it.
+    /// started from the prior's when it learned one). Off by default: on the cow scene the
+    /// surface learning it lost the ground and the cow (F 0.107 against 0.666).
     #[serde(default)]
     pub background: render::BackgroundModel,
     /// Degree of the learned background's spherical harmonics (0: one colour; at most 3).
