@@ -276,8 +276,8 @@ fn mono_cues_supervise_the_surface() {
     assert!(err.contains("mono") && err.contains("normal"), "{err}");
 }
 
-/// The object scene's images have no alpha channel and show a sky: the surface learns the
-/// background (`auto` there), starting from the prior's when it has one of the same degree,
+/// The object scene's images have no alpha channel and show a sky: with `auto` the surface
+/// learns the background, starting from the prior's when it has one of the same degree,
 /// and renders the sky's pixels closer to their colour than against the fixed white, while
 /// a room (seen from inside) keeps the fixed colour.
 #[test]
@@ -304,9 +304,14 @@ fn learned_background_starts_from_the_prior_and_takes_the_sky() {
     let mut field = prior::RadianceField::new(fc, b, 1);
     field.environment = Some(render::Environment::uniform(cfg.background_degree, [0.8, 0.8, 0.85]));
     let p = prior::Prior::new(field, 0.01, scene.normalization);
+    // The default keeps the fixed colour; `auto` learns it here, starting from the prior's.
+    assert!(Trainer::new(&scene, cfg.clone(), Some(&p), 1).unwrap().field.environment.is_none());
+    cfg.background = render::BackgroundModel::Auto;
     let t = Trainer::new(&scene, cfg.clone(), Some(&p), 1).unwrap();
     assert_eq!(t.field.environment, p.field.environment, "started from the prior's background");
-    assert!(Trainer::new(&tiny_room(), tiny_config(10), None, 1).unwrap().field.environment.is_none());
+    let mut room = tiny_config(10);
+    room.background = render::BackgroundModel::Auto;
+    assert!(Trainer::new(&tiny_room(), room, None, 1).unwrap().field.environment.is_none(), "a room keeps it fixed");
     let sky_error = |bg: render::BackgroundModel| {
         let mut c = cfg.clone();
         c.background = bg;
