@@ -234,7 +234,7 @@ impl RadianceField {
             appearance: vec![0.0; self.appearance.params.len()],
             basis: vec![0.0; self.basis.len()],
             mlp: vec![0.0; self.mlp.grad_len()],
-            environment: vec![0.0; self.environment.as_ref().map_or(0, |e| e.coeffs.len())],
+            environment: vec![0.0; render::Environment::param_count(self.environment.as_ref())],
         }
     }
 

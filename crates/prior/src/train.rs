@@ -20,6 +20,7 @@ use data::Scene;
 use engine::checkpoint::{CheckpointError, Tensors};
 use engine::{Adam, AdamConfig, Schedule};
 use rayon::prelude::*;
+use render::environment::{self, Environment};
 use render::volume::{render_density, render_density_backward};
 use render::{grid_step, Aabb32, OccupancyGrid, RayBatch, RaySampler, RenderGrads, RenderOptions, Rng, StepSampler};
 use std::path::Path;
@@ -123,7 +124,7 @@ fn adams(field: &RadianceField, cfg: &PriorConfig, step: usize) -> [Adam; 5] {
         mk(field.appearance.params.len(), cfg.lr_grid, grid),
         mk(field.basis.len(), cfg.lr_mlp, mlp),
         mk(field.mlp.params.len(), cfg.lr_mlp, mlp),
-        mk(field.environment.as_ref().map_or(0, |e| e.coeffs.len()), render::environment::LEARNING_RATE, mlp),
+        mk(Environment::param_count(field.environment.as_ref()), environment::LEARNING_RATE, mlp),
     ]
 }
 
@@ -149,7 +150,7 @@ impl<'a> Trainer<'a> {
         let background = RenderOptions::background_of(scene.background);
         if let Some(e) = &mut field.environment {
             // Until `background_from` the learned background holds the fixed colour.
-            *e = render::Environment::uniform(e.degree, background);
+            *e = Environment::uniform(e.degree, background);
         }
         let opt = adams(&field, &config, 0);
         let march_step = grid_step(&bbox32(&bbox), res.map(|r| r as u32), config.step_ratio);
@@ -419,7 +420,7 @@ impl<'a> Trainer<'a> {
             _ => Vec::new(),
         };
         if !bg.is_empty() {
-            render::environment::composite(&mut out.color, &out.opacity, &bg, opts.background);
+            environment::composite(&mut out.color, &out.opacity, &bg, opts.background);
         }
         let mut dcol = vec![0.0f32; (rb - ra) * 3];
         let sse = loss(&out.color, &mut dcol);
@@ -459,7 +460,7 @@ impl<'a> Trainer<'a> {
         };
         let (d_op, d_bg) = match bg.is_empty() {
             true => (Vec::new(), Vec::new()),
-            false => render::environment::composite_backward(&dcol, &out.opacity, &bg, opts.background),
+            false => environment::composite_backward(&dcol, &out.opacity, &bg, opts.background),
         };
         // Depth supervision: L1 between Σ w t and the measured depth (ray parameter).
         let (depth_l1, d_depth) = crate::terms::depth_l1(&out.depth, depth_targets, 1.0);
@@ -496,7 +497,7 @@ impl<'a> Trainer<'a> {
             appearance: vec![],
             basis: vec![0.0; self.field.basis.len()],
             mlp: vec![0.0; self.field.mlp.grad_len()],
-            environment: vec![0.0; self.field.environment.as_ref().map_or(0, |e| e.coeffs.len())],
+            environment: vec![0.0; Environment::param_count(self.field.environment.as_ref())],
         };
         if let Some(e) = &self.field.environment {
             e.backward(&rays.directions[ra * 3..rb * 3], &bg, &d_bg, &mut g.environment);

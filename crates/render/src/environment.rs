@@ -131,6 +131,12 @@ impl Environment {
         (degree <= MAX_DEGREE && coeffs.len() == 3 * basis_len(degree)).then_some(Environment { degree, coeffs })
     }
 
+    /// The number of coefficients of an optional environment (0 without one): the length
+    /// of its gradient and of its optimiser group.
+    pub fn param_count(env: Option<&Environment>) -> usize {
+        env.map_or(0, |e| e.coeffs.len())
+    }
+
     /// The basis at direction `d` (any length but zero), scaled so its constant is 1.
     fn basis(&self, d: &[f32], out: &mut [f32]) {
         sh_basis(self.degree, unit(d), out);

@@ -24,6 +24,7 @@ use engine::checkpoint::{CheckpointError, Tensors};
 use engine::{Adam, AdamConfig, Schedule};
 use prior::Prior;
 use rayon::prelude::*;
+use render::environment::{self, Environment};
 use render::volume::{render_alpha, render_alpha_backward};
 use render::{ray_box, Aabb32, RaySampler, RenderGrads, RenderOptions, Rng};
 use std::path::Path;
@@ -142,6 +143,24 @@ struct Chunk {
     g_env: Vec<f32>,
 }
 
+impl Chunk {
+    /// The L1 colour term of `rendered` against `target` (both n × 3): adds its sum and the
+    /// squared error to the chunk's totals and returns ∂L/∂rendered, with `inv` the mean's
+    /// factor over the batch.
+    fn color_l1(&mut self, rendered: &[f32], target: &[f32], inv: f32) -> Vec<f32> {
+        rendered
+            .iter()
+            .zip(target)
+            .map(|(r, c)| {
+                let e = r - c;
+                self.rgb_l1 += e.abs() as f64;
+                self.sse += (e * e) as f64;
+                inv * e.signum()
+            })
+            .collect()
+    }
+}
+
 fn adams(field: &SdfField, cfg: &SurfaceConfig, step: usize, lr_scale: f32) -> [Adam; 5] {
     let total = cfg.iterations;
     let warmup = (cfg.warmup * total as f64) as usize;
@@ -158,7 +177,7 @@ fn adams(field: &SdfField, cfg: &SurfaceConfig, step: usize, lr_scale: f32) -> [
         mk(field.sdf_mlp.params.len(), cfg.lr_mlp, mlp),
         mk(field.color_mlp.params.len(), cfg.lr_mlp, mlp),
         mk(1, cfg.lr_s, mlp),
-        mk(field.environment.as_ref().map_or(0, |e| e.coeffs.len()), render::environment::LEARNING_RATE, mlp),
+        mk(Environment::param_count(field.environment.as_ref()), environment::LEARNING_RATE, mlp),
     ]
 }
 
@@ -692,7 +711,7 @@ impl<'a> Trainer<'a> {
         let field = &self.field;
         let g_dim = field.config.geo_features;
         let fd_dim = field.encoder.output_dim();
-        let env_len = field.environment.as_ref().map_or(0, |e| e.coeffs.len());
+        let env_len = Environment::param_count(field.environment.as_ref());
         // Section offsets per ray (K per ray with K + 1 points).
         let mut sec_off = vec![0usize];
         for r in 0..n_rays {
@@ -737,16 +756,7 @@ impl<'a> Trainer<'a> {
                     // Rays that miss the box see only the background.
                     if let Some(e) = &field.environment {
                         let bg = e.eval(ray_dirs);
-                        let d: Vec<f32> = bg
-                            .iter()
-                            .zip(&rays.colors[ra * 3..rb * 3])
-                            .map(|(b, c)| {
-                                let e = b - c;
-                                ch.rgb_l1 += e.abs() as f64;
-                                ch.sse += (e * e) as f64;
-                                inv * e.signum()
-                            })
-                            .collect();
+                        let d = ch.color_l1(&bg, &rays.colors[ra * 3..rb * 3], inv);
                         e.backward(ray_dirs, &bg, &d, &mut ch.g_env);
                     }
                     return ch;
@@ -772,7 +782,7 @@ impl<'a> Trainer<'a> {
                 let mut r_out = render_alpha(&sec_local, &t_mid, &alpha, &rgb, &opts);
                 let bg = field.environment.as_ref().map(|e| e.eval(ray_dirs));
                 if let Some(bg) = &bg {
-                    render::environment::composite(&mut r_out.color, &r_out.opacity, bg, opts.background);
+                    environment::composite(&mut r_out.color, &r_out.opacity, bg, opts.background);
                 }
                 if lam_curv > 0.0 {
                     for k in ra..rb {
@@ -791,13 +801,7 @@ impl<'a> Trainer<'a> {
                     }
                 }
                 // L1 on colour (mean over the batch's values).
-                let mut dcol = vec![0.0f32; (rb - ra) * 3];
-                for (k, d) in dcol.iter_mut().enumerate() {
-                    let e = r_out.color[k] - rays.colors[ra * 3 + k];
-                    ch.rgb_l1 += e.abs() as f64;
-                    ch.sse += (e * e) as f64;
-                    *d = inv * e.signum();
-                }
+                let dcol = ch.color_l1(&r_out.color, &rays.colors[ra * 3..rb * 3], inv);
                 // Depth consistency on the patches in this chunk.
                 let mut ddepth = vec![0.0f32; rb - ra];
                 if rb > n_plain && n_active > 0 {
@@ -857,8 +861,7 @@ impl<'a> Trainer<'a> {
                 }
                 let d_op = match (&field.environment, &bg) {
                     (Some(e), Some(bg)) => {
-                        let (d_op, d_bg) =
-                            render::environment::composite_backward(&dcol, &r_out.opacity, bg, opts.background);
+                        let (d_op, d_bg) = environment::composite_backward(&dcol, &r_out.opacity, bg, opts.background);
                         e.backward(ray_dirs, bg, &d_bg, &mut ch.g_env);
                         Some(d_op)
                     }
@@ -1363,12 +1366,7 @@ impl<'a> Trainer<'a> {
                 let rgb = self.field.color_forward(&w_col, &geo, &dirs, &p_col, ws).to_vec();
                 let mut r_out = render_alpha(&sec_local, &t_mid, &alpha, &rgb, &opts);
                 if let Some(e) = &self.field.environment {
-                    render::environment::composite(
-                        &mut r_out.color,
-                        &r_out.opacity,
-                        &e.eval(ray_dirs),
-                        opts.background,
-                    );
+                    environment::composite(&mut r_out.color, &r_out.opacity, &e.eval(ray_dirs), opts.background);
                 }
                 let depth = (0..rb - ra)
                     .map(|k| {
