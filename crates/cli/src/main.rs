@@ -616,6 +616,14 @@ fn run(cli: Cli) -> Result<()> {
             );
         }
         Command::Mesh { run: dir, res, colors, min_piece, out } => {
+            anyhow::ensure!(
+                res >= 8,
+                "--res {res}: the mesh needs at least 8 grid points along the box's longest side"
+            );
+            anyhow::ensure!(
+                (0.0..=1.0).contains(&min_piece),
+                "--min-piece {min_piece}: a fraction of the largest piece's faces, in [0, 1]"
+            );
             let model = dir.join("model.safetensors");
             let (field, norm) = surface::load_model(&model).with_context(|| format!("loading {}", model.display()))?;
             let t = std::time::Instant::now();
@@ -625,6 +633,11 @@ fn run(cli: Cli) -> Result<()> {
                 println!("removed {removed} small pieces");
                 m = clean;
             }
+            anyhow::ensure!(
+                !m.faces.is_empty(),
+                "{}: the SDF has no zero crossing inside its box at --res {res}: no surface to write",
+                model.display()
+            );
             let out = out.unwrap_or_else(|| dir.join(format!("mesh_{res}.ply")));
             geom::ply::write(&out, &m)?;
             println!(
@@ -639,7 +652,7 @@ fn run(cli: Cli) -> Result<()> {
             let m = geom::read_mesh(&mesh_path)?;
             let scene = data::load(&scene_path, &data::LoadOptions { decode: false, ..Default::default() })?;
             let bvh = geom::Bvh::build(&m);
-            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            geom::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             let frames = if frames.is_empty() { scene.heldout.clone() } else { frames };
             let shading = if colors { eval::view::Shading::Colors } else { eval::view::Shading::Normals };
             for i in frames {

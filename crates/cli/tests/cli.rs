@@ -230,6 +230,21 @@ fn prior_resumes_after_a_kill_and_writes_its_run_folder() {
     // to have a rendered depth, as after these few iterations).
     assert!(m.get("depth_median_abs_error").is_some(), "{m}");
     assert_eq!(m["iterations"], 60);
+    // A refused run into the finished folder leaves it as it was (its config.toml still
+    // describes prior.safetensors), and a file given as the output folder is named as such.
+    let config_before = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    let o = nerfprior(&["prior", scene.to_str().unwrap(), "--out", out.to_str().unwrap(), "--iters", "0"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("at least 1"), "{}", stderr(&o));
+    assert_eq!(std::fs::read_to_string(out.join("config.toml")).unwrap(), config_before);
+    let file = out.join("metrics.json");
+    let o = nerfprior(&["prior", scene.to_str().unwrap(), "--out", file.to_str().unwrap(), "--iters", "1"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("metrics.json") && stderr(&o).contains("not a folder"), "{}", stderr(&o));
+    // A downscale larger than the images is refused, naming an image, not a panic.
+    let o = nerfprior(&["inspect", scene.to_str().unwrap(), "--downscale", "100"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains(".png") && stderr(&o).contains("use at most 24"), "{}", stderr(&o));
 }
 
 #[test]
@@ -272,7 +287,11 @@ fn surface_mesh_and_view_run_and_reject_bad_input() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(views.join("0000_mesh.png").is_file());
-    // Bad input: a missing run folder and a missing prior are errors naming the path.
+    // Bad input: a grid too coarse to mesh, a missing run folder and a missing prior are
+    // errors naming what is wrong.
+    let o = nerfprior(&["mesh", run.to_str().unwrap(), "--res", "0"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("--res 0"), "{}", stderr(&o));
     let missing = dir.path().join("no-run");
     let o = nerfprior(&["mesh", missing.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum DataError {
     /// A file or folder could not be read or written.
-    #[error("{}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    #[error("{}: {cause}", path.display())]
+    Io { path: PathBuf, cause: std::io::Error },
     /// A file was read but its content is wrong (truncated, malformed, bad values).
     #[error("{}: {msg}", path.display())]
     Invalid { path: PathBuf, msg: String },
@@ -18,7 +18,7 @@ pub enum DataError {
 
 impl DataError {
     pub fn io(path: impl AsRef<Path>, source: std::io::Error) -> Self {
-        DataError::Io { path: path.as_ref().to_path_buf(), source }
+        DataError::Io { path: path.as_ref().to_path_buf(), cause: source }
     }
 
     pub fn invalid(path: impl AsRef<Path>, msg: impl Into<String>) -> Self {
@@ -50,7 +50,7 @@ pub fn read_text(path: &Path) -> Result<String> {
 
 /// Creates a folder and its parents, naming it in the error.
 pub fn create_dir(path: &Path) -> Result<()> {
-    std::fs::create_dir_all(path).map_err(|e| DataError::io(path, e))
+    geom::create_dir_all(path).map_err(|e| DataError::io(path, e))
 }
 
 /// Writes a file atomically (temporary file, then rename), naming it in the error.

@@ -49,7 +49,25 @@ pub fn finish(scene: &mut Scene, opts: &LoadOptions) -> Result<()> {
         }
     }
     check_image_sizes(scene)?;
-    let factor = opts.downscale.max(1);
+    if opts.downscale == 0 {
+        return Err(DataError::invalid(&scene.source, "the downscale factor must be at least 1 (1 = full resolution)"));
+    }
+    let factor = opts.downscale;
+    for f in &scene.frames {
+        let k = &f.intrinsics;
+        if k.width < factor || k.height < factor {
+            return Err(DataError::invalid(
+                &f.image_path,
+                format!(
+                    "a downscale of {factor} leaves no whole pixel of this {}×{} image (frame {}): use at most {}",
+                    k.width,
+                    k.height,
+                    f.name,
+                    k.width.min(k.height)
+                ),
+            ));
+        }
+    }
     for f in &mut scene.frames {
         f.intrinsics = f.intrinsics.downscaled(factor);
     }
@@ -76,6 +94,12 @@ pub fn finish(scene: &mut Scene, opts: &LoadOptions) -> Result<()> {
     } else {
         Vec::new()
     };
+    if scene.heldout.len() == scene.frames.len() {
+        scene.warnings.push(format!(
+            "all {} frames are held out (the dataset's test split): no frame is left to train on",
+            scene.frames.len()
+        ));
+    }
     warn_about_cameras(scene);
     Ok(())
 }

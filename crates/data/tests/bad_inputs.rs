@@ -87,6 +87,41 @@ fn zero_size_camera() {
 }
 
 #[test]
+fn absurd_camera_values() {
+    let d = valid_dataset();
+    edit_json(d.path(), |v| v["frames"][1]["w"] = 1e12.into());
+    assert_names(&load_err(d.path()), "transforms.json", "1000000000000×");
+    for angle in [std::f64::consts::PI, 4.0, -0.5] {
+        let d = valid_dataset();
+        edit_json(d.path(), |v| {
+            let f = &mut v["frames"][0];
+            f.as_object_mut().unwrap().remove("fl_x");
+            f.as_object_mut().unwrap().remove("fl_y");
+            f["camera_angle_x"] = angle.into();
+        });
+        assert_names(&load_err(d.path()), "transforms.json", "not a field of view");
+    }
+    for scale in [0.0, -1.0] {
+        let d = valid_dataset();
+        edit_json(d.path(), |v| v["integer_depth_scale"] = scale.into());
+        assert_names(&load_err(d.path()), "transforms.json", "must be positive");
+    }
+}
+
+#[test]
+fn downscale_out_of_range() {
+    let d = valid_dataset();
+    let err = |k: u32| match data::load(d.path(), &LoadOptions { downscale: k, ..Default::default() }) {
+        Ok(_) => panic!("downscale {k} should fail"),
+        Err(e) => e.to_string(),
+    };
+    assert_names(&err(0), d.path().to_str().unwrap(), "at least 1");
+    // 24 × 16 images: 16 is the largest factor that leaves a pixel.
+    assert_names(&err(17), "0000.png", "use at most 16");
+    assert!(data::load(d.path(), &LoadOptions { downscale: 16, ..Default::default() }).is_ok());
+}
+
+#[test]
 fn image_size_disagrees_with_camera() {
     let d = valid_dataset();
     edit_json(d.path(), |v| v["frames"][2]["w"] = 100.into());

@@ -45,3 +45,12 @@ fn far_camera_duplicates_and_mixed_sizes_are_reported() {
     assert!(w.contains("frames 0002 and 0003 have identical poses"), "{w}");
     assert!(w.contains("different sizes: 12×8, 24×16"), "{w}");
 }
+
+#[test]
+fn a_test_split_holding_every_frame_is_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    data::formats::transforms_json::write(&small_scene(3, 24, 16), dir.path()).unwrap();
+    std::fs::rename(dir.path().join("transforms.json"), dir.path().join("transforms_test.json")).unwrap();
+    let w = inspect(dir.path()).warnings.join("\n");
+    assert!(w.contains("all 3 frames are held out") && w.contains("no frame is left to train on"), "{w}");
+}

@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
-    #[error("{}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    #[error("{}: {cause}", path.display())]
+    Io { path: PathBuf, cause: std::io::Error },
     #[error("{}: not a valid checkpoint: {msg}", path.display())]
     Invalid { path: PathBuf, msg: String },
 }
@@ -146,11 +146,12 @@ impl Tensors {
 
     /// Writes atomically: a temporary file beside `path`, then a rename.
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
-        geom::write_atomic(path, &self.to_bytes()).map_err(|source| CheckpointError::Io { path: path.into(), source })
+        geom::write_atomic(path, &self.to_bytes())
+            .map_err(|source| CheckpointError::Io { path: path.into(), cause: source })
     }
 
     pub fn load(path: &Path) -> Result<Self, CheckpointError> {
-        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.into(), source })?;
+        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.into(), cause: source })?;
         Self::from_bytes(&bytes, path)
     }
 }

@@ -47,6 +47,19 @@ pub fn read_mesh(path: &std::path::Path) -> Result<TriMesh, MeshIoError> {
     }
 }
 
+/// Creates the folder `path` and its parents; a path that exists but is not a folder (a
+/// file given as an output folder) is an error that says so, not the system's "File
+/// exists".
+pub fn create_dir_all(path: &std::path::Path) -> std::io::Result<()> {
+    if path.exists() && !path.is_dir() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::AlreadyExists,
+            "exists and is not a folder (an output folder was expected)",
+        ));
+    }
+    std::fs::create_dir_all(path)
+}
+
 /// Writes `bytes` to `path` atomically: to a temporary file in the same folder, then
 /// renamed over the target, so a crash never leaves a half-written output.
 pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {

@@ -20,8 +20,8 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum MeshIoError {
     /// The file could not be read or written.
-    #[error("{}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    #[error("{}: {cause}", path.display())]
+    Io { path: PathBuf, cause: std::io::Error },
     /// The file was read but its content is wrong (bad header, truncated, bad index).
     #[error("{}: {msg}", path.display())]
     Invalid { path: PathBuf, msg: String },
@@ -32,7 +32,7 @@ pub enum MeshIoError {
 
 impl MeshIoError {
     pub fn io(path: &Path, source: std::io::Error) -> Self {
-        MeshIoError::Io { path: path.to_path_buf(), source }
+        MeshIoError::Io { path: path.to_path_buf(), cause: source }
     }
 
     pub fn invalid(path: &Path, msg: impl Into<String>) -> Self {

@@ -94,7 +94,7 @@ pub fn prior_mesh(frozen: &prior::Prior, scene: &data::Scene, res: usize) -> Res
 /// Runs (or resumes) the table's rows; writes `OUT/ablation.json`.
 pub fn ablate(data: &Path, opts: &AblateOptions) -> Result<Vec<Row>> {
     let scene = data::load(data, &data::LoadOptions { downscale: opts.downscale, ..Default::default() })?;
-    std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
+    geom::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
     let rows: Vec<String> =
         if opts.rows.is_empty() { ROWS.iter().map(|s| s.to_string()).collect() } else { opts.rows.clone() };
     for r in &rows {
@@ -108,7 +108,7 @@ pub fn ablate(data: &Path, opts: &AblateOptions) -> Result<Vec<Row>> {
             None => {
                 let p = dir.join("mesh.ply");
                 if !p.exists() {
-                    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+                    geom::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
                     let m = prior_mesh(&frozen, &scene, opts.surface.mesh_resolution)?;
                     geom::ply::write(&p, &m).with_context(|| format!("writing {}", p.display()))?;
                 }

@@ -58,7 +58,7 @@ impl Adapt {
         if self.start && !config.inverted && survey.fills_view() {
             config.start_inside_scene();
             changed.push(format!(
-                "inverted start with free space at the cameras: the prior stops {:.0} % of the training rays inside its box (≥ {:.0} %), so no background shows",
+                "inverted start with free space at the cameras: the prior stops {:.0} % of the training rays inside its box (≥ {:.0} %): little background shows for a sphere's outside",
                 100.0 * survey.coverage,
                 100.0 * prior::survey::Survey::FILLS_VIEW
             ));
@@ -98,7 +98,7 @@ fn read_json(path: &Path) -> Result<serde_json::Value> {
 /// Runs (or resumes) the pipeline on the dataset at `data`.
 pub fn reconstruct(data: &Path, opts: &Options) -> Result<Report> {
     let scene = data::load(data, &data::LoadOptions { downscale: opts.downscale, ..Default::default() })?;
-    std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
+    geom::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
     let prior_dir = opts.out.join("prior");
     let prior_metrics = prior_dir.join("metrics.json");
     let frozen = finished_prior(&scene, &prior_dir, &opts.prior, opts.seed, true, opts.quiet)?;

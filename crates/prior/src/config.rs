@@ -186,6 +186,9 @@ impl PriorConfig {
         if self.mlp_hidden == 0 {
             return Err("mlp_hidden must be at least 1".into());
         }
+        if self.max_samples_per_ray == 0 {
+            return Err("max_samples_per_ray must be at least 1".into());
+        }
         for (name, v) in [
             ("distortion_weight", self.distortion_weight),
             ("distortion_min_texture", self.distortion_min_texture),

@@ -63,11 +63,13 @@ fn io_err(path: &Path, e: std::io::Error) -> TrainError {
 
 /// Trains (or resumes) the prior on `scene` and writes the run folder.
 pub fn run(scene: &Scene, opts: &RunOptions) -> Result<PriorMetrics, TrainError> {
-    std::fs::create_dir_all(&opts.out).map_err(|e| io_err(&opts.out, e))?;
+    // The trainer checks the configuration and the scene first, so a refused run leaves
+    // the output folder as it was (a finished run's config.toml is not overwritten).
+    let mut trainer = Trainer::new(scene, opts.config.clone(), opts.seed)?;
+    geom::create_dir_all(&opts.out).map_err(|e| io_err(&opts.out, e))?;
     let ckpt = opts.out.join("checkpoint.safetensors");
     let cfg_path = opts.out.join("config.toml");
     geom::write_atomic(&cfg_path, opts.config.to_toml().as_bytes()).map_err(|e| io_err(&cfg_path, e))?;
-    let mut trainer = Trainer::new(scene, opts.config.clone(), opts.seed)?;
     if opts.resume && ckpt.is_file() {
         trainer.load_checkpoint(&ckpt)?;
         if !opts.quiet {
@@ -132,7 +134,7 @@ fn evaluate(
     let (mut err_textured, mut err_plain) = (Vec::new(), Vec::new());
     let renders = opts.out.join("renders");
     if opts.renders {
-        std::fs::create_dir_all(&renders).map_err(|e| io_err(&renders, e))?;
+        geom::create_dir_all(&renders).map_err(|e| io_err(&renders, e))?;
     }
     for &i in &scene.heldout {
         let fr = t.render_frame(i)?;

@@ -5,7 +5,7 @@
 pub enum RenderError {
     #[error("the scene's images are not decoded ({images} images for {frames} frames): load it with decoding enabled")]
     NotDecoded { frames: usize, images: usize },
-    #[error("the scene has no training frames (all {frames} frames are held out): lower the hold-out rate")]
+    #[error("the scene has no training frames: all {frames} are held out, by the dataset's own test split (give it training frames) or by the hold-out spacing")]
     NoTrainingFrames { frames: usize },
     #[error(
         "frame {index} ({name}): the image is {image_width}×{image_height} but its camera is \

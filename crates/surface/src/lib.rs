@@ -130,11 +130,13 @@ fn io_err(path: &Path, e: std::io::Error) -> TrainError {
 
 /// Trains (or resumes) the surface on `scene` with an optional prior and writes the run folder.
 pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Result<SurfaceMetrics, TrainError> {
-    std::fs::create_dir_all(&opts.out).map_err(|e| io_err(&opts.out, e))?;
+    // The trainer checks the configuration, the scene and the prior first, so a refused run
+    // leaves the output folder as it was (a finished run's config.toml is not overwritten).
+    let mut trainer = Trainer::new(scene, opts.config.clone(), prior, opts.seed)?;
+    geom::create_dir_all(&opts.out).map_err(|e| io_err(&opts.out, e))?;
     let cfg_path = opts.out.join("config.toml");
     geom::write_atomic(&cfg_path, opts.config.to_toml().as_bytes()).map_err(|e| io_err(&cfg_path, e))?;
     let ckpt = opts.out.join("checkpoint.safetensors");
-    let mut trainer = Trainer::new(scene, opts.config.clone(), prior, opts.seed)?;
     if opts.resume && ckpt.exists() {
         trainer.load_checkpoint(&ckpt)?;
     }
@@ -198,7 +200,7 @@ pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Re
 fn evaluate(scene: &Scene, t: &Trainer, opts: &RunOptions) -> Result<f64, TrainError> {
     let renders = opts.out.join("renders");
     if opts.renders {
-        std::fs::create_dir_all(&renders).map_err(|e| io_err(&renders, e))?;
+        geom::create_dir_all(&renders).map_err(|e| io_err(&renders, e))?;
     }
     let mut psnrs = Vec::new();
     for &i in &scene.heldout {

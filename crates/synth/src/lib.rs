@@ -308,14 +308,14 @@ impl SynthScene {
 /// What went wrong writing a synthetic scene.
 #[derive(Debug, thiserror::Error)]
 pub enum SynthError {
-    #[error("{}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    #[error("{}: {cause}", path.display())]
+    Io { path: PathBuf, cause: std::io::Error },
     #[error(transparent)]
     Mesh(#[from] MeshIoError),
     #[error(transparent)]
     Data(#[from] data::DataError),
-    #[error("{}: cannot encode the scene description: {source}", path.display())]
-    Json { path: PathBuf, source: serde_json::Error },
+    #[error("{}: cannot encode the scene description: {cause}", path.display())]
+    Json { path: PathBuf, cause: serde_json::Error },
     #[error("{}: cannot use this mesh as the object: {reason}", path.display())]
     InvalidMesh { path: PathBuf, reason: String },
 }
@@ -388,7 +388,7 @@ struct SceneInfo<'a> {
 /// the scene is), the `transforms.json` format (with `rgb/`, `depth/` …) and, under
 /// `monosdf/`, the MonoSDF format.
 pub fn write(scene: &SynthScene, dir: &Path) -> Result<SynthSummary, SynthError> {
-    std::fs::create_dir_all(dir).map_err(|e| SynthError::Io { path: dir.to_path_buf(), source: e })?;
+    geom::create_dir_all(dir).map_err(|e| SynthError::Io { path: dir.to_path_buf(), cause: e })?;
     let mesh_path = dir.join("mesh_gt.ply");
     geom::ply::write(&mesh_path, &scene.mesh)?;
 
@@ -421,8 +421,8 @@ pub fn write(scene: &SynthScene, dir: &Path) -> Result<SynthSummary, SynthError>
         heldout: &ds.heldout,
     };
     let info_path = dir.join("scene.json");
-    let json = serde_json::to_vec_pretty(&info).map_err(|e| SynthError::Json { path: info_path.clone(), source: e })?;
-    geom::write_atomic(&info_path, &json).map_err(|e| SynthError::Io { path: info_path.clone(), source: e })?;
+    let json = serde_json::to_vec_pretty(&info).map_err(|e| SynthError::Json { path: info_path.clone(), cause: e })?;
+    geom::write_atomic(&info_path, &json).map_err(|e| SynthError::Io { path: info_path.clone(), cause: e })?;
 
     data::formats::transforms_json::write(&ds, dir)?;
     let monosdf_dir = dir.join("monosdf");

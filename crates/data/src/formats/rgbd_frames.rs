@@ -46,9 +46,18 @@ pub fn read(path: &Path) -> Result<Scene> {
 
     // Frame names carry the sequence when there are sequences, since numbers restart in each.
     let mut without_depth = Vec::new();
+    let mut without_pose = Vec::new();
     let mut intrinsics: Option<Intrinsics> = None;
     for dir in &dirs {
-        for stem in frame_stems(dir)? {
+        let stems = frame_stems(dir)?;
+        for p in super::list_dir(dir)? {
+            let Some(file) = p.file_name().and_then(|n| n.to_str()) else { continue };
+            let colour = file.strip_suffix(".color.png").or_else(|| file.strip_suffix(".color.jpg"));
+            if colour.is_some_and(|s| s.starts_with("frame-") && !stems.iter().any(|t| t == s)) {
+                without_pose.push(p.display().to_string());
+            }
+        }
+        for stem in stems {
             let name = match (in_sequences, dir.file_name()) {
                 (true, Some(seq)) => format!("{}_{stem}", seq.to_string_lossy()),
                 _ => stem.clone(),
@@ -84,6 +93,14 @@ pub fn read(path: &Path) -> Result<Scene> {
                 mask_path: None,
             });
         }
+    }
+    if !without_pose.is_empty() {
+        without_pose.sort();
+        scene.warnings.push(format!(
+            "{} colour images have no pose file (frame-N.pose.txt) and are left out: {}",
+            without_pose.len(),
+            name_list(&without_pose)
+        ));
     }
     if !without_depth.is_empty() && without_depth.len() < scene.frames.len() {
         scene.warnings.push(format!(
@@ -322,6 +339,17 @@ mod tests {
         std::fs::write(&bad, "1 0 0 nan\n0 1 0 0\n0 0 1 0\n0 0 0 1\n").unwrap();
         let err = read(tmp.path()).expect_err("NaN pose must fail").to_string();
         assert!(err.contains("frame-000010.pose.txt") && err.contains("non-finite"), "{err}");
+    }
+
+    #[test]
+    fn colour_image_without_pose_is_reported() {
+        let tmp = tempfile::tempdir().unwrap();
+        write_scene(tmp.path(), 3);
+        std::fs::remove_file(tmp.path().join("rgbd-frames").join("frame-000010.pose.txt")).unwrap();
+        let scene = read(tmp.path()).expect("the other frames load");
+        assert_eq!(scene.frames.len(), 2);
+        let w = scene.warnings.join("\n");
+        assert!(w.contains("no pose file") && w.contains("frame-000010.color"), "{w}");
     }
 
     #[test]

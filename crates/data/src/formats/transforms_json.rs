@@ -20,6 +20,9 @@ use serde_json::{Map, Value};
 use std::path::{Path, PathBuf};
 
 /// The split files of a folder, in the order they are read.
+/// The largest image side a frame's `w` / `h` may declare.
+const MAX_IMAGE_SIDE: f64 = 65535.0;
+
 const SPLIT_FILES: [(&str, Split); 4] = [
     ("transforms.json", Split::Train),
     ("transforms_train.json", Split::Train),
@@ -149,10 +152,29 @@ fn read_file(json_path: &Path, split: Split, scene: &mut Scene) -> Result<()> {
         let image_path = resolve_image_path(&base.join(file_path));
         let num = |k: &str| number(f, top, k, json_path, &name);
         let (w, h) = match (num("w")?, num("h")?) {
-            (Some(w), Some(h)) => (w as u32, h as u32),
+            (Some(w), Some(h)) => {
+                let size_ok = |v: f64| v >= 1.0 && v <= MAX_IMAGE_SIDE && v.fract() == 0.0;
+                if !size_ok(w) || !size_ok(h) {
+                    return Err(DataError::invalid(
+                        json_path,
+                        format!("frame {name}: image size {w}×{h} (w × h) is not a whole number of pixels in 1..={MAX_IMAGE_SIDE}"),
+                    ));
+                }
+                (w as u32, h as u32)
+            }
             _ => crate::image::image_size(&image_path)?,
         };
-        let fx = match (num("fl_x")?, num("camera_angle_x")?) {
+        // A field of view must lie strictly between 0 and π radians (180°).
+        let angle = |k: &str| -> Result<Option<f64>> {
+            match num(k)? {
+                Some(a) if !(a > 0.0 && a < std::f64::consts::PI) => Err(DataError::invalid(
+                    json_path,
+                    format!("frame {name}: '{k}' = {a} is not a field of view in radians (0 < angle < π)"),
+                )),
+                other => Ok(other),
+            }
+        };
+        let fx = match (num("fl_x")?, angle("camera_angle_x")?) {
             (Some(fx), _) => fx,
             (None, Some(a)) => 0.5 * w as f64 / (0.5 * a).tan(),
             (None, None) => {
@@ -162,7 +184,7 @@ fn read_file(json_path: &Path, split: Split, scene: &mut Scene) -> Result<()> {
                 ))
             }
         };
-        let fy = match (num("fl_y")?, num("camera_angle_y")?) {
+        let fy = match (num("fl_y")?, angle("camera_angle_y")?) {
             (Some(fy), _) => fy,
             (None, Some(a)) => 0.5 * h as f64 / (0.5 * a).tan(),
             (None, None) => fx,
@@ -192,9 +214,15 @@ fn read_file(json_path: &Path, split: Split, scene: &mut Scene) -> Result<()> {
             Some(dp) => Some(DepthSource {
                 path: resolve_image_path(&base.join(dp)),
                 encoding: DepthEncoding::Png16 {
-                    world_per_unit: number(f, top, "integer_depth_scale", json_path, &name)?
-                        .or(depth_scale)
-                        .unwrap_or(0.001),
+                    world_per_unit: match number(f, top, "integer_depth_scale", json_path, &name)?.or(depth_scale) {
+                        Some(v) if !(v > 0.0) => {
+                            return Err(DataError::invalid(
+                                json_path,
+                                format!("frame {name}: 'integer_depth_scale' = {v} must be positive (world units per depth integer)"),
+                            ))
+                        }
+                        v => v.unwrap_or(0.001),
+                    },
                 },
                 kind: DepthKind::Metric,
             }),
