@@ -182,6 +182,26 @@ pub struct Scene {
 }
 
 impl Scene {
+    /// A short identity of what a training run sees of this scene: the frame count, the
+    /// first camera's (downscaled) size, the held-out count and a hash of every frame's
+    /// camera, pose and split. A checkpoint stores it so a resume on other data or at
+    /// another downscale is refused instead of training a mixture.
+    pub fn fingerprint(&self) -> String {
+        // FNV-1a over the exact (round-trip) text of the cameras and poses.
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut eat = |text: String| {
+            for b in text.bytes() {
+                h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+            }
+        };
+        for f in &self.frames {
+            eat(format!("{:?}{:?}", f.intrinsics, f.pose));
+        }
+        eat(format!("{:?}", self.heldout));
+        let (w, h0) = self.frames.first().map_or((0, 0), |f| (f.intrinsics.width, f.intrinsics.height));
+        format!("{} frames of {w}×{h0}, {} held out, cameras {h:016x}", self.frames.len(), self.heldout.len())
+    }
+
     /// An empty scene of `format`, to be filled by a loader.
     pub fn empty(format: Format, source: PathBuf, source_convention: Convention) -> Self {
         Scene {

@@ -37,6 +37,55 @@ struct Entry {
     data_offsets: [usize; 2],
 }
 
+/// What a training run has done so far, kept in its checkpoints so that a resumed run
+/// reports the whole run's figures (time, throughput, last PSNR) and not only those of the
+/// process that finished it — one resumed from its last step would otherwise report 0 s
+/// and 0 rays/s. Checkpoints written before these keys load as zeros.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RunLedger {
+    /// Seconds spent training, over every process of the run.
+    pub train_seconds: f64,
+    /// Rays trained on.
+    pub rays: u64,
+    /// Samples evaluated (where the stage counts them).
+    pub samples: u64,
+    /// The latest (smoothed, where the stage smooths it) training PSNR.
+    pub psnr: f64,
+}
+
+impl RunLedger {
+    const KEYS: [&'static str; 4] = ["ledger.train_seconds", "ledger.rays", "ledger.samples", "ledger.psnr"];
+
+    /// Writes the ledger into `t`'s metadata.
+    pub fn write(&self, t: &mut Tensors) {
+        let values =
+            [self.train_seconds.to_string(), self.rays.to_string(), self.samples.to_string(), self.psnr.to_string()];
+        for (k, v) in Self::KEYS.iter().zip(values) {
+            t.metadata.insert((*k).into(), v);
+        }
+    }
+
+    /// Reads a ledger written by [`RunLedger::write`]; absent keys read as 0, a key that is
+    /// not a number is an error naming the file.
+    pub fn read(t: &Tensors, path: &Path) -> Result<Self, CheckpointError> {
+        fn get<T: std::str::FromStr + Default>(t: &Tensors, k: &str, path: &Path) -> Result<T, CheckpointError> {
+            match t.metadata.get(k) {
+                None => Ok(T::default()),
+                Some(v) => v.parse().map_err(|_| CheckpointError::Invalid {
+                    path: path.into(),
+                    msg: format!("'{k}' is not a number: {v}"),
+                }),
+            }
+        }
+        Ok(RunLedger {
+            train_seconds: get(t, Self::KEYS[0], path)?,
+            rays: get(t, Self::KEYS[1], path)?,
+            samples: get(t, Self::KEYS[2], path)?,
+            psnr: get(t, Self::KEYS[3], path)?,
+        })
+    }
+}
+
 impl Tensors {
     pub fn insert(&mut self, name: &str, shape: Vec<usize>, data: Vec<f32>) {
         self.tensors.insert(name.to_string(), Tensor { shape, data });

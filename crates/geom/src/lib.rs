@@ -60,6 +60,26 @@ pub fn create_dir_all(path: &std::path::Path) -> std::io::Result<()> {
     std::fs::create_dir_all(path)
 }
 
+/// Removes the temporary files [`write_atomic`] leaves in `dir` when its process is killed
+/// between writing and renaming (`.NAME.PID.tmp`), where that process is known to be gone
+/// (no `/proc/PID`; where the system has no `/proc`, nothing is removed). Best effort:
+/// errors are ignored, the outputs themselves are never touched.
+pub fn remove_stale_temporaries(dir: &std::path::Path) {
+    let proc = std::path::Path::new("/proc");
+    if !proc.is_dir() {
+        return;
+    }
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some(stem) = name.strip_prefix('.').and_then(|n| n.strip_suffix(".tmp")) else { continue };
+        let Some((_, pid)) = stem.rsplit_once('.') else { continue };
+        if pid.parse::<u32>().is_ok() && pid != std::process::id().to_string() && !proc.join(pid).exists() {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
 /// Writes `bytes` to `path` atomically: to a temporary file in the same folder, then
 /// renamed over the target, so a crash never leaves a half-written output.
 pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
@@ -77,4 +97,29 @@ pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()>
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn stale_temporaries_go_and_everything_else_stays() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path();
+        // A process id far above any the system hands out is gone for sure.
+        let stale = p.join(".checkpoint.safetensors.4000000000.tmp");
+        let mine = p.join(format!(".prior.safetensors.{}.tmp", std::process::id()));
+        let output = p.join("metrics.json");
+        let other = p.join(".notes.tmp");
+        for f in [&stale, &mine, &output, &other] {
+            std::fs::write(f, b"x").unwrap();
+        }
+        super::remove_stale_temporaries(p);
+        if std::path::Path::new("/proc").is_dir() {
+            assert!(!stale.exists(), "the dead process's temporary is removed");
+        }
+        assert!(mine.exists() && output.exists() && other.exists());
+        // A file given where a folder is wanted is named as such.
+        let e = super::create_dir_all(&output).unwrap_err().to_string();
+        assert!(e.contains("not a folder"), "{e}");
+    }
 }

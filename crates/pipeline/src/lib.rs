@@ -191,6 +191,15 @@ pub(crate) fn finished_prior(
         prior::run::run(scene, &ro)?;
     } else if !quiet {
         eprintln!("prior: finished output found in {}, not trained again", dir.display());
+        // Kept as it is, as the surface is: say so where it was made with another
+        // configuration than the one this call asks for.
+        let stored = std::fs::read_to_string(dir.join("config.toml")).unwrap_or_default();
+        if stored != config.to_toml() {
+            eprintln!(
+                "prior: note: it was trained with its own configuration (its config.toml), not the one asked for now; remove {} to train it again",
+                dir.display()
+            );
+        }
     }
     let file = dir.join("prior.safetensors");
     prior::Prior::load(&file).with_context(|| format!("loading {}", file.display()))

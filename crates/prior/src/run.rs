@@ -67,15 +67,17 @@ pub fn run(scene: &Scene, opts: &RunOptions) -> Result<PriorMetrics, TrainError>
     // the output folder as it was (a finished run's config.toml is not overwritten).
     let mut trainer = Trainer::new(scene, opts.config.clone(), opts.seed)?;
     geom::create_dir_all(&opts.out).map_err(|e| io_err(&opts.out, e))?;
+    geom::remove_stale_temporaries(&opts.out);
     let ckpt = opts.out.join("checkpoint.safetensors");
-    let cfg_path = opts.out.join("config.toml");
-    geom::write_atomic(&cfg_path, opts.config.to_toml().as_bytes()).map_err(|e| io_err(&cfg_path, e))?;
     if opts.resume && ckpt.is_file() {
         trainer.load_checkpoint(&ckpt)?;
         if !opts.quiet {
             eprintln!("resumed from {} at step {}", ckpt.display(), trainer.step);
         }
     }
+    // Written once the checkpoint (if any) has been accepted, so it always describes it.
+    let cfg_path = opts.out.join("config.toml");
+    geom::write_atomic(&cfg_path, opts.config.to_toml().as_bytes()).map_err(|e| io_err(&cfg_path, e))?;
     let total = opts.config.iterations;
     let log_path = opts.out.join("log.jsonl");
     let mut log =
@@ -85,13 +87,19 @@ pub fn run(scene: &Scene, opts: &RunOptions) -> Result<PriorMetrics, TrainError>
         progress = progress.quiet();
     }
     let start = Instant::now();
-    let (mut samples, mut last_psnr) = (0u64, 0.0f64);
-    let mut psnr_avg = 0.0f64;
+    // The figures of the run before this process (zero unless resumed).
+    let before = trainer.ledger;
+    let (mut samples, mut psnr_avg) = (0u64, before.psnr);
+    let ledger_now = |t: &Trainer, samples: u64, psnr: f64| engine::checkpoint::RunLedger {
+        train_seconds: before.train_seconds + start.elapsed().as_secs_f64(),
+        rays: before.rays + t.rays_done,
+        samples: before.samples + samples,
+        psnr,
+    };
     while trainer.step < total {
         let l = trainer.train_step()?;
         samples += l.samples as u64;
         psnr_avg = if psnr_avg == 0.0 { l.psnr as f64 } else { 0.95 * psnr_avg + 0.05 * l.psnr as f64 };
-        last_psnr = psnr_avg;
         if l.step % 50 == 0 || l.step == total {
             let line = serde_json::to_string(&l).unwrap_or_default();
             writeln!(log, "{line}").map_err(|e| io_err(&log_path, e))?;
@@ -106,28 +114,23 @@ pub fn run(scene: &Scene, opts: &RunOptions) -> Result<PriorMetrics, TrainError>
             ],
         );
         if opts.checkpoint_every > 0 && trainer.step % opts.checkpoint_every == 0 && trainer.step < total {
+            trainer.ledger = ledger_now(&trainer, samples, psnr_avg);
             trainer.save_checkpoint(&ckpt)?;
         }
     }
-    let train_seconds = start.elapsed().as_secs_f64();
+    trainer.ledger = ledger_now(&trainer, samples, psnr_avg);
     trainer.save_checkpoint(&ckpt)?;
     let prior_path = opts.out.join("prior.safetensors");
     trainer.prior().save(&prior_path)?;
-    let metrics = evaluate(scene, &trainer, opts, train_seconds, samples, last_psnr)?;
+    let metrics = evaluate(scene, &trainer, opts)?;
     let mpath = opts.out.join("metrics.json");
     let text = serde_json::to_string_pretty(&metrics).unwrap_or_default();
     geom::write_atomic(&mpath, text.as_bytes()).map_err(|e| io_err(&mpath, e))?;
     Ok(metrics)
 }
 
-fn evaluate(
-    scene: &Scene,
-    t: &Trainer,
-    opts: &RunOptions,
-    train_seconds: f64,
-    samples: u64,
-    last_psnr: f64,
-) -> Result<PriorMetrics, TrainError> {
+fn evaluate(scene: &Scene, t: &Trainer, opts: &RunOptions) -> Result<PriorMetrics, TrainError> {
+    let engine::checkpoint::RunLedger { train_seconds, rays, samples, psnr: last_psnr } = t.ledger;
     let mut psnrs = Vec::new();
     let mut ssims = Vec::new();
     let mut depth_err = Vec::new();
@@ -202,7 +205,7 @@ fn evaluate(
         depth_median_abs_error_plain: dplain,
         iterations: t.step,
         train_seconds,
-        rays_per_s: t.rays_done as f64 / train_seconds.max(1e-9),
+        rays_per_s: rays as f64 / train_seconds.max(1e-9),
         samples_per_s: samples as f64 / train_seconds.max(1e-9),
         heldout_views: scene.heldout.len(),
         final_train_psnr: last_psnr,

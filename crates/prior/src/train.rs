@@ -101,6 +101,9 @@ pub struct Trainer<'a> {
     background: [f32; 3],
     /// Rays processed since this trainer was created (for the rate).
     pub rays_done: u64,
+    /// The run's figures so far, kept in the checkpoint (updated by the caller before
+    /// each save; see [`engine::checkpoint::RunLedger`]).
+    pub ledger: engine::checkpoint::RunLedger,
 }
 
 fn bbox32(b: &geom::Aabb) -> Aabb32 {
@@ -166,6 +169,7 @@ impl<'a> Trainer<'a> {
             march_step,
             background,
             rays_done: 0,
+            ledger: Default::default(),
             config,
         })
     }
@@ -631,6 +635,7 @@ impl<'a> Trainer<'a> {
         let f = &self.field;
         f.write_tensors(&mut t);
         t.insert_adam_moments(&self.opt);
+        self.ledger.write(&mut t);
         let meta = [
             ("step", self.step.to_string()),
             ("upsamples_done", self.upsamples_done.to_string()),
@@ -644,6 +649,7 @@ impl<'a> Trainer<'a> {
             ("field_config", serde_json::to_string(&f.config).unwrap_or_default()),
             ("config", self.config.to_toml()),
             ("march_step", self.march_step.to_string()),
+            ("scene", self.sampler.scene().fingerprint()),
         ];
         for (k, v) in meta {
             t.metadata.insert(k.into(), v);
@@ -671,6 +677,15 @@ impl<'a> Trainer<'a> {
                 path.display()
             )));
         }
+        if let Some(made_on) = t.metadata.get("scene") {
+            let this = self.sampler.scene().fingerprint();
+            if *made_on != this {
+                return Err(TrainError::Invalid(format!(
+                    "{}: the checkpoint was made on another scene or at another downscale ({made_on}; this one: {this}); remove it or resume on the same data",
+                    path.display()
+                )));
+            }
+        }
         let fc: FieldConfig = serde_json::from_str(&meta("field_config")?).map_err(|e| bad(e.to_string()))?;
         let bbox: geom::Aabb = serde_json::from_str(&meta("bbox")?).map_err(|e| bad(e.to_string()))?;
         let mut field = RadianceField::new(fc, bbox, 0);
@@ -687,6 +702,7 @@ impl<'a> Trainer<'a> {
         for (i, o) in self.opt.iter_mut().enumerate() {
             o.step = *steps.get(i).ok_or_else(|| bad("bad 'adam_steps'".into()))?;
         }
+        self.ledger = engine::checkpoint::RunLedger::read(&t, path)?;
         self.occupancy = match t.metadata.get("occupancy") {
             Some(text) => Some(serde_json::from_str(text).map_err(|e| bad(format!("bad occupancy grid: {e}")))?),
             None => None,

@@ -76,6 +76,18 @@ fn resume_continues_where_it_stopped() {
     let mut c = Trainer::new(&scene, other, 0).unwrap();
     let e = c.load_checkpoint(&ckpt).expect_err("different configuration").to_string();
     assert!(e.contains("checkpoint.safetensors") && e.contains("different configuration"), "{e}");
+    // So is one made on other data (here the held-out split differs).
+    let mut moved = scene.clone();
+    moved.heldout = vec![1];
+    let mut d = Trainer::new(&moved, cfg.clone(), 0).unwrap();
+    let e = d.load_checkpoint(&ckpt).expect_err("another scene").to_string();
+    assert!(e.contains("checkpoint.safetensors") && e.contains("another scene"), "{e}");
+    // The run's figures travel with the checkpoint.
+    a.ledger = engine::checkpoint::RunLedger { train_seconds: 12.5, rays: 4096, samples: 99_000, psnr: 21.25 };
+    a.save_checkpoint(&ckpt).unwrap();
+    let mut e2 = Trainer::new(&scene, cfg, 0).unwrap();
+    e2.load_checkpoint(&ckpt).unwrap();
+    assert_eq!(e2.ledger, a.ledger);
 }
 
 /// Depth supervision (`depth_weight`) on a scene with metric depth: the term covers every

@@ -134,12 +134,14 @@ pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Re
     // leaves the output folder as it was (a finished run's config.toml is not overwritten).
     let mut trainer = Trainer::new(scene, opts.config.clone(), prior, opts.seed)?;
     geom::create_dir_all(&opts.out).map_err(|e| io_err(&opts.out, e))?;
-    let cfg_path = opts.out.join("config.toml");
-    geom::write_atomic(&cfg_path, opts.config.to_toml().as_bytes()).map_err(|e| io_err(&cfg_path, e))?;
+    geom::remove_stale_temporaries(&opts.out);
     let ckpt = opts.out.join("checkpoint.safetensors");
     if opts.resume && ckpt.exists() {
         trainer.load_checkpoint(&ckpt)?;
     }
+    // Written once the checkpoint (if any) has been accepted, so it always describes it.
+    let cfg_path = opts.out.join("config.toml");
+    geom::write_atomic(&cfg_path, opts.config.to_toml().as_bytes()).map_err(|e| io_err(&cfg_path, e))?;
     let log_path = opts.out.join("log.jsonl");
     let mut log =
         std::fs::OpenOptions::new().create(true).append(true).open(&log_path).map_err(|e| io_err(&log_path, e))?;
@@ -150,9 +152,17 @@ pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Re
     }
     let start = Instant::now();
     let start_rays = trainer.rays_done;
-    let mut last = StepLog::default();
+    // The figures of the run before this process (zero unless resumed).
+    let before = trainer.ledger;
+    let ledger_now = |t: &Trainer| engine::checkpoint::RunLedger {
+        train_seconds: before.train_seconds + start.elapsed().as_secs_f64(),
+        rays: before.rays + (t.rays_done - start_rays),
+        samples: 0,
+        psnr: t.last.psnr as f64,
+    };
     while trainer.step < total {
-        last = trainer.train_step()?;
+        let last = trainer.train_step()?;
+        trainer.last = last;
         bar.update(
             trainer.step,
             (trainer.rays_done - start_rays) as f64,
@@ -168,10 +178,12 @@ pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Re
             writeln!(log, "{line}").map_err(|e| io_err(&log_path, e))?;
         }
         if trainer.step % opts.checkpoint_every.max(1) == 0 && trainer.step < total {
+            trainer.ledger = ledger_now(&trainer);
             trainer.save_checkpoint(&ckpt)?;
         }
     }
-    let train_seconds = start.elapsed().as_secs_f64();
+    trainer.ledger = ledger_now(&trainer);
+    let train_seconds = trainer.ledger.train_seconds;
     trainer.save_checkpoint(&ckpt)?;
     let model = opts.out.join("model.safetensors");
     save_model(&trainer.field, &scene.normalization, &model)?;
@@ -183,10 +195,10 @@ pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Re
         heldout_psnr,
         iterations: trainer.step,
         train_seconds,
-        rays_per_s: (trainer.rays_done - start_rays) as f64 / train_seconds.max(1e-9),
+        rays_per_s: trainer.ledger.rays as f64 / train_seconds.max(1e-9),
         with_prior: prior.is_some(),
         learned_background: trainer.field.environment.is_some(),
-        final_terms: last,
+        final_terms: trainer.last,
         mesh_vertices: m.vertices.len(),
         mesh_faces: m.faces.len(),
     };

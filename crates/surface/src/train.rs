@@ -49,7 +49,8 @@ pub enum TrainError {
 }
 
 /// Loss terms of one step (unweighted means, and the weights in force).
-#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct StepLog {
     pub step: usize,
     pub loss: f32,
@@ -98,6 +99,12 @@ pub struct Trainer<'a> {
     rng: Rng,
     background: [f32; 3],
     pub rays_done: u64,
+    /// The run's figures so far, kept in the checkpoint (updated by the caller before
+    /// each save; see [`engine::checkpoint::RunLedger`]).
+    pub ledger: engine::checkpoint::RunLedger,
+    /// The last step's terms, kept in the checkpoint so a run resumed at its last step
+    /// still reports them.
+    pub last: StepLog,
     /// Learning-rate multiplier (halved at each roll-back).
     pub lr_scale: f32,
     good: Option<(SdfField, [Adam; 5])>,
@@ -256,6 +263,8 @@ impl<'a> Trainer<'a> {
             rng: Rng::new(seed ^ 0x5DF),
             background: RenderOptions::background_of(scene.background),
             rays_done: 0,
+            ledger: Default::default(),
+            last: StepLog::default(),
             lr_scale: 1.0,
             good,
             config,
@@ -1405,6 +1414,10 @@ impl<'a> Trainer<'a> {
         t.metadata.insert("rng".into(), self.rng.state().to_string());
         t.metadata.insert("lr_scale".into(), self.lr_scale.to_string());
         t.metadata.insert("config".into(), self.config.to_toml());
+        t.metadata.insert("scene".into(), self.scene().fingerprint());
+        t.metadata.insert("with_prior".into(), self.prior.is_some().to_string());
+        t.metadata.insert("last_step".into(), serde_json::to_string(&self.last).unwrap_or_default());
+        self.ledger.write(&mut t);
         t.save(path)?;
         Ok(())
     }
@@ -1420,11 +1433,38 @@ impl<'a> Trainer<'a> {
                 .ok_or_else(|| TrainError::Invalid(format!("{}: checkpoint lacks '{k}'", path.display())))
         };
         let bad = |k: &str| TrainError::Invalid(format!("{}: checkpoint field '{k}' is not a number", path.display()));
+        // What the checkpoint was made with must be what this run is asked to do (older
+        // checkpoints lack the scene and prior keys and are not checked on those).
+        let refuse = |what: String| {
+            TrainError::Invalid(format!(
+                "{}: the checkpoint was made with {what}; remove it or run with the same options",
+                path.display()
+            ))
+        };
+        let cfg = SurfaceConfig::from_toml(&meta("config")?, "checkpoint config").map_err(TrainError::Invalid)?;
+        if cfg != self.config {
+            return Err(refuse("a different configuration".into()));
+        }
+        if let Some(made_on) = t.metadata.get("scene") {
+            let this = self.scene().fingerprint();
+            if *made_on != this {
+                return Err(refuse(format!("another scene or downscale ({made_on}; this one: {this})")));
+            }
+        }
+        if let Some(w) = t.metadata.get("with_prior") {
+            if *w != self.prior.is_some().to_string() {
+                return Err(refuse(if self.prior.is_some() { "no prior".into() } else { "a prior".into() }));
+            }
+        }
         self.step = meta("step")?.parse().map_err(|_| bad("step"))?;
         self.rng = Rng::from_state(meta("rng")?.parse().map_err(|_| bad("rng"))?);
         self.lr_scale = meta("lr_scale")?.parse().map_err(|_| bad("lr_scale"))?;
         self.opt = adams(&self.field, &self.config, self.step, self.lr_scale);
         t.read_adam_moments(&mut self.opt, path)?;
+        self.ledger = engine::checkpoint::RunLedger::read(&t, path)?;
+        if let Some(text) = t.metadata.get("last_step") {
+            self.last = serde_json::from_str(text).map_err(|_| bad("last_step"))?;
+        }
         self.set_active_levels();
         self.good = Some((self.field.clone(), self.opt.clone()));
         Ok(())

@@ -106,6 +106,27 @@ fn resume_continues_exactly() {
     assert_eq!(a.field.encoder.params(), b.field.encoder.params());
     assert_eq!(a.field.sdf_mlp.params, b.field.sdf_mlp.params);
     assert_eq!(a.field.log_s, b.field.log_s);
+    // A checkpoint is refused for another configuration, other data or a prior it was not
+    // made with, each named; the run's figures and last terms travel with it.
+    let refused = |t: &mut Trainer, what: &str| {
+        let e = t.load_checkpoint(&ckpt).expect_err(what).to_string();
+        assert!(e.contains("checkpoint.safetensors") && e.contains(what), "{e}");
+    };
+    let mut other = tiny_config(20);
+    other.lr_grid *= 2.0;
+    refused(&mut Trainer::new(&scene, other, None, 2).unwrap(), "a different configuration");
+    let mut moved = scene.clone();
+    moved.heldout = vec![1];
+    refused(&mut Trainer::new(&moved, tiny_config(20), None, 2).unwrap(), "another scene");
+    let prior = tiny_prior(&scene);
+    refused(&mut Trainer::new(&scene, tiny_config(20), Some(&prior), 2).unwrap(), "no prior");
+    a.ledger = engine::checkpoint::RunLedger { train_seconds: 3.5, rays: 2048, samples: 0, psnr: 18.5 };
+    a.last = surface::StepLog { step: 7, loss: 0.5, psnr: 18.5, ..Default::default() };
+    a.save_checkpoint(&ckpt).unwrap();
+    let mut c = Trainer::new(&scene, tiny_config(20), None, 2).unwrap();
+    c.load_checkpoint(&ckpt).unwrap();
+    assert_eq!(c.ledger, a.ledger);
+    assert_eq!((c.last.step, c.last.loss), (a.last.step, a.last.loss));
 }
 
 #[test]
