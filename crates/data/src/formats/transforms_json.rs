@@ -153,7 +153,7 @@ fn read_file(json_path: &Path, split: Split, scene: &mut Scene) -> Result<()> {
         let num = |k: &str| number(f, top, k, json_path, &name);
         let (w, h) = match (num("w")?, num("h")?) {
             (Some(w), Some(h)) => {
-                let size_ok = |v: f64| v >= 1.0 && v <= MAX_IMAGE_SIDE && v.fract() == 0.0;
+                let size_ok = |v: f64| (1.0..=MAX_IMAGE_SIDE).contains(&v) && v.fract() == 0.0;
                 if !size_ok(w) || !size_ok(h) {
                     return Err(DataError::invalid(
                         json_path,
