@@ -53,20 +53,15 @@ pub fn finish(scene: &mut Scene, opts: &LoadOptions) -> Result<()> {
         return Err(DataError::invalid(&scene.source, "the downscale factor must be at least 1 (1 = full resolution)"));
     }
     let factor = opts.downscale;
-    for f in &scene.frames {
-        let k = &f.intrinsics;
-        if k.width < factor || k.height < factor {
-            return Err(DataError::invalid(
-                &f.image_path,
-                format!(
-                    "a downscale of {factor} leaves no whole pixel of this {}×{} image (frame {}): use at most {}",
-                    k.width,
-                    k.height,
-                    f.name,
-                    k.width.min(k.height)
-                ),
-            ));
-        }
+    let most = scene.frames.iter().map(|f| f.intrinsics.width.min(f.intrinsics.height)).min().unwrap_or(0);
+    if let Some(f) = scene.frames.iter().find(|f| f.intrinsics.width < factor || f.intrinsics.height < factor) {
+        return Err(DataError::invalid(
+            &f.image_path,
+            format!(
+                "a downscale of {factor} leaves no whole pixel of this {}×{} image (frame {}): use at most {most}",
+                f.intrinsics.width, f.intrinsics.height, f.name
+            ),
+        ));
     }
     for f in &mut scene.frames {
         f.intrinsics = f.intrinsics.downscaled(factor);

@@ -187,17 +187,27 @@ impl Scene {
     /// camera, pose and split. A checkpoint stores it so a resume on other data or at
     /// another downscale is refused instead of training a mixture.
     pub fn fingerprint(&self) -> String {
-        // FNV-1a over the exact (round-trip) text of the cameras and poses.
+        // FNV-1a over the bits of every camera's numbers, pose and split.
         let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        let mut eat = |text: String| {
-            for b in text.bytes() {
+        let mut eat = |v: u64| {
+            for b in v.to_le_bytes() {
                 h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
             }
         };
         for f in &self.frames {
-            eat(format!("{:?}{:?}", f.intrinsics, f.pose));
+            let k = &f.intrinsics;
+            let d = &k.distortion;
+            for v in [k.fx, k.fy, k.cx, k.cy, d.k1, d.k2, d.p1, d.p2, d.k3] {
+                eat(v.to_bits());
+            }
+            eat(((k.width as u64) << 32) | k.height as u64);
+            for v in f.pose.rotation.to_cols_array().into_iter().chain(f.pose.translation.to_array()) {
+                eat(v.to_bits());
+            }
         }
-        eat(format!("{:?}", self.heldout));
+        for &i in &self.heldout {
+            eat(i as u64);
+        }
         let (w, h0) = self.frames.first().map_or((0, 0), |f| (f.intrinsics.width, f.intrinsics.height));
         format!("{} frames of {w}×{h0}, {} held out, cameras {h:016x}", self.frames.len(), self.heldout.len())
     }

@@ -60,10 +60,15 @@ pub fn create_dir_all(path: &std::path::Path) -> std::io::Result<()> {
     std::fs::create_dir_all(path)
 }
 
+/// How long a temporary must have been left unwritten before it counts as stale.
+pub const STALE_AFTER: std::time::Duration = std::time::Duration::from_secs(600);
+
 /// Removes the temporary files [`write_atomic`] leaves in `dir` when its process is killed
 /// between writing and renaming (`.NAME.PID.tmp`), where that process is known to be gone
-/// (no `/proc/PID`; where the system has no `/proc`, nothing is removed). Best effort:
-/// errors are ignored, the outputs themselves are never touched.
+/// (no `/proc/PID`; where the system has no `/proc`, nothing is removed) and the file has
+/// not been written for [`STALE_AFTER`] (a writer on another machine sharing the folder
+/// is not in this `/proc`). Best effort: errors are ignored, the outputs themselves are
+/// never touched.
 pub fn remove_stale_temporaries(dir: &std::path::Path) {
     let proc = std::path::Path::new("/proc");
     if !proc.is_dir() {
@@ -74,7 +79,8 @@ pub fn remove_stale_temporaries(dir: &std::path::Path) {
         let name = e.file_name().to_string_lossy().into_owned();
         let Some(stem) = name.strip_prefix('.').and_then(|n| n.strip_suffix(".tmp")) else { continue };
         let Some((_, pid)) = stem.rsplit_once('.') else { continue };
-        if pid.parse::<u32>().is_ok() && pid != std::process::id().to_string() && !proc.join(pid).exists() {
+        let old = e.metadata().and_then(|m| m.modified()).ok().and_then(|t| t.elapsed().ok()) >= Some(STALE_AFTER);
+        if old && pid.parse::<u32>().is_ok() && pid != std::process::id().to_string() && !proc.join(pid).exists() {
             let _ = std::fs::remove_file(e.path());
         }
     }
@@ -110,10 +116,16 @@ mod tests {
         let mine = p.join(format!(".prior.safetensors.{}.tmp", std::process::id()));
         let output = p.join("metrics.json");
         let other = p.join(".notes.tmp");
-        for f in [&stale, &mine, &output, &other] {
+        let fresh = p.join(".mesh.ply.4000000001.tmp");
+        for f in [&stale, &mine, &output, &other, &fresh] {
             std::fs::write(f, b"x").unwrap();
         }
+        let long_ago = std::time::SystemTime::now() - 2 * super::STALE_AFTER;
+        for f in [&stale, &mine, &output, &other] {
+            std::fs::File::options().write(true).open(f).unwrap().set_modified(long_ago).unwrap();
+        }
         super::remove_stale_temporaries(p);
+        assert!(fresh.exists(), "a recent temporary may be a live writer's elsewhere");
         if std::path::Path::new("/proc").is_dir() {
             assert!(!stale.exists(), "the dead process's temporary is removed");
         }

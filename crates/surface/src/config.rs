@@ -247,6 +247,19 @@ impl SurfaceConfig {
         if rates.iter().any(|v| !v.is_finite() || *v < 0.0) {
             return Err("learning rates and loss weights must be finite and ≥ 0".into());
         }
+        let other = [
+            ("lr_min_factor", self.lr_min_factor),
+            ("prior_final_factor", self.prior_final_factor),
+            ("sigma_occupied_alpha", self.sigma_occupied_alpha),
+            ("sigma_empty_alpha", self.sigma_empty_alpha),
+            ("init_radius", self.init_radius),
+            ("s_floor_final", self.s_floor_final),
+            ("camera_free_space", self.camera_free_space),
+            ("camera_free_space_margin", self.camera_free_space_margin),
+        ];
+        if let Some((name, v)) = other.iter().find(|(_, v)| !v.is_finite() || *v < 0.0) {
+            return Err(format!("{name} must be finite and ≥ 0, got {v}"));
+        }
         if !(0.0..=1.0).contains(&self.warmup)
             || !(0.0..=1.0).contains(&self.coarse_to_fine_until)
             || !(0.0..=1.0).contains(&self.curvature_until)

@@ -162,7 +162,10 @@ pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Re
     };
     while trainer.step < total {
         let last = trainer.train_step()?;
-        trainer.last = last;
+        // A rolled-back step's terms are not finite: the last good one is what is reported.
+        if !last.rolled_back {
+            trainer.last = last;
+        }
         bar.update(
             trainer.step,
             (trainer.rays_done - start_rays) as f64,

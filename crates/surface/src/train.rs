@@ -1425,7 +1425,6 @@ impl<'a> Trainer<'a> {
     /// Restores a state written by [`Trainer::save_checkpoint`].
     pub fn load_checkpoint(&mut self, path: &Path) -> Result<(), TrainError> {
         let t = Tensors::load(path)?;
-        self.field.read_tensors(&t, path)?;
         let meta = |k: &str| {
             t.metadata
                 .get(k)
@@ -1441,7 +1440,8 @@ impl<'a> Trainer<'a> {
                 path.display()
             ))
         };
-        let cfg = SurfaceConfig::from_toml(&meta("config")?, "checkpoint config").map_err(TrainError::Invalid)?;
+        let cfg = SurfaceConfig::from_toml(&meta("config")?, &format!("{}: checkpoint config", path.display()))
+            .map_err(TrainError::Invalid)?;
         if cfg != self.config {
             return Err(refuse("a different configuration".into()));
         }
@@ -1456,15 +1456,15 @@ impl<'a> Trainer<'a> {
                 return Err(refuse(if self.prior.is_some() { "no prior".into() } else { "a prior".into() }));
             }
         }
+        self.field.read_tensors(&t, path)?;
         self.step = meta("step")?.parse().map_err(|_| bad("step"))?;
         self.rng = Rng::from_state(meta("rng")?.parse().map_err(|_| bad("rng"))?);
         self.lr_scale = meta("lr_scale")?.parse().map_err(|_| bad("lr_scale"))?;
         self.opt = adams(&self.field, &self.config, self.step, self.lr_scale);
         t.read_adam_moments(&mut self.opt, path)?;
         self.ledger = engine::checkpoint::RunLedger::read(&t, path)?;
-        if let Some(text) = t.metadata.get("last_step") {
-            self.last = serde_json::from_str(text).map_err(|_| bad("last_step"))?;
-        }
+        // Only reported, never trained on: an unreadable record reads as empty.
+        self.last = t.metadata.get("last_step").and_then(|text| serde_json::from_str(text).ok()).unwrap_or_default();
         self.set_active_levels();
         self.good = Some((self.field.clone(), self.opt.clone()));
         Ok(())

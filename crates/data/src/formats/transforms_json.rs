@@ -19,10 +19,10 @@ use geom::{Convention, Distortion, Intrinsics};
 use serde_json::{Map, Value};
 use std::path::{Path, PathBuf};
 
-/// The split files of a folder, in the order they are read.
 /// The largest image side a frame's `w` / `h` may declare.
 const MAX_IMAGE_SIDE: f64 = 65535.0;
 
+/// The split files of a folder, in the order they are read.
 const SPLIT_FILES: [(&str, Split); 4] = [
     ("transforms.json", Split::Train),
     ("transforms_train.json", Split::Train),
