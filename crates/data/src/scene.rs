@@ -212,6 +212,14 @@ impl Scene {
         format!("{} frames of {w}×{h0}, {} held out, cameras {h:016x}", self.frames.len(), self.heldout.len())
     }
 
+    /// `None` when a checkpoint's stored fingerprint (`None` for checkpoints older than
+    /// fingerprints) matches this scene's [`Scene::fingerprint`], else both, in words, for
+    /// the refusal to name.
+    pub fn fingerprint_mismatch(&self, stored: Option<&str>) -> Option<String> {
+        let this = self.fingerprint();
+        stored.filter(|s| *s != this).map(|s| format!("{s}; this one: {this}"))
+    }
+
     /// An empty scene of `format`, to be filled by a loader.
     pub fn empty(format: Format, source: PathBuf, source_convention: Convention) -> Self {
         Scene {

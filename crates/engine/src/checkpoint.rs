@@ -56,6 +56,17 @@ pub struct RunLedger {
 impl RunLedger {
     const KEYS: [&'static str; 4] = ["ledger.train_seconds", "ledger.rays", "ledger.samples", "ledger.psnr"];
 
+    /// This ledger (the run before the current process) continued by what the current
+    /// process has done: `seconds` of training, `rays`, `samples`, and the latest `psnr`.
+    pub fn continued(&self, seconds: f64, rays: u64, samples: u64, psnr: f64) -> RunLedger {
+        RunLedger {
+            train_seconds: self.train_seconds + seconds,
+            rays: self.rays + rays,
+            samples: self.samples + samples,
+            psnr,
+        }
+    }
+
     /// Writes the ledger into `t`'s metadata.
     pub fn write(&self, t: &mut Tensors) {
         let values =

@@ -90,11 +90,8 @@ pub fn run(scene: &Scene, opts: &RunOptions) -> Result<PriorMetrics, TrainError>
     // The figures of the run before this process (zero unless resumed).
     let before = trainer.ledger;
     let (mut samples, mut psnr_avg) = (0u64, before.psnr);
-    let ledger_now = |t: &Trainer, samples: u64, psnr: f64| engine::checkpoint::RunLedger {
-        train_seconds: before.train_seconds + start.elapsed().as_secs_f64(),
-        rays: before.rays + t.rays_done,
-        samples: before.samples + samples,
-        psnr,
+    let ledger_now = |t: &Trainer, samples: u64, psnr: f64| {
+        before.continued(start.elapsed().as_secs_f64(), t.rays_done, samples, psnr)
     };
     while trainer.step < total {
         let l = trainer.train_step()?;

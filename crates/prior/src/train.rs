@@ -677,14 +677,11 @@ impl<'a> Trainer<'a> {
                 path.display()
             )));
         }
-        if let Some(made_on) = t.metadata.get("scene") {
-            let this = self.sampler.scene().fingerprint();
-            if *made_on != this {
-                return Err(TrainError::Invalid(format!(
-                    "{}: the checkpoint was made on another scene or at another downscale ({made_on}; this one: {this}); remove it or resume on the same data",
-                    path.display()
-                )));
-            }
+        if let Some(both) = self.sampler.scene().fingerprint_mismatch(t.metadata.get("scene").map(String::as_str)) {
+            return Err(TrainError::Invalid(format!(
+                "{}: the checkpoint was made on another scene or at another downscale ({both}); remove it or resume on the same data",
+                path.display()
+            )));
         }
         let fc: FieldConfig = serde_json::from_str(&meta("field_config")?).map_err(|e| bad(e.to_string()))?;
         let bbox: geom::Aabb = serde_json::from_str(&meta("bbox")?).map_err(|e| bad(e.to_string()))?;

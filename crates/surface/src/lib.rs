@@ -154,12 +154,8 @@ pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Re
     let start_rays = trainer.rays_done;
     // The figures of the run before this process (zero unless resumed).
     let before = trainer.ledger;
-    let ledger_now = |t: &Trainer| engine::checkpoint::RunLedger {
-        train_seconds: before.train_seconds + start.elapsed().as_secs_f64(),
-        rays: before.rays + (t.rays_done - start_rays),
-        samples: 0,
-        psnr: t.last.psnr as f64,
-    };
+    let ledger_now =
+        |t: &Trainer| before.continued(start.elapsed().as_secs_f64(), t.rays_done - start_rays, 0, t.last.psnr as f64);
     while trainer.step < total {
         let last = trainer.train_step()?;
         // A rolled-back step's terms are not finite: the last good one is what is reported.

@@ -1445,11 +1445,8 @@ impl<'a> Trainer<'a> {
         if cfg != self.config {
             return Err(refuse("a different configuration".into()));
         }
-        if let Some(made_on) = t.metadata.get("scene") {
-            let this = self.scene().fingerprint();
-            if *made_on != this {
-                return Err(refuse(format!("another scene or downscale ({made_on}; this one: {this})")));
-            }
+        if let Some(both) = self.scene().fingerprint_mismatch(t.metadata.get("scene").map(String::as_str)) {
+            return Err(refuse(format!("another scene or downscale ({both})")));
         }
         if let Some(w) = t.metadata.get("with_prior") {
             if *w != self.prior.is_some().to_string() {
