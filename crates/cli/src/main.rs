@@ -73,6 +73,10 @@ enum Command {
         /// The mesh's largest extent in the scene, metres (at most 1.2).
         #[arg(long, default_value_t = 0.6)]
         size: f64,
+        /// The object scene only: the cameras' elevation above the ground, LOW,HIGH in
+        /// degrees (lower cameras see more sky behind the object).
+        #[arg(long, default_value = "15,70")]
+        elevation: String,
     },
     /// Score a mesh against a ground-truth mesh with a named protocol (world frame, metres
     /// for rooms): accuracy, completeness, Chamfer, normal consistency, precision, recall,
@@ -431,6 +435,17 @@ fn is_indoor(path: &std::path::Path, preset: Option<&str>, downscale: u32) -> Re
     })
 }
 
+/// `LOW,HIGH` in degrees, 0 ≤ LOW < HIGH ≤ 89.
+fn parse_elevation(text: &str) -> anyhow::Result<(f64, f64)> {
+    let bad = || anyhow::anyhow!("--elevation '{text}': expected LOW,HIGH in degrees with 0 ≤ LOW < HIGH ≤ 89");
+    let (lo, hi) = text.split_once(',').ok_or_else(bad)?;
+    let (lo, hi): (f64, f64) = (lo.trim().parse().map_err(|_| bad())?, hi.trim().parse().map_err(|_| bad())?);
+    if !(0.0..=89.0).contains(&lo) || !(0.0..=89.0).contains(&hi) || lo >= hi {
+        return Err(bad());
+    }
+    Ok((lo, hi))
+}
+
 fn synth_config(kind: SynthKind, views: Option<usize>, width: u32, height: u32, seed: u64) -> synth::SynthConfig {
     let mut cfg = match kind {
         SynthKind::Room => synth::SynthConfig::room(),
@@ -461,8 +476,12 @@ fn run(cli: Cli) -> Result<()> {
                 print!("{report}");
             }
         }
-        Command::Synth { kind, out, views, width, height, seed, mesh, up, size } => {
-            let cfg = synth_config(kind, views, width, height, seed);
+        Command::Synth { kind, out, views, width, height, seed, mesh, up, size, elevation } => {
+            let mut cfg = synth_config(kind, views, width, height, seed);
+            cfg.elevation_deg = parse_elevation(&elevation)?;
+            if matches!(kind, SynthKind::Room) && cfg.elevation_deg != synth::SynthConfig::object().elevation_deg {
+                anyhow::bail!("--elevation places the object scene's cameras: the room's are inside it");
+            }
             let scene = match (&mesh, kind) {
                 (None, _) => synth::generate(&cfg),
                 (Some(path), SynthKind::Object) => {
@@ -723,8 +742,9 @@ fn run(cli: Cli) -> Result<()> {
             } else {
                 println!("{s}");
                 println!(
-                    "fills the view: {}; sharp: {}",
+                    "fills the view: {}; runs to the box's faces: {}; sharp: {}",
                     if s.fills_view() { "yes" } else { "no" },
+                    if s.runs_to_faces() { "yes" } else { "no" },
                     if s.sharp() { "yes" } else { "no" }
                 );
             }

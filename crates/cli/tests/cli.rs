@@ -117,7 +117,22 @@ fn synth_object_photographs_a_given_mesh() {
     let o =
         nerfprior(&["synth", "object", "--out", out2.to_str().unwrap(), "--mesh", obj.to_str().unwrap(), "--up", "w"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    for elevation in ["30,10", "0,90", "abc", "10"] {
+        let o = nerfprior(&["synth", "object", "--out", out2.to_str().unwrap(), "--elevation", elevation]);
+        assert_eq!(o.status.code(), Some(1), "{elevation}: {}", stderr(&o));
+        assert!(stderr(&o).contains("--elevation") && stderr(&o).contains("LOW,HIGH"), "{}", stderr(&o));
+    }
+    let o = nerfprior(&["synth", "room", "--out", out2.to_str().unwrap(), "--elevation", "5,30"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(!out2.exists());
+    // The elevation asked for is recorded with the scene.
+    let low = dir.path().join("low");
+    let o = nerfprior(
+        &[&["synth", "object", "--out", low.to_str().unwrap(), "--elevation", "5,30"][..], &args[..6]].concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let info: serde_json::Value = serde_json::from_slice(&std::fs::read(low.join("scene.json")).unwrap()).unwrap();
+    assert_eq!(info["camera_elevation_deg"], serde_json::json!([5.0, 30.0]));
 }
 
 #[test]

@@ -38,8 +38,10 @@ pub struct Options {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Adapt {
     /// A sphere start becomes the inverted start with the camera free-space term when the
-    /// prior stops nearly every training ray inside its box ([`prior::survey::Survey::fills_view`]):
-    /// an object on a ground or before a wall has no background for the sphere's outside.
+    /// scene surrounds or underlies the cameras ([`prior::survey::Survey::scene_around_cameras`]:
+    /// the prior stops nearly every training ray inside its box, or the rays it stops end at
+    /// the box's faces): an object on a ground or before a wall has no background for the
+    /// sphere's outside, and a sphere inside the box cannot reach a ground the box cuts.
     pub start: bool,
     /// The prior's geometry is trusted ([`surface::SurfaceConfig::trust_prior`]) when the
     /// rays it stops, it stops sharply ([`prior::survey::Survey::sharp`]). Off where the
@@ -55,13 +57,21 @@ impl Adapt {
     /// words, for the log and the run's metrics.
     pub fn apply(self, survey: &prior::survey::Survey, config: &mut surface::SurfaceConfig) -> Vec<String> {
         let mut changed = Vec::new();
-        if self.start && !config.inverted && survey.fills_view() {
+        if self.start && !config.inverted && survey.scene_around_cameras() {
             config.start_inside_scene();
-            changed.push(format!(
-                "inverted start with free space at the cameras: the prior stops {:.0} % of the training rays inside its box (≥ {:.0} %): little background shows for a sphere's outside",
-                100.0 * survey.coverage,
-                100.0 * prior::survey::Survey::FILLS_VIEW
-            ));
+            changed.push(if survey.fills_view() {
+                format!(
+                    "inverted start with free space at the cameras: the prior stops {:.0} % of the training rays inside its box (≥ {:.0} %): little background shows for a sphere's outside",
+                    100.0 * survey.coverage,
+                    100.0 * prior::survey::Survey::FILLS_VIEW
+                )
+            } else {
+                format!(
+                    "inverted start with free space at the cameras: {:.0} % of the rays the prior stops end at its box's faces (≥ {:.0} %): the scene runs on past the box, out of a sphere's reach",
+                    100.0 * survey.at_faces,
+                    100.0 * prior::survey::Survey::AT_FACES
+                )
+            });
         }
         if self.trust && survey.sharp() {
             config.trust_prior();
@@ -382,7 +392,7 @@ mod tests {
     use surface::{Preset, SurfaceConfig};
 
     fn survey(coverage: f64, rise: f64) -> Survey {
-        Survey { rays: 4096, coverage, opaque: coverage, rise: rise.is_finite().then_some(rise) }
+        Survey { rays: 4096, coverage, opaque: coverage, rise: rise.is_finite().then_some(rise), at_faces: 0.0 }
     }
 
     #[test]
@@ -399,6 +409,15 @@ mod tests {
         assert_eq!(changed.len(), 1, "{changed:?}");
         assert!(c.inverted && c.init_radius == indoor.init_radius && c.camera_free_space == indoor.camera_free_space);
         assert_eq!((c.lambda_sigma, c.fine_samples), (object.lambda_sigma, object.fine_samples));
+        // A sky behind it left out of the box by a learned background: fewer rays stopped,
+        // but those stopped end at the box's faces (the ground it cuts): the same start.
+        let mut c = object.clone();
+        let changed = Adapt::AUTO.apply(&Survey { at_faces: 0.97, ..survey(0.7, 0.2) }, &mut c);
+        assert!(c.inverted && changed.len() == 1 && changed[0].contains("faces"), "{changed:?}");
+        // An object held inside the box, or too few rays stopped to say: the sphere stays.
+        let mut c = object.clone();
+        assert!(Adapt::AUTO.apply(&Survey { at_faces: 0.2, ..survey(0.7, 0.2) }, &mut c).is_empty());
+        assert!(Adapt::AUTO.apply(&Survey { at_faces: 1.0, ..survey(0.005, 0.2) }, &mut c).is_empty());
         // Sharp as well: the prior trusted on top.
         let mut c = object.clone();
         assert_eq!(Adapt::AUTO.apply(&survey(0.95, 0.01), &mut c).len(), 2);

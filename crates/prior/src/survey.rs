@@ -71,12 +71,21 @@ pub struct Survey {
     /// for it to speak for the scene ([`Survey::MIN_OPAQUE_RAYS`], and a quarter of the
     /// stopped ones).
     pub rise: Option<f64>,
+    /// Fraction of the stopped rays whose opacity reaches ½ within
+    /// [`Survey::FACE_DISTANCE`] of the box's faces: the scene's geometry runs on to the
+    /// box's edge (a ground or walls the box cuts through), against an object held inside
+    /// it. Does not depend on how much background the prior leaves unstopped.
+    #[serde(default)]
+    pub at_faces: f64,
 }
 
 impl Survey {
     /// Rays stopped at least this often: nothing of a background shows, so the scene
     /// surrounds or underlies the cameras.
     pub const FILLS_VIEW: f64 = 0.9;
+    /// Stopped rays at the box's faces at least this often ([`Survey::at_faces`]): the
+    /// scene runs on past the box (a ground, walls), whatever shows of a background.
+    pub const AT_FACES: f64 = 0.5;
     /// A median rise below this is a surface; above it, a haze. Measured (BENCHMARKS.md):
     /// priors trained with depth and textured synthetic scenes 0.6–1.6 %, the fox capture
     /// 5.7 % (its surface gains 2.9 dB from trusting it), the photometric priors of plain
@@ -84,10 +93,29 @@ impl Survey {
     pub const SHARP: f64 = 0.10;
     /// Rays reaching opacity 0.9 needed before their rise is reported.
     pub const MIN_OPAQUE_RAYS: usize = 32;
+    /// Distance from the box's nearest face, as a fraction of its diagonal, under which a
+    /// stopped ray counts as stopped at the box's edge ([`Survey::at_faces`]).
+    pub const FACE_DISTANCE: f64 = 0.02;
 
     /// True when the prior stops nearly every training ray inside its box.
     pub fn fills_view(&self) -> bool {
         self.coverage >= Self::FILLS_VIEW
+    }
+
+    /// True when most of the rays the prior stops (and enough of them to say so) stop at
+    /// the box's faces: the box cuts through the scene's geometry, which a sphere held
+    /// inside it cannot reach.
+    pub fn runs_to_faces(&self) -> bool {
+        let stopped = self.coverage * self.rays as f64;
+        stopped >= Self::MIN_OPAQUE_RAYS as f64 && self.at_faces >= Self::AT_FACES
+    }
+
+    /// True when the scene surrounds or underlies the cameras rather than standing before
+    /// a background: it fills the view ([`Survey::fills_view`]) or runs to the box's faces
+    /// ([`Survey::runs_to_faces`]). The second holds where a learned background lets the
+    /// rays through a sky leave the box, so fewer are stopped.
+    pub fn scene_around_cameras(&self) -> bool {
+        self.fills_view() || self.runs_to_faces()
     }
 
     /// True when the rays the prior stops, it stops within a short distance.
@@ -98,7 +126,13 @@ impl Survey {
 
 impl std::fmt::Display for Survey {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{} training rays: {:.1} % stopped inside the box, ", self.rays, 100.0 * self.coverage)?;
+        write!(
+            f,
+            "{} training rays: {:.1} % stopped inside the box ({:.1} % of them at its faces), ",
+            self.rays,
+            100.0 * self.coverage,
+            100.0 * self.at_faces
+        )?;
         match self.rise {
             Some(r) => write!(f, "opacity rising 0.1 → 0.9 over {:.1} % of its diagonal (median)", 100.0 * r),
             None => write!(f, "too few reaching opacity 0.9 ({:.1} %) to measure how sharply", 100.0 * self.opaque),
@@ -145,10 +179,25 @@ pub fn survey_views(prior: &Prior, views: &[(geom::Intrinsics, geom::Pose)], ray
     }
     let profiles = prior.opacity_profiles(&segments);
     let stopped = profiles.iter().filter(|p| p.opacity >= 0.5).count();
+    let near = Survey::FACE_DISTANCE * bbox.diagonal();
+    let at_faces = segments
+        .iter()
+        .zip(&profiles)
+        .filter_map(|(s, p)| {
+            Some(glam::Vec3::from(s.origin).as_dvec3() + p.t50? as f64 * glam::Vec3::from(s.direction).as_dvec3())
+        })
+        .filter(|x| (*x - bbox.min).min(bbox.max - *x).min_element() < near)
+        .count();
     let mut rises: Vec<f32> = profiles.iter().filter_map(OpacityProfile::rise).collect();
     rises.sort_by(f32::total_cmp);
     let n = rises.len();
     let rise =
         (n >= Survey::MIN_OPAQUE_RAYS.max(stopped / 4)).then(|| rises[n / 2] as f64 / bbox.diagonal().max(1e-12));
-    Some(Survey { rays, coverage: stopped as f64 / rays as f64, opaque: n as f64 / rays as f64, rise })
+    Some(Survey {
+        rays,
+        coverage: stopped as f64 / rays as f64,
+        opaque: n as f64 / rays as f64,
+        rise,
+        at_faces: at_faces as f64 / stopped.max(1) as f64,
+    })
 }

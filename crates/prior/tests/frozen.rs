@@ -83,8 +83,13 @@ fn segment_rendering_matches_constant_density_transmittance() {
 /// A field in [−1, 1]³ (vertices every 0.1) whose density is `sigma` where z lies in
 /// [z0, z1] and 0 elsewhere (one VM component: a constant XY plane times a Z line).
 fn field_with_slab(sigma: f32, z0: f32, z1: f32) -> RadianceField {
+    field_with_slab_at(21, sigma, z0, z1, 1.0)
+}
+
+/// [`field_with_slab`] on `n` vertices per axis, the slab covering x < `x_max` only.
+fn field_with_slab_at(n: usize, sigma: f32, z0: f32, z1: f32, x_max: f32) -> RadianceField {
     let cfg = FieldConfig {
-        resolution: [21, 21, 21],
+        resolution: [n, n, n],
         density_components: 1,
         appearance_components: 1,
         mlp_hidden: 16,
@@ -94,12 +99,14 @@ fn field_with_slab(sigma: f32, z0: f32, z1: f32) -> RadianceField {
     f.density.params.iter_mut().for_each(|p| *p = 0.0);
     f.appearance.params.iter_mut().for_each(|p| *p = 0.0);
     let (p0, l0) = (f.density.plane_offset(0), f.density.line_offset(0));
-    f.density.params[p0..p0 + 21 * 21].iter_mut().for_each(|p| *p = 1.0);
-    for k in 0..21 {
-        let z = -1.0 + k as f32 * 0.1;
-        if z >= z0 - 1e-4 && z <= z1 + 1e-4 {
-            f.density.params[l0 + k] = sigma;
+    let at = |k: usize| -1.0 + 2.0 * k as f32 / (n - 1) as f32;
+    for y in 0..n {
+        for x in (0..n).filter(|&x| at(x) < x_max) {
+            f.density.params[p0 + y * n + x] = 1.0;
         }
+    }
+    for k in (0..n).filter(|&k| at(k) >= z0 - 1e-4 && at(k) <= z1 + 1e-4) {
+        f.density.params[l0 + k] = sigma;
     }
     f
 }
@@ -153,15 +160,17 @@ fn the_survey_tells_a_wall_from_a_haze_and_from_an_empty_box() {
     assert!(empty.coverage == 0.0 && empty.rise.is_none() && !empty.sharp(), "{empty}");
     assert!(empty.to_string().contains("too few"), "{empty}");
     // A wall only over half the view: half the rays stopped.
-    let mut half = field_with_slab(30.0, 0.5, 0.7);
-    let p0 = half.density.plane_offset(0);
-    for y in 0..21 {
-        for x in 0..21 {
-            if x >= 11 {
-                half.density.params[p0 + y * 21 + x] = 0.0;
-            }
-        }
-    }
+    let half = field_with_slab_at(21, 30.0, 0.5, 0.7, 0.05);
     let half = survey(half);
     assert!(!half.fills_view() && (0.2..0.8).contains(&half.coverage) && half.sharp(), "{half}");
+    // It stands inside the box: none of the rays it stops ends at the box's faces.
+    assert!(half.at_faces < 0.01 && !half.runs_to_faces() && !half.scene_around_cameras(), "{half}");
+    // The same half wall at the box's top face, z ∈ [0.975, 1] (a ground the box cuts,
+    // seen from below; vertices every 0.025, so that it is thinner than the faces' band):
+    // as many rays stopped, every one at the faces.
+    let top = field_with_slab_at(81, 30.0, 0.975, 1.0, 0.05);
+    let top = survey(top);
+    assert!(!top.fills_view() && (0.2..0.8).contains(&top.coverage), "{top}");
+    assert!(top.at_faces > 0.99 && top.runs_to_faces() && top.scene_around_cameras(), "{top}");
+    assert!(wall.at_faces < 0.01 && wall.scene_around_cameras(), "{wall}");
 }

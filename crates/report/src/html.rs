@@ -56,6 +56,8 @@ fn label(key: &str) -> Option<&'static str> {
         "rays" => "training rays asked",
         "coverage" => "fraction stopped inside the box",
         "rise" => "opacity 0.1 → 0.9 over (fraction of the box diagonal, median)",
+        "opaque" => "fraction reaching opacity 0.9",
+        "at_faces" => "of the stopped, fraction at the box's faces",
         _ => return None,
     })
 }

@@ -71,17 +71,39 @@ pub struct SynthConfig {
     pub height: u32,
     /// Seed of the textures, the camera jitter and the small furniture placement.
     pub seed: u64,
+    /// The object scene only: the range of the cameras' elevation above the ground, in
+    /// degrees (more sky shows from lower cameras).
+    #[serde(default = "default_elevation")]
+    pub elevation_deg: (f64, f64),
+}
+
+fn default_elevation() -> (f64, f64) {
+    object::ELEVATION_DEG
 }
 
 impl SynthConfig {
     /// The room at its default size: 80 views of 320×240.
     pub fn room() -> Self {
-        SynthConfig { kind: SceneKindSynth::Room, views: 80, width: 320, height: 240, seed: 0 }
+        SynthConfig {
+            kind: SceneKindSynth::Room,
+            views: 80,
+            width: 320,
+            height: 240,
+            seed: 0,
+            elevation_deg: object::ELEVATION_DEG,
+        }
     }
 
     /// The object at its default size: 60 views of 320×240.
     pub fn object() -> Self {
-        SynthConfig { kind: SceneKindSynth::Object, views: 60, width: 320, height: 240, seed: 0 }
+        SynthConfig {
+            kind: SceneKindSynth::Object,
+            views: 60,
+            width: 320,
+            height: 240,
+            seed: 0,
+            elevation_deg: object::ELEVATION_DEG,
+        }
     }
 
     /// The default configuration of a scene kind.
@@ -168,7 +190,7 @@ fn layout(cfg: &SynthConfig, object: Option<&ObjectMesh>) -> Layout {
     let (w, h) = (cfg.width.max(1), cfg.height.max(1));
     match cfg.kind {
         SceneKindSynth::Room => room::build(cfg.views, w, h, cfg.seed),
-        SceneKindSynth::Object => object::build(cfg.views, w, h, cfg.seed, object),
+        SceneKindSynth::Object => object::build(cfg.views, w, h, cfg.seed, cfg.elevation_deg, object),
     }
 }
 
@@ -369,6 +391,8 @@ struct SceneInfo<'a> {
     width: u32,
     height: u32,
     fov_x_deg: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    camera_elevation_deg: Option<(f64, f64)>,
     world_frame: &'static str,
     bounds: Aabb,
     normalization: Normalization,
@@ -403,6 +427,7 @@ pub fn write(scene: &SynthScene, dir: &Path) -> Result<SynthSummary, SynthError>
         width: scene.intrinsics.width,
         height: scene.intrinsics.height,
         fov_x_deg: scene.fov_x_deg,
+        camera_elevation_deg: (scene.config.kind == SceneKindSynth::Object).then_some(scene.config.elevation_deg),
         world_frame: "metres, z up, floor/ground at z = 0; poses camera-to-world, OpenCV camera axes (x right, y down, z forward)",
         bounds: scene.bounds,
         normalization: ds.normalization,

@@ -19,7 +19,8 @@ use std::path::{Path, PathBuf};
 pub const FOV_X_DEG: f64 = 48.0;
 /// Half-size of the ground square (metres).
 pub const GROUND_HALF: f64 = 2.0;
-/// Camera elevation range above the ground plane, in degrees.
+/// Camera elevation range above the ground plane, in degrees (the default of
+/// [`crate::SynthConfig::elevation_deg`]).
 pub const ELEVATION_DEG: (f64, f64) = (15.0, 70.0);
 /// Camera distance to the object centre (metres, before jitter).
 pub const DISTANCE: f64 = 1.6;
@@ -137,7 +138,14 @@ fn mat(albedo: Albedo, specular: f32, shininess: f32) -> Material {
     Material { albedo, specular, shininess, seed: 0 }
 }
 
-pub(crate) fn build(views: usize, width: u32, height: u32, seed: u64, object: Option<&ObjectMesh>) -> Layout {
+pub(crate) fn build(
+    views: usize,
+    width: u32,
+    height: u32,
+    seed: u64,
+    elevation_deg: (f64, f64),
+    object: Option<&ObjectMesh>,
+) -> Layout {
     let mut rng = SplitMix64::new(seed ^ 0x4F42_4A45);
     let mut b = Builder::new(seed, 0.1);
     let tiles = b.material(mat(Albedo::Tiles { tile: 0.3, base: [0.40, 0.38, 0.34] }, 0.03, 15.0));
@@ -167,7 +175,7 @@ pub(crate) fn build(views: usize, width: u32, height: u32, seed: u64, object: Op
     let bounds = Aabb::new(object_box.min - DVec3::new(0.1, 0.1, 0.05), object_box.max + DVec3::splat(0.1));
     let target = DVec3::new(0.0, 0.0, 0.5 * object_box.max.z);
     let intrinsics = Intrinsics::from_fov_x(FOV_X_DEG.to_radians(), width, height);
-    let poses = cameras(views, target, &mut rng);
+    let poses = cameras(views, target, elevation_deg, &mut rng);
     Layout { world, bounds, obstacles, spheres, poses, intrinsics, fov_x_deg: FOV_X_DEG }
 }
 
@@ -220,11 +228,12 @@ fn object_bounds(mesh: &geom::TriMesh) -> Aabb {
     b
 }
 
-/// Cameras spread evenly over the cap by a Fibonacci spiral (uniform in height, golden
-/// angle in azimuth), jittered, each looking at the object's centre.
-fn cameras(views: usize, target: DVec3, rng: &mut SplitMix64) -> Vec<Pose> {
+/// Cameras spread evenly over the cap between the elevations `elevation_deg` by a
+/// Fibonacci spiral (uniform in height, golden angle in azimuth), jittered, each looking at
+/// the object's centre.
+fn cameras(views: usize, target: DVec3, elevation_deg: (f64, f64), rng: &mut SplitMix64) -> Vec<Pose> {
     let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
-    let (s0, s1) = (ELEVATION_DEG.0.to_radians().sin(), ELEVATION_DEG.1.to_radians().sin());
+    let (s0, s1) = (elevation_deg.0.to_radians().sin(), elevation_deg.1.to_radians().sin());
     let az0 = rng.range(0.0, std::f64::consts::TAU);
     (0..views)
         .map(|i| {

@@ -6,7 +6,7 @@ use super::*;
 use geom::{pixel_center_ray, Bvh};
 
 fn small(kind: SceneKindSynth, seed: u64) -> SynthConfig {
-    SynthConfig { kind, views: 8, width: 64, height: 48, seed }
+    SynthConfig { kind, views: 8, width: 64, height: 48, seed, ..SynthConfig::room() }
 }
 
 #[test]
@@ -123,6 +123,28 @@ fn object_cameras_look_at_the_object_from_above() {
         assert!(p.forward().dot(to) > 0.98);
         assert!(p.rotation.y_axis.z < 0.0);
     }
+}
+
+#[test]
+fn object_cameras_keep_to_the_elevation_asked_for() {
+    // Elevation seen from the point the cameras circle (half the object's height).
+    let elevation = |cfg: &SynthConfig| -> Vec<f64> {
+        let lay = layout(cfg, None);
+        let target = DVec3::new(0.0, 0.0, 0.5 * (lay.bounds.max.z - 0.1));
+        lay.poses
+            .iter()
+            .map(|p| {
+                let d = p.center() - target;
+                d.z.atan2(d.truncate().length()).to_degrees()
+            })
+            .collect()
+    };
+    let low = elevation(&SynthConfig { views: 24, elevation_deg: (5.0, 25.0), ..SynthConfig::object() });
+    let default = elevation(&SynthConfig { views: 24, ..SynthConfig::object() });
+    // Within the range (up to the jitter of ±0.03 rad ≈ 1.7°), and spread over it.
+    assert!(low.iter().all(|e| (3.0..27.0).contains(e)), "{low:?}");
+    assert!(low.iter().any(|&e| e < 10.0) && low.iter().any(|&e| e > 20.0), "{low:?}");
+    assert!(default.iter().any(|&e| e > 60.0) && default.iter().all(|e| (13.0..72.0).contains(e)), "{default:?}");
 }
 
 #[test]
