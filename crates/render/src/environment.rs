@@ -21,9 +21,10 @@ pub enum BackgroundModel {
     /// channel, else the colour they were composited on.
     Auto,
     /// The colour RGBA images were composited on (white unless the loader was told black).
-    /// The default: on the cow scene a learned background made the prior six times more
-    /// accurate, but the surface trained on it (learning its own) lost the ground and the
-    /// cow (F 0.107 against 0.666; BENCHMARKS.md, "A learned background behind the box").
+    /// The surface stage's default: on the cow scene a learned background made the prior
+    /// six times more accurate (the prior's default is `Auto`), but the surface trained on
+    /// it learning its own lost the ground and the cow (F 0.107 against 0.666, and 0.691
+    /// keeping this colour; BENCHMARKS.md, "A learned background behind the box").
     #[default]
     Fixed,
     /// An [`Environment`] trained with the field.
