@@ -73,10 +73,11 @@ enum Command {
         /// The mesh's largest extent in the scene, metres (at most 1.2).
         #[arg(long, default_value_t = 0.6)]
         size: f64,
-        /// The object scene only: the cameras' elevation above the ground, LOW,HIGH in
-        /// degrees (lower cameras see more sky behind the object).
-        #[arg(long, default_value = "15,70")]
-        elevation: String,
+        /// The object scene only: the range of the cameras' elevation angle above the
+        /// horizontal through the object's mid-height, LOW,HIGH in degrees [default: 15,70]
+        /// (lower cameras see more sky behind the object).
+        #[arg(long, value_parser = parse_elevation)]
+        elevation: Option<(f64, f64)>,
     },
     /// Score a mesh against a ground-truth mesh with a named protocol (world frame, metres
     /// for rooms): accuracy, completeness, Chamfer, normal consistency, precision, recall,
@@ -287,8 +288,9 @@ enum Command {
         json: bool,
     },
     /// What a trained prior says of the scene along random training rays: the fraction it
-    /// stops inside its box and how sharply (the opacity's 0.1 → 0.9 rise), and the surface
-    /// start and prior trust `reconstruct` would choose from them.
+    /// stops inside its box, how many of those at the box face they leave by, and how
+    /// sharply (the opacity's 0.1 → 0.9 rise), and the surface start and prior trust
+    /// `reconstruct` would choose from them.
     Survey {
         /// The dataset the prior was trained on.
         data: PathBuf,
@@ -400,7 +402,7 @@ enum Command {
         /// Supervise the surface with the dataset's monocular cues (the paper's "+mono", after MonoSDF): its depth maps up to a per-image scale and shift, and its normals (e.g. MonoSDF's *_depth.npy and *_normal.npy).
         #[arg(long)]
         mono: bool,
-        /// Train the surface preset as it is, without the changes the trained prior's survey calls for (an inverted start where the prior stops nearly every training ray inside its box and the cameras were taken for an object capture; the prior's geometry trusted where its rays stop sharply).
+        /// Train the surface preset as it is, without the changes the trained prior's survey calls for (an inverted start where the prior stops nearly every training ray inside its box, or most of those it stops at the box's far faces, and the cameras were taken for an object capture; the prior's geometry trusted where its rays stop sharply).
         #[arg(long)]
         keep_preset: bool,
     },
@@ -435,9 +437,9 @@ fn is_indoor(path: &std::path::Path, preset: Option<&str>, downscale: u32) -> Re
     })
 }
 
-/// `LOW,HIGH` in degrees, 0 ≤ LOW < HIGH ≤ 89.
-fn parse_elevation(text: &str) -> anyhow::Result<(f64, f64)> {
-    let bad = || anyhow::anyhow!("--elevation '{text}': expected LOW,HIGH in degrees with 0 ≤ LOW < HIGH ≤ 89");
+/// `LOW,HIGH` in degrees, 0 ≤ LOW < HIGH ≤ 89 (a command-line value parser).
+fn parse_elevation(text: &str) -> Result<(f64, f64), String> {
+    let bad = || format!("expected LOW,HIGH in degrees with 0 ≤ LOW < HIGH ≤ 89, got '{text}'");
     let (lo, hi) = text.split_once(',').ok_or_else(bad)?;
     let (lo, hi): (f64, f64) = (lo.trim().parse().map_err(|_| bad())?, hi.trim().parse().map_err(|_| bad())?);
     if !(0.0..=89.0).contains(&lo) || !(0.0..=89.0).contains(&hi) || lo >= hi {
@@ -478,9 +480,12 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Synth { kind, out, views, width, height, seed, mesh, up, size, elevation } => {
             let mut cfg = synth_config(kind, views, width, height, seed);
-            cfg.elevation_deg = parse_elevation(&elevation)?;
-            if matches!(kind, SynthKind::Room) && cfg.elevation_deg != synth::SynthConfig::object().elevation_deg {
-                anyhow::bail!("--elevation places the object scene's cameras: the room's are inside it");
+            match (elevation, kind) {
+                (Some(_), SynthKind::Room) => {
+                    anyhow::bail!("--elevation places the object scene's cameras: the room's are inside it")
+                }
+                (Some(e), SynthKind::Object) => cfg.elevation_deg = e,
+                (None, _) => {}
             }
             let scene = match (&mesh, kind) {
                 (None, _) => synth::generate(&cfg),
@@ -742,7 +747,7 @@ fn run(cli: Cli) -> Result<()> {
             } else {
                 println!("{s}");
                 println!(
-                    "fills the view: {}; runs to the box's faces: {}; sharp: {}",
+                    "fills the view: {}; runs to the box's far faces: {}; sharp: {}",
                     if s.fills_view() { "yes" } else { "no" },
                     if s.runs_to_faces() { "yes" } else { "no" },
                     if s.sharp() { "yes" } else { "no" }

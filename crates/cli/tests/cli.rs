@@ -119,7 +119,7 @@ fn synth_object_photographs_a_given_mesh() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     for elevation in ["30,10", "0,90", "abc", "10"] {
         let o = nerfprior(&["synth", "object", "--out", out2.to_str().unwrap(), "--elevation", elevation]);
-        assert_eq!(o.status.code(), Some(1), "{elevation}: {}", stderr(&o));
+        assert_eq!(o.status.code(), Some(2), "{elevation}: {}", stderr(&o));
         assert!(stderr(&o).contains("--elevation") && stderr(&o).contains("LOW,HIGH"), "{}", stderr(&o));
     }
     let o = nerfprior(&["synth", "room", "--out", out2.to_str().unwrap(), "--elevation", "5,30"]);
@@ -379,6 +379,8 @@ fn reconstruct_resumes_after_a_kill_and_writes_metrics_and_report() {
     assert!(sv.status.success(), "{}", stderr(&sv));
     let s: serde_json::Value = serde_json::from_slice(&sv.stdout).unwrap();
     assert_eq!(s["coverage"], m["survey"]["coverage"], "the same rays as reconstruct's survey");
+    assert_eq!(s["at_faces"], m["survey"]["at_faces"], "the same rays as reconstruct's survey");
+    assert!((0.0..=1.0).contains(&s["at_faces"].as_f64().unwrap()), "{s}");
     let bad = nerfprior(&["survey", data.to_str().unwrap(), "--prior", data.to_str().unwrap()]);
     assert_eq!(bad.status.code(), Some(1));
     assert!(stderr(&bad).contains("prior.safetensors") && !stderr(&bad).contains("panicked"), "{}", stderr(&bad));

@@ -67,7 +67,7 @@ impl Adapt {
                 )
             } else {
                 format!(
-                    "inverted start with free space at the cameras: {:.0} % of the rays the prior stops end at its box's faces (≥ {:.0} %): the scene runs on past the box, out of a sphere's reach",
+                    "inverted start with free space at the cameras: {:.0} % of the rays the prior stops end at the face of its box they leave by (≥ {:.0} %): the scene runs on past the box, out of a sphere's reach",
                     100.0 * survey.at_faces,
                     100.0 * prior::survey::Survey::AT_FACES
                 )
@@ -204,7 +204,9 @@ pub(crate) fn finished_prior(
         // Kept as it is, as the surface is: say so where it was made with another
         // configuration than the one this call asks for.
         let stored = std::fs::read_to_string(dir.join("config.toml")).unwrap_or_default();
-        if stored != config.to_toml() {
+        let same =
+            prior::config::PriorConfig::from_toml(&stored, "config.toml").is_ok_and(|c| c.same_run_as(config, scene));
+        if !same {
             eprintln!(
                 "prior: note: it was trained with its own configuration (its config.toml), not the one asked for now; remove {} to train it again",
                 dir.display()
@@ -413,7 +415,7 @@ mod tests {
         // but those stopped end at the box's faces (the ground it cuts): the same start.
         let mut c = object.clone();
         let changed = Adapt::AUTO.apply(&Survey { at_faces: 0.97, ..survey(0.7, 0.2) }, &mut c);
-        assert!(c.inverted && changed.len() == 1 && changed[0].contains("faces"), "{changed:?}");
+        assert!(c.inverted && changed.len() == 1 && changed[0].contains("they leave by"), "{changed:?}");
         // An object held inside the box, or too few rays stopped to say: the sphere stays.
         let mut c = object.clone();
         assert!(Adapt::AUTO.apply(&Survey { at_faces: 0.2, ..survey(0.7, 0.2) }, &mut c).is_empty());

@@ -225,6 +225,21 @@ impl PriorConfig {
         !self.random_background && self.background.learned_for(scene)
     }
 
+    /// Whether a run with `other` on `scene` trains the same model as one with `self`:
+    /// equal once `background` is resolved for the scene (`"auto"` is `"fixed"` on a
+    /// room or on RGBA images, so a run started under one continues under the other).
+    pub fn same_run_as(&self, other: &PriorConfig, scene: &data::Scene) -> bool {
+        let resolved = |c: &PriorConfig| {
+            let mut c = c.clone();
+            c.background = match c.learns_background(scene) {
+                true => render::BackgroundModel::Learned,
+                false => render::BackgroundModel::Fixed,
+            };
+            c
+        };
+        resolved(self) == resolved(other)
+    }
+
     /// The step of the run at which a schedule fraction falls.
     pub fn step_at(&self, fraction: f64) -> usize {
         (fraction * self.iterations as f64).round() as usize

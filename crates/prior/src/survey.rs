@@ -1,8 +1,9 @@
 //! What a trained prior says about the scene's shape, asked along the training cameras'
 //! rays: how many of them it stops inside its box (a scene that fills every view — a room,
 //! an object on a ground, a capture with a wall behind it — against an object seen in front
-//! of a background), and how sharply it stops them (a surface against a haze spread along
-//! the ray). The pipeline uses both to choose how the surface stage starts and how far it
+//! of a background), where it stops them (at the box's far side, where the box cuts a
+//! ground or walls, against an object held inside it), and how sharply (a surface against
+//! a haze spread along the ray). The pipeline uses both to choose how the surface stage starts and how far it
 //! trusts the prior's geometry.
 
 use crate::frozen::{Prior, Segment};
@@ -57,6 +58,27 @@ impl Prior {
     }
 }
 
+/// Whether `segment`'s opacity, reaching ½ at `t50`, does so near the face of `bbox` the
+/// segment leaves through: within [`Survey::FACE_DISTANCE`] of the diagonal of that face's
+/// plane (at most a quarter of the box's extent across it, for a flat box). Only the exit
+/// face counts: an object filling a box fitted to it stops rays at the faces they enter
+/// by; a ground or a wall the box cuts stops them at the far side.
+fn stops_at_exit_face(bbox: &geom::Aabb, segment: &Segment, t50: f32) -> bool {
+    let o = glam::Vec3::from(segment.origin).as_dvec3();
+    let d = glam::Vec3::from(segment.direction).as_dvec3();
+    let (exit, stop) = (o + segment.t1 as f64 * d, o + t50 as f64 * d);
+    // The exit face: the plane the exit point lies nearest, on the side the ray heads to.
+    let (mut axis, mut gap, mut plane) = (0, f64::INFINITY, 0.0);
+    for a in 0..3 {
+        let p = if d[a] >= 0.0 { bbox.max[a] } else { bbox.min[a] };
+        if (exit[a] - p).abs() < gap {
+            (axis, gap, plane) = (a, (exit[a] - p).abs(), p);
+        }
+    }
+    let near = (Survey::FACE_DISTANCE * bbox.diagonal()).min(0.25 * bbox.extent()[axis]);
+    (stop[axis] - plane).abs() < near
+}
+
 /// The prior's answer over a sample of training rays.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Survey {
@@ -72,9 +94,10 @@ pub struct Survey {
     /// stopped ones).
     pub rise: Option<f64>,
     /// Fraction of the stopped rays whose opacity reaches ½ within
-    /// [`Survey::FACE_DISTANCE`] of the box's faces: the scene's geometry runs on to the
-    /// box's edge (a ground or walls the box cuts through), against an object held inside
-    /// it. Does not depend on how much background the prior leaves unstopped.
+    /// [`Survey::FACE_DISTANCE`] of the box face they leave through: the scene's geometry
+    /// runs on to the box's far side (a ground or walls the box cuts through), against an
+    /// object held inside it. Does not depend on how much background the prior leaves
+    /// unstopped.
     #[serde(default)]
     pub at_faces: f64,
 }
@@ -93,7 +116,9 @@ impl Survey {
     pub const SHARP: f64 = 0.10;
     /// Rays reaching opacity 0.9 needed before their rise is reported.
     pub const MIN_OPAQUE_RAYS: usize = 32;
-    /// Distance from the box's nearest face, as a fraction of its diagonal, under which a
+    /// Stopped rays needed before where they stop is taken to speak for the scene.
+    pub const MIN_STOPPED_RAYS: usize = 32;
+    /// Distance from the box's exit face, as a fraction of its diagonal, under which a
     /// stopped ray counts as stopped at the box's edge ([`Survey::at_faces`]).
     pub const FACE_DISTANCE: f64 = 0.02;
 
@@ -106,8 +131,8 @@ impl Survey {
     /// the box's faces: the box cuts through the scene's geometry, which a sphere held
     /// inside it cannot reach.
     pub fn runs_to_faces(&self) -> bool {
-        let stopped = self.coverage * self.rays as f64;
-        stopped >= Self::MIN_OPAQUE_RAYS as f64 && self.at_faces >= Self::AT_FACES
+        let stopped = (self.coverage * self.rays as f64).round();
+        stopped >= Self::MIN_STOPPED_RAYS as f64 && self.at_faces >= Self::AT_FACES
     }
 
     /// True when the scene surrounds or underlies the cameras rather than standing before
@@ -128,7 +153,7 @@ impl std::fmt::Display for Survey {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "{} training rays: {:.1} % stopped inside the box ({:.1} % of them at its faces), ",
+            "{} training rays: {:.1} % stopped inside the box ({:.1} % of them at the face they leave it by), ",
             self.rays,
             100.0 * self.coverage,
             100.0 * self.at_faces
@@ -179,14 +204,10 @@ pub fn survey_views(prior: &Prior, views: &[(geom::Intrinsics, geom::Pose)], ray
     }
     let profiles = prior.opacity_profiles(&segments);
     let stopped = profiles.iter().filter(|p| p.opacity >= 0.5).count();
-    let near = Survey::FACE_DISTANCE * bbox.diagonal();
     let at_faces = segments
         .iter()
         .zip(&profiles)
-        .filter_map(|(s, p)| {
-            Some(glam::Vec3::from(s.origin).as_dvec3() + p.t50? as f64 * glam::Vec3::from(s.direction).as_dvec3())
-        })
-        .filter(|x| (*x - bbox.min).min(bbox.max - *x).min_element() < near)
+        .filter(|(s, p)| p.t50.is_some_and(|t50| stops_at_exit_face(&bbox, s, t50)))
         .count();
     let mut rises: Vec<f32> = profiles.iter().filter_map(OpacityProfile::rise).collect();
     rises.sort_by(f32::total_cmp);

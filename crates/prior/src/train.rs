@@ -671,7 +671,7 @@ impl<'a> Trainer<'a> {
         let num =
             |k: &str| -> Result<u64, TrainError> { meta(k)?.parse::<u64>().map_err(|_| bad(format!("bad '{k}'"))) };
         let cfg = PriorConfig::from_toml(&meta("config")?, "checkpoint config").map_err(|e| bad(e.to_string()))?;
-        if cfg != self.config {
+        if !cfg.same_run_as(&self.config, self.sampler.scene()) {
             return Err(TrainError::Invalid(format!(
                 "{}: the checkpoint was made with a different configuration; remove it or run with the same options",
                 path.display()
@@ -684,6 +684,15 @@ impl<'a> Trainer<'a> {
             )));
         }
         let fc: FieldConfig = serde_json::from_str(&meta("field_config")?).map_err(|e| bad(e.to_string()))?;
+        if fc.environment_degree.is_some() != self.config.learns_background(self.sampler.scene()) {
+            // A checkpoint written before the `background` key existed reads as its default.
+            return Err(TrainError::Invalid(format!(
+                "{}: the checkpoint's field {} learned background and this run's configuration {}; remove it or set `background` to match",
+                path.display(),
+                if fc.environment_degree.is_some() { "has a" } else { "has no" },
+                if fc.environment_degree.is_some() { "does not learn one" } else { "learns one" },
+            )));
+        }
         let bbox: geom::Aabb = serde_json::from_str(&meta("bbox")?).map_err(|e| bad(e.to_string()))?;
         let mut field = RadianceField::new(fc, bbox, 0);
         field.read_tensors(&t, path)?;

@@ -173,4 +173,23 @@ fn the_survey_tells_a_wall_from_a_haze_and_from_an_empty_box() {
     assert!(!top.fills_view() && (0.2..0.8).contains(&top.coverage), "{top}");
     assert!(top.at_faces > 0.99 && top.runs_to_faces() && top.scene_around_cameras(), "{top}");
     assert!(wall.at_faces < 0.01 && wall.scene_around_cameras(), "{wall}");
+    // Just outside the faces' band (0.02 of the diagonal, 0.069 here): not at the faces.
+    let below = survey(field_with_slab_at(81, 30.0, 0.85, 0.875, 0.05));
+    assert!(below.coverage > 0.2 && below.at_faces < 0.01 && !below.runs_to_faces(), "{below}");
+    // Only the face a ray leaves by counts: a slab flush with the box's bottom face, seen
+    // from outside below (the rays enter through it, as on an object filling a box fitted
+    // to it) is not at the faces; seen from above, through the box, it is (a ground).
+    let outside = |z: f64, look: DVec3| -> Vec<(geom::Intrinsics, geom::Pose)> {
+        (0..4)
+            .map(|i| {
+                let eye = DVec3::new(-0.3 + 0.2 * i as f64, 0.0, z);
+                (k, geom::Pose::look_at(eye, eye + look, DVec3::Y).unwrap())
+            })
+            .collect()
+    };
+    let floor = || Prior::new(field_with_slab_at(81, 30.0, -1.0, -0.975, 0.05), 0.005, Normalization::IDENTITY);
+    let from_below = prior::survey::survey_views(&floor(), &outside(-1.5, DVec3::Z), 2000, 1).unwrap();
+    let from_above = prior::survey::survey_views(&floor(), &outside(1.5, -DVec3::Z), 2000, 1).unwrap();
+    assert!(from_below.coverage > 0.2 && from_below.at_faces < 0.01, "{from_below}");
+    assert!(from_above.coverage > 0.2 && from_above.at_faces > 0.99 && from_above.runs_to_faces(), "{from_above}");
 }

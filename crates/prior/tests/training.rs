@@ -3,6 +3,7 @@
 
 use prior::config::{Preset, PriorConfig};
 use prior::train::Trainer;
+use render::BackgroundModel;
 
 fn tiny_room() -> data::Scene {
     let mut cfg = synth::SynthConfig::room();
@@ -85,9 +86,44 @@ fn resume_continues_where_it_stopped() {
     // The run's figures travel with the checkpoint.
     a.ledger = engine::checkpoint::RunLedger { train_seconds: 12.5, rays: 4096, samples: 99_000, psnr: 21.25 };
     a.save_checkpoint(&ckpt).unwrap();
-    let mut e2 = Trainer::new(&scene, cfg, 0).unwrap();
+    let mut e2 = Trainer::new(&scene, cfg.clone(), 0).unwrap();
     e2.load_checkpoint(&ckpt).unwrap();
     assert_eq!(e2.ledger, a.ledger);
+    // `auto` is `fixed` in a room: a checkpoint made under one continues under the other.
+    for (made, now) in
+        [(BackgroundModel::Auto, BackgroundModel::Fixed), (BackgroundModel::Fixed, BackgroundModel::Auto)]
+    {
+        let mut c = cfg.clone();
+        c.background = made;
+        Trainer::new(&scene, c.clone(), 0).unwrap().save_checkpoint(&ckpt).unwrap();
+        c.background = now;
+        Trainer::new(&scene, c, 0).unwrap().load_checkpoint(&ckpt).unwrap();
+    }
+    // Where `auto` learns it (an object seen from outside, no alpha), it is `learned`, not
+    // `fixed`; and a field without a learned background is refused by a run that learns one.
+    let mut sc = synth::SynthConfig::object();
+    (sc.views, sc.width, sc.height) = (3, 16, 12);
+    let object = synth::generate(&sc).to_scene();
+    let with = |b: BackgroundModel| PriorConfig { background: b, ..cfg.clone() };
+    assert!(with(BackgroundModel::Auto).same_run_as(&with(BackgroundModel::Learned), &object));
+    assert!(!with(BackgroundModel::Auto).same_run_as(&with(BackgroundModel::Fixed), &object));
+    assert!(with(BackgroundModel::Auto).same_run_as(&with(BackgroundModel::Fixed), &scene));
+    let mut fixed = Trainer::new(&object, with(BackgroundModel::Fixed), 0).unwrap();
+    fixed.save_checkpoint(&ckpt).unwrap();
+    let mut learning = Trainer::new(&object, with(BackgroundModel::Learned), 0).unwrap();
+    let e = learning.load_checkpoint(&ckpt).expect_err("fixed against learned").to_string();
+    assert!(e.contains("different configuration"), "{e}");
+    // A checkpoint from before the key existed reads as the default, `auto`, which learns
+    // here; its field has no learned background, so it is refused rather than continued
+    // with the fixed colour under a configuration saying otherwise.
+    let mut t = engine::checkpoint::Tensors::load(&ckpt).unwrap();
+    let old: String =
+        t.metadata["config"].lines().filter(|l| !l.starts_with("background =")).map(|l| l.to_string() + "\n").collect();
+    t.metadata.insert("config".into(), old);
+    t.save(&ckpt).unwrap();
+    let mut auto = Trainer::new(&object, with(BackgroundModel::Auto), 0).unwrap();
+    let e = auto.load_checkpoint(&ckpt).expect_err("no environment in the checkpoint").to_string();
+    assert!(e.contains("has no learned background"), "{e}");
 }
 
 /// Depth supervision (`depth_weight`) on a scene with metric depth: the term covers every

@@ -71,8 +71,9 @@ pub struct SynthConfig {
     pub height: u32,
     /// Seed of the textures, the camera jitter and the small furniture placement.
     pub seed: u64,
-    /// The object scene only: the range of the cameras' elevation above the ground, in
-    /// degrees (more sky shows from lower cameras).
+    /// The object scene only: the range of the cameras' elevation angle above the
+    /// horizontal through the object's mid-height, in degrees (more sky shows from lower
+    /// cameras).
     #[serde(default = "default_elevation")]
     pub elevation_deg: (f64, f64),
 }
