@@ -108,7 +108,7 @@ fn resume_continues_where_it_stopped() {
     assert!(with(BackgroundModel::Auto).same_run_as(&with(BackgroundModel::Learned), &object));
     assert!(!with(BackgroundModel::Auto).same_run_as(&with(BackgroundModel::Fixed), &object));
     assert!(with(BackgroundModel::Auto).same_run_as(&with(BackgroundModel::Fixed), &scene));
-    let mut fixed = Trainer::new(&object, with(BackgroundModel::Fixed), 0).unwrap();
+    let fixed = Trainer::new(&object, with(BackgroundModel::Fixed), 0).unwrap();
     fixed.save_checkpoint(&ckpt).unwrap();
     let mut learning = Trainer::new(&object, with(BackgroundModel::Learned), 0).unwrap();
     let e = learning.load_checkpoint(&ckpt).expect_err("fixed against learned").to_string();
