@@ -57,7 +57,7 @@ fn label(key: &str) -> Option<&'static str> {
         "coverage" => "fraction stopped inside the box",
         "rise" => "opacity 0.1 → 0.9 over (fraction of the box diagonal, median)",
         "opaque" => "fraction reaching opacity 0.9",
-        "at_faces" => "of the stopped, fraction at the box's faces",
+        "at_faces" => "of those stopped, fraction at the box face they leave by",
         _ => return None,
     })
 }
