@@ -59,19 +59,20 @@ impl Adapt {
         let mut changed = Vec::new();
         if self.start && !config.inverted && survey.scene_around_cameras() {
             config.start_inside_scene();
-            changed.push(if survey.fills_view() {
+            let why = if survey.fills_view() {
                 format!(
-                    "inverted start with free space at the cameras: the prior stops {:.0} % of the training rays inside its box (≥ {:.0} %): little background shows for a sphere's outside",
+                    "the prior stops {:.0} % of the training rays inside its box (≥ {:.0} %): little background shows for a sphere's outside",
                     100.0 * survey.coverage,
                     100.0 * prior::survey::Survey::FILLS_VIEW
                 )
             } else {
                 format!(
-                    "inverted start with free space at the cameras: {:.0} % of the rays the prior stops end at the face of its box they leave by (≥ {:.0} %): the scene runs on past the box, out of a sphere's reach",
+                    "{:.0} % of the rays the prior stops end at the face of its box they leave by (≥ {:.0} %): the scene runs on past the box, out of a sphere's reach",
                     100.0 * survey.at_faces,
                     100.0 * prior::survey::Survey::AT_FACES
                 )
-            });
+            };
+            changed.push(format!("inverted start with free space at the cameras: {why}"));
         }
         if self.trust && survey.sharp() {
             config.trust_prior();

@@ -3,8 +3,8 @@
 //! an object on a ground, a capture with a wall behind it — against an object seen in front
 //! of a background), where it stops them (at the box's far side, where the box cuts a
 //! ground or walls, against an object held inside it), and how sharply (a surface against
-//! a haze spread along the ray). The pipeline uses both to choose how the surface stage starts and how far it
-//! trusts the prior's geometry.
+//! a haze spread along the ray). The pipeline uses them to choose how the surface stage
+//! starts and how far it trusts the prior's geometry.
 
 use crate::frozen::{Prior, Segment};
 use engine::encodings::Rng;

@@ -686,11 +686,14 @@ impl<'a> Trainer<'a> {
         let fc: FieldConfig = serde_json::from_str(&meta("field_config")?).map_err(|e| bad(e.to_string()))?;
         if fc.environment_degree.is_some() != self.config.learns_background(self.sampler.scene()) {
             // A checkpoint written before the `background` key existed reads as its default.
+            let (field, run) = if fc.environment_degree.is_some() {
+                ("has a", "does not learn one")
+            } else {
+                ("has no", "learns one")
+            };
             return Err(TrainError::Invalid(format!(
-                "{}: the checkpoint's field {} learned background and this run's configuration {}; remove it or set `background` to match",
+                "{}: the checkpoint's field {field} learned background and this run's configuration {run}; remove it or set `background` to match",
                 path.display(),
-                if fc.environment_degree.is_some() { "has a" } else { "has no" },
-                if fc.environment_degree.is_some() { "does not learn one" } else { "learns one" },
             )));
         }
         let bbox: geom::Aabb = serde_json::from_str(&meta("bbox")?).map_err(|e| bad(e.to_string()))?;
