@@ -46,6 +46,22 @@ pub struct PriorConfig {
     /// the batch's rays, so its strength follows the share of textured ones.
     #[serde(default)]
     pub distortion_min_texture: f32,
+    /// Free space ahead of the surfaces the photographs pin: on rays whose pixel is
+    /// textured (5 × 5 grey-level standard deviation at least `free_space_min_texture`),
+    /// the opacity gathered before the ray's largest rendering weight, less
+    /// `free_space_margin`, is penalised with this weight (mean over the batch's rays) from
+    /// `free_space_from` of the run on; 0 turns it off. The haze in front of a plain wall is
+    /// crossed by rays to textured surfaces from other views, so carving it along them
+    /// clears it for the plain rays too (space carving by the textured pixels).
+    #[serde(default)]
+    pub free_space_weight: f32,
+    #[serde(default = "default_free_space_min_texture")]
+    pub free_space_min_texture: f32,
+    /// Normalised units.
+    #[serde(default = "default_free_space_margin")]
+    pub free_space_margin: f32,
+    #[serde(default = "default_free_space_from")]
+    pub free_space_from: f64,
     /// Train against a random background colour per ray (then no background is learned).
     #[serde(default)]
     pub random_background: bool,
@@ -99,6 +115,18 @@ pub struct PriorConfig {
 
 fn default_mlp_hidden() -> usize {
     128
+}
+
+fn default_free_space_min_texture() -> f32 {
+    0.01
+}
+
+fn default_free_space_margin() -> f32 {
+    0.05
+}
+
+fn default_free_space_from() -> f64 {
+    0.1
 }
 
 fn default_background() -> render::BackgroundModel {
@@ -199,6 +227,9 @@ impl PriorConfig {
             ("distortion_min_texture", self.distortion_min_texture),
             ("depth_weight", self.depth_weight),
             ("near_gradient_distance", self.near_gradient_distance),
+            ("free_space_weight", self.free_space_weight),
+            ("free_space_min_texture", self.free_space_min_texture),
+            ("free_space_margin", self.free_space_margin),
         ] {
             if !(v >= 0.0 && v.is_finite()) {
                 return Err(format!("{name} must be finite and ≥ 0, got {v}"));
@@ -210,6 +241,9 @@ impl PriorConfig {
                 render::environment::MAX_DEGREE,
                 self.background_degree
             ));
+        }
+        if !(0.0..=1.0).contains(&self.free_space_from) {
+            return Err(format!("free_space_from is a fraction of the run (0–1), got {}", self.free_space_from));
         }
         if !(0.0..=1.0).contains(&self.background_from) {
             return Err(format!("background_from is a fraction of the run (0–1), got {}", self.background_from));

@@ -19,3 +19,39 @@ pub fn depth_l1(depth: &[f32], targets: &[Option<f32>], weight: f32) -> (f64, Ve
         .collect();
     (loss, grad)
 }
+
+/// Free space ahead of a surface the photographs pin: per ray, `weight`·Σ wᵢ over the
+/// samples lying more than `margin` before the ray's largest weight, i.e. the opacity the
+/// ray gathers before it reaches its surface (1 − T at the cut). Its gradient with respect
+/// to each weight (`weight` ahead of the cut, 0 elsewhere; the position of the largest
+/// weight is held constant) is added to `d_w`. Rays with `on[r]` false are skipped (`on`
+/// empty: every ray). Returns the summed loss.
+pub fn free_space_ahead(
+    offsets: &[u32],
+    t: &[f32],
+    weights: &[f32],
+    margin: f32,
+    weight: f32,
+    on: &[bool],
+    d_w: &mut [f32],
+) -> f64 {
+    let mut loss = 0.0f64;
+    for r in 0..offsets.len().saturating_sub(1) {
+        if !on.is_empty() && !on[r] {
+            continue;
+        }
+        let (a, b) = (offsets[r] as usize, offsets[r + 1] as usize);
+        let Some(peak) = (a..b).max_by(|&i, &j| weights[i].total_cmp(&weights[j])) else {
+            continue;
+        };
+        let cut = t[peak] - margin;
+        for i in a..b {
+            if t[i] >= cut {
+                break;
+            }
+            loss += (weight * weights[i]) as f64;
+            d_w[i] += weight;
+        }
+    }
+    loss
+}

@@ -39,6 +39,8 @@ struct ChunkGrads {
     dist: f64,
     /// Summed |Σ w t − t_measured| of the chunk's rays with a depth.
     depth_l1: f64,
+    /// Free-space loss of the chunk (weighted, mean over the batch's rays).
+    free: f64,
     out: Option<render::RenderOutput>,
     grads: Option<FieldGrads>,
     unit_app: Vec<f32>,
@@ -57,6 +59,9 @@ struct ChunkTerms<'s> {
     depth_targets: &'s [Option<f32>],
     /// Which of rays `ra..rb` the distortion loss applies to (empty: all).
     distortion_rays: &'s [bool],
+    /// Weight of the free space ahead of the surface and the rays it applies to (empty: all).
+    free_space: f32,
+    free_space_rays: &'s [bool],
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -79,6 +84,9 @@ pub struct StepLog {
     pub l1: f32,
     pub tv: f32,
     pub distortion: f32,
+    /// Opacity gathered ahead of the textured rays' surfaces (`free_space_weight`), its
+    /// weighted mean over the batch's rays.
+    pub free_space: f32,
     /// Depth supervision: mean L1 between rendered and measured depth (normalised units)
     /// over the rays with a depth, and how many had one.
     pub depth: f32,
@@ -212,32 +220,50 @@ impl<'a> Trainer<'a> {
         let depth_t =
             if cfg.depth_weight > 0.0 { self.sampler.metric_depth_targets(&rays, rays.len()) } else { Vec::new() };
         let n_depth = depth_t.iter().filter(|t| t.is_some()).count();
-        let dist_rays: Vec<bool> = if cfg.distortion_weight > 0.0 && cfg.distortion_min_texture > 0.0 {
+        let textured = |min: f32| -> Vec<bool> {
             let images = &self.sampler.scene().images;
             (0..n_rays)
                 .map(|r| {
                     let [c, row] = rays.pixels[r];
-                    images[rays.frames[r] as usize].texture_std(c, row) >= cfg.distortion_min_texture
+                    images[rays.frames[r] as usize].texture_std(c, row) >= min
                 })
                 .collect()
-        } else {
-            Vec::new()
+        };
+        let dist_rays = match cfg.distortion_weight > 0.0 && cfg.distortion_min_texture > 0.0 {
+            true => textured(cfg.distortion_min_texture),
+            false => Vec::new(),
+        };
+        let free_space_weight = match self.step >= cfg.step_at(cfg.free_space_from) {
+            true => cfg.free_space_weight,
+            false => 0.0,
+        };
+        let free_rays = match free_space_weight > 0.0 && cfg.free_space_min_texture > 0.0 {
+            true => textured(cfg.free_space_min_texture),
+            false => Vec::new(),
         };
         // Sub-batches of whole rays holding at most SUB_BATCH_SAMPLES samples.
-        let mut sums = [0.0f64; 3]; // squared error, distortion, depth L1
+        let mut sums = [0.0f64; 4]; // squared error, distortion, depth L1, free space
         let mut r0 = 0;
         while r0 < n_rays {
             let mut r1 = r0 + 1;
             while r1 < n_rays && (s.offsets[r1 + 1] - s.offsets[r0]) as usize <= SUB_BATCH_SAMPLES {
                 r1 += 1;
             }
-            let part = self.sub_batch(&w, &rays, &s, (r0, r1), (&depth_t, n_depth), &dist_rays, &mut grads);
+            let part = self.sub_batch(
+                &w,
+                &rays,
+                &s,
+                (r0, r1),
+                (&depth_t, n_depth),
+                (&dist_rays, &free_rays, free_space_weight),
+                &mut grads,
+            );
             for (a, b) in sums.iter_mut().zip(part) {
                 *a += b;
             }
             r0 = r1;
         }
-        let [sse, dist, depth_l1] = sums;
+        let [sse, dist, depth_l1, free] = sums;
         let l1_w = if self.masks_done == 0 { cfg.l1_weight_initial } else { cfg.l1_weight_rest };
         let l1 = regularizers::l1(&self.field.density, l1_w, &mut grads.density);
         let tv = regularizers::tv(&self.field.density, cfg.tv_weight_density, &mut grads.density)
@@ -259,20 +285,22 @@ impl<'a> Trainer<'a> {
         let depth = (depth_l1 / n_depth.max(1) as f64) as f32;
         Ok(StepLog {
             step: self.step,
-            loss: mse + l1 + tv + dist as f32 + cfg.depth_weight * depth,
+            loss: mse + l1 + tv + dist as f32 + free as f32 + cfg.depth_weight * depth,
             psnr: render::losses::psnr(mse),
             samples: s.len(),
             l1,
             tv,
             distortion: dist as f32,
+            free_space: free as f32,
             depth,
             depth_rays: n_depth,
         })
     }
 
     /// Forward and backward of rays `r0..r1` (`rays.len()` in the batch, `depth` the
-    /// batch's depth targets and how many rays have one); adds gradients, returns the
-    /// summed squared error, the distortion loss and the summed depth L1.
+    /// batch's depth targets and how many rays have one; `terms` the rays the distortion
+    /// and free-space terms apply to and the latter's weight); adds gradients, returns the
+    /// summed squared error, the distortion loss, the summed depth L1 and the free-space loss.
     fn sub_batch(
         &self,
         w: &[f32],
@@ -280,9 +308,9 @@ impl<'a> Trainer<'a> {
         s: &render::Samples,
         (r0, r1): (usize, usize),
         (depth_t, n_depth): (&[Option<f32>], usize),
-        dist_rays: &[bool],
+        (dist_rays, free_rays, free_w): (&[bool], &[bool], f32),
         grads: &mut FieldGrads,
-    ) -> [f64; 3] {
+    ) -> [f64; 4] {
         let n_total = rays.len();
         let dc = 3 * self.field.config.density_components;
         let base = s.offsets[r0] as usize;
@@ -297,7 +325,7 @@ impl<'a> Trainer<'a> {
                 let d: Vec<f32> = bg.iter().zip(target).map(|(b, c)| inv * (b - c)).collect();
                 e.backward(&rays.directions[r0 * 3..r1 * 3], &bg, &d, &mut grads.environment);
             }
-            return [sse, 0.0, 0.0];
+            return [sse, 0.0, 0.0, 0.0];
         }
         let mut d_dens = vec![0.0f32; m * dc];
         // Split the per-sample buffer at ray-chunk boundaries so tasks own disjoint slices.
@@ -340,18 +368,20 @@ impl<'a> Trainer<'a> {
                         depth: cfg.depth_weight / n_depth.max(1) as f32,
                         depth_targets: depth_t.get(ra..rb).unwrap_or(&[]),
                         distortion_rays: dist_rays.get(ra..rb).unwrap_or(&[]),
+                        free_space: free_w / n_total as f32,
+                        free_space_rays: free_rays.get(ra..rb).unwrap_or(&[]),
                     }),
                 )
             })
             .collect();
-        let mut sums = [0.0f64; 3];
+        let mut sums = [0.0f64; 4];
         let (mut unit_app, mut d_app) = (Vec::new(), Vec::new());
         for p in parts {
             let g = p.grads.expect("training chunks return gradients");
             engine::parallel::add_assign(&mut grads.basis, &g.basis);
             engine::parallel::add_assign(&mut grads.mlp, &g.mlp);
             engine::parallel::add_assign(&mut grads.environment, &g.environment);
-            for (a, b) in sums.iter_mut().zip([p.sse, p.dist, p.depth_l1]) {
+            for (a, b) in sums.iter_mut().zip([p.sse, p.dist, p.depth_l1, p.free]) {
                 *a += b;
             }
             unit_app.extend(p.unit_app);
@@ -428,13 +458,22 @@ impl<'a> Trainer<'a> {
         }
         let mut dcol = vec![0.0f32; (rb - ra) * 3];
         let sse = loss(&out.color, &mut dcol);
-        let Some(ChunkTerms { d_dens: dd, distortion: dist_w, depth: depth_w, depth_targets, distortion_rays, .. }) =
-            backward
+        let Some(ChunkTerms {
+            d_dens: dd,
+            distortion: dist_w,
+            depth: depth_w,
+            depth_targets,
+            distortion_rays,
+            free_space: free_w,
+            free_space_rays,
+            ..
+        }) = backward
         else {
             return ChunkGrads {
                 sse,
                 dist: 0.0,
                 depth_l1: 0.0,
+                free: 0.0,
                 out: Some(out),
                 grads: None,
                 unit_app: vec![],
@@ -462,6 +501,18 @@ impl<'a> Trainer<'a> {
         } else {
             0.0
         };
+        let free = match free_w > 0.0 {
+            true => crate::terms::free_space_ahead(
+                &local,
+                t,
+                &out.weights,
+                self.config.free_space_margin,
+                free_w,
+                free_space_rays,
+                &mut d_w,
+            ),
+            false => 0.0,
+        };
         let (d_op, d_bg) = match bg.is_empty() {
             true => (Vec::new(), Vec::new()),
             false => environment::composite_backward(&dcol, &out.opacity, &bg, opts.background),
@@ -471,7 +522,7 @@ impl<'a> Trainer<'a> {
         let d_depth: Vec<f32> = d_depth.iter().map(|g| g * depth_w).collect();
         let rg = RenderGrads {
             color: Some(&dcol),
-            weights: (dist_w > 0.0).then_some(&d_w[..]),
+            weights: (dist_w > 0.0 || free_w > 0.0).then_some(&d_w[..]),
             opacity: (!bg.is_empty()).then_some(&d_op[..]),
             depth: (depth_w > 0.0).then_some(&d_depth[..]),
         };
@@ -507,7 +558,7 @@ impl<'a> Trainer<'a> {
             e.backward(&rays.directions[ra * 3..rb * 3], &bg, &d_bg, &mut g.environment);
         }
         self.field.backward_color(w, &d_rgb_sel, ws, &mut g, &mut d_app);
-        ChunkGrads { sse, dist, depth_l1, out: None, grads: Some(g), unit_app: unit_sel, d_app }
+        ChunkGrads { sse, dist, depth_l1, free, out: None, grads: Some(g), unit_app: unit_sel, d_app }
     }
 
     /// Upsampling and mask updates due at the current step.

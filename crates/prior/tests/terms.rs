@@ -1,8 +1,9 @@
-//! The prior's extra training terms (random background, depth supervision) chained with
+//! The prior's extra training terms (random background, depth supervision, free space
+//! ahead of the surface) chained with
 //! the volume rendering, against central finite differences.
 
 use engine::gradcheck::{check, Tolerance};
-use prior::terms::depth_l1;
+use prior::terms::{depth_l1, free_space_ahead};
 use render::environment::{composite, composite_backward};
 use render::volume::{render_density, render_density_backward, RenderGrads, RenderOptions};
 use render::Rng;
@@ -58,4 +59,80 @@ fn background_and_depth_terms_match_finite_differences() {
     assert!(report.checked >= m);
     let (l, g) = depth_l1(&[1.0, 2.0], &[Some(1.5), None], 2.0);
     assert_eq!((l, g), (1.0, vec![-2.0, 0.0]));
+}
+
+#[test]
+fn free_space_ahead_matches_finite_differences() {
+    // Two rays of haze in front of one clear peak each; the third ray is left out.
+    let mut rng = Rng::new(5);
+    let counts = [10u32, 7, 5];
+    let peaks = [7usize, 4, 2];
+    let mut offsets = vec![0u32];
+    let (mut t, mut deltas, mut sigma) = (Vec::new(), Vec::new(), Vec::new());
+    for (c, p) in counts.iter().zip(peaks) {
+        let mut tt = rng.range(0.05, 0.1);
+        for i in 0..*c as usize {
+            t.push(tt);
+            deltas.push(0.05);
+            sigma.push(if i == p { 40.0 } else { rng.range(0.1, 0.8) });
+            tt += 0.05;
+        }
+        offsets.push(offsets[offsets.len() - 1] + c);
+    }
+    let m = t.len();
+    let colors = vec![0.5f32; 3 * m];
+    let opts = RenderOptions { background: [0.0; 3], termination: 0.0 };
+    let on = [true, true, false];
+    let (margin, weight) = (0.12f32, 0.3f32);
+    let eval = |s: &[f32], _c: &[f32]| {
+        let out = render_density(&offsets, &t, &deltas, s, &colors, &opts);
+        (0..3)
+            .map(|r| {
+                let mut d = vec![0.0; m];
+                let mut one = [false; 3];
+                one[r] = on[r];
+                free_space_ahead(&offsets, &t, &out.weights, margin, weight, &one, &mut d) as f32
+            })
+            .collect::<Vec<f32>>()
+    };
+    let report = check(
+        "free space ahead",
+        &sigma,
+        &colors,
+        eval,
+        |s, c, r| {
+            let out = render_density(&offsets, &t, &deltas, s, c, &opts);
+            let mut d_w = vec![0.0f32; m];
+            let mut scaled = vec![0.0f32; m];
+            free_space_ahead(&offsets, &t, &out.weights, margin, weight, &on, &mut d_w);
+            for ray in 0..3 {
+                for i in offsets[ray] as usize..offsets[ray + 1] as usize {
+                    scaled[i] = d_w[i] * r[ray];
+                }
+            }
+            let rg = RenderGrads { color: None, opacity: None, depth: None, weights: Some(&scaled) };
+            let sg = render_density_backward(&offsets, &t, &deltas, s, c, &opts, &rg);
+            (sg.opacity, vec![0.0; c.len()])
+        },
+        Tolerance { max_params: m, ..Default::default() },
+    )
+    .unwrap();
+    assert!(report.checked >= m);
+    // The loss is the opacity gathered ahead of the cut: zero with nothing there, and the
+    // samples at or behind the cut get no gradient.
+    let out = render_density(&offsets, &t, &deltas, &sigma, &colors, &opts);
+    let mut d_w = vec![0.0f32; m];
+    let loss = free_space_ahead(&offsets, &t, &out.weights, margin, 1.0, &[], &mut d_w);
+    let ahead: f64 = (0..3)
+        .map(|r| {
+            let (a, p) = (offsets[r] as usize, offsets[r] as usize + peaks[r]);
+            (a..p).filter(|&i| t[i] < t[p] - margin).map(|i| out.weights[i] as f64).sum::<f64>()
+        })
+        .sum();
+    assert!((loss - ahead).abs() < 1e-6 && loss > 0.0, "{loss} vs {ahead}");
+    let first_behind = offsets[0] as usize + peaks[0] - 2; // t = t_peak − 0.10 ≥ the cut
+    assert_eq!(d_w[first_behind], 0.0);
+    assert_eq!(d_w[offsets[0] as usize], 1.0);
+    let empty = vec![0.0f32; m];
+    assert_eq!(free_space_ahead(&offsets, &t, &empty, margin, 1.0, &[], &mut vec![0.0; m]), 0.0);
 }
