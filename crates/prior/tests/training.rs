@@ -26,7 +26,53 @@ fn tiny_config(iterations: usize) -> PriorConfig {
     c.max_samples_per_ray = 128;
     // Masks once the tiny field has density (an empty field keeps the whole box).
     c.mask_update_at = vec![0.5, 0.75];
+    // The tests of the other terms measure them alone; the free-space term has its own.
+    c.free_space_weight = 0.0;
     c
+}
+
+/// Median |rendered − true depth| over the pixels of frame 0 the prior renders with a depth.
+fn median_depth_error(t: &Trainer, scene: &data::Scene) -> f64 {
+    let fr = t.render_frame(0).unwrap();
+    let d = scene.depths[0].as_ref().unwrap();
+    let w = scene.frames[0].intrinsics.width;
+    let mut err: Vec<f64> = (0..fr.depth.len())
+        .filter_map(|j| {
+            let gt = d.get(j as u32 % w, j as u32 / w)?;
+            (fr.depth[j] > 0.0).then(|| (fr.depth[j] as f64 - gt).abs())
+        })
+        .collect();
+    err.sort_by(f64::total_cmp);
+    err.get(err.len() / 2).copied().unwrap_or(f64::INFINITY)
+}
+
+/// The free space ahead of the textured rays' surfaces (`free_space_weight`): nothing before
+/// `free_space_from`, a positive term after it, and the rendered depth ends closer to the
+/// truth than without it (the haze in front of the room's plain walls is carved away).
+#[test]
+fn free_space_ahead_of_textured_surfaces_clears_the_haze() {
+    let scene = tiny_room();
+    let run = |w: f32| {
+        let mut c = tiny_config(150);
+        c.free_space_weight = w;
+        let mut t = Trainer::new(&scene, c.clone(), 4).unwrap();
+        let logs: Vec<_> = (0..150).map(|_| t.train_step().unwrap()).collect();
+        (logs, median_depth_error(&t, &scene), c)
+    };
+    let (logs, with, c) = run(1.0);
+    let from = c.step_at(c.free_space_from);
+    assert!(logs[..from].iter().all(|l| l.free_space == 0.0), "off before free_space_from");
+    assert!(logs[from..].iter().all(|l| l.free_space > 0.0), "on after it");
+    let (off, without, _) = run(0.0);
+    assert!(off.iter().all(|l| l.free_space == 0.0));
+    println!("median depth error {with:.3} m with the free-space term, {without:.3} m without");
+    assert!(with < 0.8 * without, "the free-space term clears the haze: {with} vs {without}");
+    let mut bad = tiny_config(10);
+    bad.free_space_weight = -1.0;
+    assert!(bad.validate().unwrap_err().contains("free_space_weight"));
+    bad.free_space_weight = 1.0;
+    bad.free_space_from = 1.5;
+    assert!(bad.validate().unwrap_err().contains("free_space_from"));
 }
 
 #[test]
