@@ -182,16 +182,7 @@ fn depth_supervision_pins_the_depth() {
         c.depth_weight = w;
         let mut t = Trainer::new(&scene, c, 4).unwrap();
         let logs: Vec<_> = (0..150).map(|_| t.train_step().unwrap()).collect();
-        let fr = t.render_frame(0).unwrap();
-        let d = scene.depths[0].as_ref().unwrap();
-        let mut err: Vec<f64> = (0..fr.depth.len())
-            .filter_map(|j| {
-                let gt = d.get((j % 40) as u32, (j / 40) as u32)?;
-                (fr.depth[j] > 0.0).then(|| (fr.depth[j] as f64 - gt).abs())
-            })
-            .collect();
-        err.sort_by(f64::total_cmp);
-        (logs, err.get(err.len() / 2).copied().unwrap_or(f64::INFINITY))
+        (logs, median_depth_error(&t, &scene))
     };
     let (logs, with) = run(2.0);
     assert!(logs.iter().all(|l| l.depth_rays == 512), "every ray of the room has a depth");
