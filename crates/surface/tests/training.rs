@@ -20,8 +20,8 @@ fn tiny_prior(scene: &data::Scene) -> prior::Prior {
     c.density_components = 4;
     c.appearance_components = 8;
     c.max_samples_per_ray = 128;
-    // The faint, hazy prior these tests are sized for (its walls reach alpha ~0.05): the
-    // free-space term would carve it into a sharp one in 200 steps.
+    // The faint, hazy prior these tests are sized for (its walls reach alpha ~0.05), whatever
+    // the preset says of the free-space term, which carves it into a sharp one in 200 steps.
     c.free_space_weight = 0.0;
     let mut t = prior::train::Trainer::new(scene, c, 3).unwrap();
     while t.step < 200 {
