@@ -52,7 +52,9 @@ pub struct PriorConfig {
     /// `free_space_margin`, is penalised with this weight (mean over the batch's rays) from
     /// `free_space_from` of the run on; 0 turns it off. The haze in front of a plain wall is
     /// crossed by rays to textured surfaces from other views, so carving it along them
-    /// clears it for the plain rays too (space carving by the textured pixels).
+    /// clears it for the plain rays too (space carving by the textured pixels). Off in the
+    /// presets: early in a run a ray's largest weight can lie on the box's far faces, and
+    /// on 7scenes-50 carving ahead of it collapses the scene onto the box (BENCHMARKS.md).
     #[serde(default)]
     pub free_space_weight: f32,
     #[serde(default = "default_free_space_min_texture")]
@@ -62,6 +64,11 @@ pub struct PriorConfig {
     pub free_space_margin: f32,
     #[serde(default = "default_free_space_from")]
     pub free_space_from: f64,
+    /// Carve only along rays whose largest rendering weight reaches this (0: every
+    /// textured ray): a ray whose weights are still spread has no settled surface to carve
+    /// ahead of.
+    #[serde(default)]
+    pub free_space_min_peak: f32,
     /// Train against a random background colour per ray (then no background is learned).
     #[serde(default)]
     pub random_background: bool,
@@ -230,6 +237,7 @@ impl PriorConfig {
             ("free_space_weight", self.free_space_weight),
             ("free_space_min_texture", self.free_space_min_texture),
             ("free_space_margin", self.free_space_margin),
+            ("free_space_min_peak", self.free_space_min_peak),
         ] {
             if !(v >= 0.0 && v.is_finite()) {
                 return Err(format!("{name} must be finite and ≥ 0, got {v}"));

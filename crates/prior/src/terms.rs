@@ -25,12 +25,13 @@ pub fn depth_l1(depth: &[f32], targets: &[Option<f32>], weight: f32) -> (f64, Ve
 /// ray gathers before it reaches its surface (1 − T at the cut). Its gradient with respect
 /// to each weight (`weight` ahead of the cut, 0 elsewhere; the position of the largest
 /// weight is held constant) is added to `d_w`. Rays with `on[r]` false are skipped (`on`
-/// empty: every ray). Returns the summed loss.
+/// empty: every ray), and so are rays whose largest weight is below `min_peak` (a surface
+/// not yet settled). Returns the summed loss.
 pub fn free_space_ahead(
     offsets: &[u32],
     t: &[f32],
     weights: &[f32],
-    margin: f32,
+    (margin, min_peak): (f32, f32),
     weight: f32,
     on: &[bool],
     d_w: &mut [f32],
@@ -44,6 +45,9 @@ pub fn free_space_ahead(
         let Some(peak) = (a..b).max_by(|&i, &j| weights[i].total_cmp(&weights[j])) else {
             continue;
         };
+        if weights[peak] < min_peak {
+            continue;
+        }
         let cut = t[peak] - margin;
         for i in a..b {
             if t[i] >= cut {

@@ -506,7 +506,7 @@ impl<'a> Trainer<'a> {
                 &local,
                 t,
                 &out.weights,
-                self.config.free_space_margin,
+                (self.config.free_space_margin, self.config.free_space_min_peak),
                 free_w,
                 free_space_rays,
                 &mut d_w,

@@ -91,7 +91,7 @@ fn free_space_ahead_matches_finite_differences() {
                 let mut d = vec![0.0; m];
                 let mut one = [false; 3];
                 one[r] = on[r];
-                free_space_ahead(&offsets, &t, &out.weights, margin, weight, &one, &mut d) as f32
+                free_space_ahead(&offsets, &t, &out.weights, (margin, 0.0), weight, &one, &mut d) as f32
             })
             .collect::<Vec<f32>>()
     };
@@ -104,7 +104,7 @@ fn free_space_ahead_matches_finite_differences() {
             let out = render_density(&offsets, &t, &deltas, s, c, &opts);
             let mut d_w = vec![0.0f32; m];
             let mut scaled = vec![0.0f32; m];
-            free_space_ahead(&offsets, &t, &out.weights, margin, weight, &on, &mut d_w);
+            free_space_ahead(&offsets, &t, &out.weights, (margin, 0.0), weight, &on, &mut d_w);
             for ray in 0..3 {
                 for i in offsets[ray] as usize..offsets[ray + 1] as usize {
                     scaled[i] = d_w[i] * r[ray];
@@ -122,7 +122,7 @@ fn free_space_ahead_matches_finite_differences() {
     // samples at or behind the cut get no gradient.
     let out = render_density(&offsets, &t, &deltas, &sigma, &colors, &opts);
     let mut d_w = vec![0.0f32; m];
-    let loss = free_space_ahead(&offsets, &t, &out.weights, margin, 1.0, &[], &mut d_w);
+    let loss = free_space_ahead(&offsets, &t, &out.weights, (margin, 0.0), 1.0, &[], &mut d_w);
     let ahead: f64 = (0..3)
         .map(|r| {
             let (a, p) = (offsets[r] as usize, offsets[r] as usize + peaks[r]);
@@ -134,5 +134,15 @@ fn free_space_ahead_matches_finite_differences() {
     assert_eq!(d_w[first_behind], 0.0);
     assert_eq!(d_w[offsets[0] as usize], 1.0);
     let empty = vec![0.0f32; m];
-    assert_eq!(free_space_ahead(&offsets, &t, &empty, margin, 1.0, &[], &mut vec![0.0; m]), 0.0);
+    assert_eq!(free_space_ahead(&offsets, &t, &empty, (margin, 0.0), 1.0, &[], &mut vec![0.0; m]), 0.0);
+    // A peak below `min_peak` is not a settled surface: its ray is left alone.
+    let peaks_w: Vec<f32> = (0..3).map(|r| out.weights[offsets[r] as usize + peaks[r]]).collect();
+    let above = peaks_w.iter().cloned().fold(0.0f32, f32::max) + 1e-3;
+    let mut d_none = vec![0.0f32; m];
+    assert_eq!(free_space_ahead(&offsets, &t, &out.weights, (margin, above), 1.0, &[], &mut d_none), 0.0);
+    assert!(d_none.iter().all(|g| *g == 0.0));
+    let lowest = peaks_w.iter().cloned().fold(f32::INFINITY, f32::min);
+    let mut d_all = vec![0.0f32; m];
+    let same = free_space_ahead(&offsets, &t, &out.weights, (margin, lowest), 1.0, &[], &mut d_all);
+    assert!((same - loss).abs() < 1e-9 && d_all == d_w, "a min_peak at the lowest peak keeps every ray");
 }
