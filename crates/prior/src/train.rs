@@ -298,8 +298,8 @@ impl<'a> Trainer<'a> {
     }
 
     /// Forward and backward of rays `r0..r1` (`rays.len()` in the batch, `depth` the
-    /// batch's depth targets and how many rays have one; `terms` the rays the distortion
-    /// and free-space terms apply to and the latter's weight); adds gradients, returns the
+    /// batch's depth targets and how many rays have one, then the rays the distortion and
+    /// free-space terms apply to and the latter's weight); adds gradients, returns the
     /// summed squared error, the distortion loss, the summed depth L1 and the free-space loss.
     fn sub_batch(
         &self,

@@ -31,6 +31,14 @@ fn tiny_config(iterations: usize) -> PriorConfig {
     c
 }
 
+/// Trains `c.iterations` steps on `scene` (seed 4); the step logs and the median depth
+/// error of frame 0 after them.
+fn train_for_depth(scene: &data::Scene, c: PriorConfig) -> (Vec<prior::train::StepLog>, f64) {
+    let mut t = Trainer::new(scene, c, 4).unwrap();
+    let logs = (0..t.config.iterations).map(|_| t.train_step().unwrap()).collect();
+    (logs, median_depth_error(&t, scene))
+}
+
 /// Median |rendered − true depth| over the pixels of frame 0 the prior renders with a depth.
 fn median_depth_error(t: &Trainer, scene: &data::Scene) -> f64 {
     let fr = t.render_frame(0).unwrap();
@@ -52,18 +60,13 @@ fn median_depth_error(t: &Trainer, scene: &data::Scene) -> f64 {
 #[test]
 fn free_space_ahead_of_textured_surfaces_clears_the_haze() {
     let scene = tiny_room();
-    let run = |w: f32| {
-        let mut c = tiny_config(150);
-        c.free_space_weight = w;
-        let mut t = Trainer::new(&scene, c.clone(), 4).unwrap();
-        let logs: Vec<_> = (0..150).map(|_| t.train_step().unwrap()).collect();
-        (logs, median_depth_error(&t, &scene), c)
-    };
-    let (logs, with, c) = run(1.0);
+    let run = |w: f32| train_for_depth(&scene, PriorConfig { free_space_weight: w, ..tiny_config(150) });
+    let (logs, with) = run(1.0);
+    let c = tiny_config(150);
     let from = c.step_at(c.free_space_from);
     assert!(logs[..from].iter().all(|l| l.free_space == 0.0), "off before free_space_from");
     assert!(logs[from..].iter().all(|l| l.free_space > 0.0), "on after it");
-    let (off, without, _) = run(0.0);
+    let (off, without) = run(0.0);
     assert!(off.iter().all(|l| l.free_space == 0.0));
     println!("median depth error {with:.3} m with the free-space term, {without:.3} m without");
     assert!(with < 0.8 * without, "the free-space term clears the haze: {with} vs {without}");
@@ -177,13 +180,7 @@ fn resume_continues_where_it_stopped() {
 #[test]
 fn depth_supervision_pins_the_depth() {
     let scene = tiny_room();
-    let run = |w: f32| {
-        let mut c = tiny_config(150);
-        c.depth_weight = w;
-        let mut t = Trainer::new(&scene, c, 4).unwrap();
-        let logs: Vec<_> = (0..150).map(|_| t.train_step().unwrap()).collect();
-        (logs, median_depth_error(&t, &scene))
-    };
+    let run = |w: f32| train_for_depth(&scene, PriorConfig { depth_weight: w, ..tiny_config(150) });
     let (logs, with) = run(2.0);
     assert!(logs.iter().all(|l| l.depth_rays == 512), "every ray of the room has a depth");
     let mean = |r: std::ops::Range<usize>| logs[r].iter().map(|l| l.depth).sum::<f32>() / 10.0;
