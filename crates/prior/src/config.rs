@@ -54,7 +54,7 @@ pub struct PriorConfig {
     /// crossed by rays to textured surfaces from other views, so carving it along them
     /// clears it for the plain rays too (space carving by the textured pixels). Off in the
     /// presets: early in a run a ray's largest weight can lie on the box's far faces, and
-    /// on 7scenes-50 carving ahead of it collapses the scene onto the box (BENCHMARKS.md).
+    /// on 7scenes-50 and the fox carving ahead of it collapses the scene onto the box (BENCHMARKS.md).
     #[serde(default)]
     pub free_space_weight: f32,
     #[serde(default = "default_free_space_min_texture")]
