@@ -48,13 +48,12 @@ pub struct PriorConfig {
     pub distortion_min_texture: f32,
     /// Free space ahead of the surfaces the photographs pin: on rays whose pixel is
     /// textured (5 × 5 grey-level standard deviation at least `free_space_min_texture`),
-    /// the opacity gathered before the ray's largest rendering weight, less
+    /// the opacity gathered before the ray's surface (`free_space_cut`), less
     /// `free_space_margin`, is penalised with this weight (mean over the batch's rays) from
     /// `free_space_from` of the run on; 0 turns it off. The haze in front of a plain wall is
     /// crossed by rays to textured surfaces from other views, so carving it along them
-    /// clears it for the plain rays too (space carving by the textured pixels). Off in the
-    /// presets: early in a run a ray's largest weight can lie on the box's far faces, and
-    /// on 7scenes-50 and the fox carving ahead of it collapses the scene onto the box (BENCHMARKS.md).
+    /// clears it for the plain rays too (space carving by the textured pixels). On in the
+    /// indoor preset with the stereo cut (BENCHMARKS.md, "Free space up to the stereo depth").
     #[serde(default)]
     pub free_space_weight: f32,
     #[serde(default = "default_free_space_min_texture")]
@@ -69,6 +68,16 @@ pub struct PriorConfig {
     /// ahead of.
     #[serde(default)]
     pub free_space_min_peak: f32,
+    /// Where a ray's carving stops: `"stereo"` (the default: `free_space_margin` before
+    /// the depth a plane sweep through the neighbouring photographs finds for its pixel,
+    /// `prior::stereo`; rays without a convincing one are not carved) or `"peak"` (that
+    /// margin before the ray's largest rendering weight; it settles every ambiguity at the
+    /// box's far faces and collapses 7scenes-50 and the fox, BENCHMARKS.md).
+    #[serde(default)]
+    pub free_space_cut: FreeSpaceCut,
+    /// The sweep's least score (mean NCC of the best two source views) for `"stereo"`.
+    #[serde(default = "default_free_space_min_ncc")]
+    pub free_space_min_ncc: f32,
     /// Train against a random background colour per ray (then no background is learned).
     #[serde(default)]
     pub random_background: bool,
@@ -130,6 +139,19 @@ fn default_free_space_min_texture() -> f32 {
 
 fn default_free_space_margin() -> f32 {
     0.05
+}
+
+fn default_free_space_min_ncc() -> f32 {
+    0.7
+}
+
+/// Where the free-space term's carving stops along a ray (`PriorConfig::free_space_cut`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FreeSpaceCut {
+    Peak,
+    #[default]
+    Stereo,
 }
 
 fn default_free_space_from() -> f64 {
@@ -249,6 +271,9 @@ impl PriorConfig {
                 render::environment::MAX_DEGREE,
                 self.background_degree
             ));
+        }
+        if !(-1.0..=1.0).contains(&self.free_space_min_ncc) {
+            return Err(format!("free_space_min_ncc is a correlation (−1–1), got {}", self.free_space_min_ncc));
         }
         if !(0.0..=1.0).contains(&self.free_space_from) {
             return Err(format!("free_space_from is a fraction of the run (0–1), got {}", self.free_space_from));

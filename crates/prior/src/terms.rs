@@ -48,14 +48,42 @@ pub fn free_space_ahead(
         if weights[peak] < min_peak {
             continue;
         }
-        let cut = t[peak] - margin;
-        for i in a..b {
-            if t[i] >= cut {
-                break;
-            }
-            loss += (weight * weights[i]) as f64;
-            d_w[i] += weight;
+        loss += carve(&t[a..b], &weights[a..b], t[peak] - margin, weight, &mut d_w[a..b]);
+    }
+    loss
+}
+
+/// The free-space term with a given cut per ray (`cuts[r]`, a ray parameter; NaN: the ray
+/// is skipped): `weight`·Σ wᵢ over the samples before it, with its gradient added to
+/// `d_w`. Returns the summed loss.
+pub fn free_space_before(
+    offsets: &[u32],
+    t: &[f32],
+    weights: &[f32],
+    cuts: &[f32],
+    weight: f32,
+    d_w: &mut [f32],
+) -> f64 {
+    let mut loss = 0.0f64;
+    for (r, &cut) in cuts.iter().enumerate().take(offsets.len().saturating_sub(1)) {
+        if cut.is_nan() {
+            continue;
         }
+        let (a, b) = (offsets[r] as usize, offsets[r + 1] as usize);
+        loss += carve(&t[a..b], &weights[a..b], cut, weight, &mut d_w[a..b]);
+    }
+    loss
+}
+
+/// One ray's samples (in order of t) before `cut`: their weighted opacity and gradient.
+fn carve(t: &[f32], weights: &[f32], cut: f32, weight: f32, d_w: &mut [f32]) -> f64 {
+    let mut loss = 0.0f64;
+    for i in 0..t.len() {
+        if t[i] >= cut {
+            break;
+        }
+        loss += (weight * weights[i]) as f64;
+        d_w[i] += weight;
     }
     loss
 }

@@ -12,7 +12,7 @@
 //! regularisers → Adam on the four parameter groups. Samples are processed in sub-batches
 //! of at most [`SUB_BATCH_SAMPLES`] so the per-sample buffers stay small.
 
-use crate::config::{resolution_for, PriorConfig};
+use crate::config::{resolution_for, FreeSpaceCut, PriorConfig};
 use crate::field::{FieldConfig, FieldGrads, FieldWorkspace, RadianceField};
 use crate::frozen::Prior;
 use crate::regularizers;
@@ -62,6 +62,9 @@ struct ChunkTerms<'s> {
     /// Weight of the free space ahead of the surface and the rays it applies to (empty: all).
     free_space: f32,
     free_space_rays: &'s [bool],
+    /// Per ray of `ra..rb`, where its carving stops (`free_space_cut = "stereo"`; NaN: not
+    /// carved; empty: at the ray's largest weight).
+    free_space_cuts: &'s [f32],
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -87,6 +90,8 @@ pub struct StepLog {
     /// Opacity gathered ahead of the textured rays' surfaces (`free_space_weight`), its
     /// weighted mean over the batch's rays.
     pub free_space: f32,
+    /// Rays given a cut by the plane sweep (`free_space_cut = "stereo"`).
+    pub stereo_rays: usize,
     /// Depth supervision: mean L1 between rendered and measured depth (normalised units)
     /// over the rays with a depth, and how many had one.
     pub depth: f32,
@@ -112,6 +117,8 @@ pub struct Trainer<'a> {
     /// The run's figures so far, kept in the checkpoint (updated by the caller before
     /// each save; see [`engine::checkpoint::RunLedger`]).
     pub ledger: engine::checkpoint::RunLedger,
+    /// The plane sweep giving the free-space cuts (`free_space_cut = "stereo"`).
+    stereo: Option<crate::stereo::Stereo>,
 }
 
 fn bbox32(b: &geom::Aabb) -> Aabb32 {
@@ -165,6 +172,8 @@ impl<'a> Trainer<'a> {
         }
         let opt = adams(&field, &config, 0);
         let march_step = grid_step(&bbox32(&bbox), res.map(|r| r as u32), config.step_ratio);
+        let stereo = (config.free_space_weight > 0.0 && config.free_space_cut == FreeSpaceCut::Stereo)
+            .then(|| crate::stereo::Stereo::new(scene, config.free_space_min_ncc, 2.0 * config.free_space_margin));
         Ok(Trainer {
             field,
             opt,
@@ -178,6 +187,7 @@ impl<'a> Trainer<'a> {
             background,
             rays_done: 0,
             ledger: Default::default(),
+            stereo,
             config,
         })
     }
@@ -241,6 +251,10 @@ impl<'a> Trainer<'a> {
             true => textured(cfg.free_space_min_texture),
             false => Vec::new(),
         };
+        let free_cuts = match (&self.stereo, free_space_weight > 0.0) {
+            (Some(st), true) => self.stereo_cuts(st, &rays, &free_rays),
+            _ => Vec::new(),
+        };
         // Sub-batches of whole rays holding at most SUB_BATCH_SAMPLES samples.
         let mut sums = [0.0f64; 4]; // squared error, distortion, depth L1, free space
         let mut r0 = 0;
@@ -255,7 +269,7 @@ impl<'a> Trainer<'a> {
                 &s,
                 (r0, r1),
                 (&depth_t, n_depth),
-                (&dist_rays, &free_rays, free_space_weight),
+                (&dist_rays, &free_rays, &free_cuts, free_space_weight),
                 &mut grads,
             );
             for (a, b) in sums.iter_mut().zip(part) {
@@ -292,9 +306,32 @@ impl<'a> Trainer<'a> {
             tv,
             distortion: dist as f32,
             free_space: free as f32,
+            stereo_rays: free_cuts.iter().filter(|c| !c.is_nan()).count(),
             depth,
             depth_rays: n_depth,
         })
+    }
+
+    /// Per ray of the batch, where its carving stops: `free_space_margin` before the depth
+    /// the plane sweep finds for its pixel, or NaN (no convincing depth, or `on` false).
+    fn stereo_cuts(&self, st: &crate::stereo::Stereo, rays: &RayBatch, on: &[bool]) -> Vec<f32> {
+        let bbox = bbox32(&self.field.bbox);
+        let margin = self.config.free_space_margin;
+        (0..rays.len())
+            .into_par_iter()
+            .map(|r| {
+                if !on.is_empty() && !on[r] {
+                    return f32::NAN;
+                }
+                let o: [f32; 3] = rays.origins[r * 3..r * 3 + 3].try_into().expect("3 floats");
+                let d: [f32; 3] = rays.directions[r * 3..r * 3 + 3].try_into().expect("3 floats");
+                let Some((_, t_far)) = render::ray_box(o, d, &bbox) else { return f32::NAN };
+                match st.depth(rays.frames[r] as usize, rays.pixels[r], o, d, t_far) {
+                    Some(t) => t - margin,
+                    None => f32::NAN,
+                }
+            })
+            .collect()
     }
 
     /// Forward and backward of rays `r0..r1` (`rays.len()` in the batch, `depth` the
@@ -308,7 +345,7 @@ impl<'a> Trainer<'a> {
         s: &render::Samples,
         (r0, r1): (usize, usize),
         (depth_t, n_depth): (&[Option<f32>], usize),
-        (dist_rays, free_rays, free_w): (&[bool], &[bool], f32),
+        (dist_rays, free_rays, free_cuts, free_w): (&[bool], &[bool], &[f32], f32),
         grads: &mut FieldGrads,
     ) -> [f64; 4] {
         let n_total = rays.len();
@@ -370,6 +407,7 @@ impl<'a> Trainer<'a> {
                         distortion_rays: dist_rays.get(ra..rb).unwrap_or(&[]),
                         free_space: free_w / n_total as f32,
                         free_space_rays: free_rays.get(ra..rb).unwrap_or(&[]),
+                        free_space_cuts: free_cuts.get(ra..rb).unwrap_or(&[]),
                     }),
                 )
             })
@@ -466,6 +504,7 @@ impl<'a> Trainer<'a> {
             distortion_rays,
             free_space: free_w,
             free_space_rays,
+            free_space_cuts,
             ..
         }) = backward
         else {
@@ -502,6 +541,9 @@ impl<'a> Trainer<'a> {
             0.0
         };
         let free = match free_w > 0.0 {
+            true if !free_space_cuts.is_empty() => {
+                crate::terms::free_space_before(&local, t, &out.weights, free_space_cuts, free_w, &mut d_w)
+            }
             true => crate::terms::free_space_ahead(
                 &local,
                 t,

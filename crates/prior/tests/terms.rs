@@ -3,7 +3,7 @@
 //! the volume rendering, against central finite differences.
 
 use engine::gradcheck::{check, Tolerance};
-use prior::terms::{depth_l1, free_space_ahead};
+use prior::terms::{depth_l1, free_space_ahead, free_space_before};
 use render::environment::{composite, composite_backward};
 use render::volume::{render_density, render_density_backward, RenderGrads, RenderOptions};
 use render::Rng;
@@ -145,4 +145,16 @@ fn free_space_ahead_matches_finite_differences() {
     let mut d_all = vec![0.0f32; m];
     let same = free_space_ahead(&offsets, &t, &out.weights, (margin, lowest), 1.0, &[], &mut d_all);
     assert!((same - loss).abs() < 1e-9 && d_all == d_w, "a min_peak at the lowest peak keeps every ray");
+    // Given cuts (the plane sweep's) at the peaks less the margin, the term is the same;
+    // a NaN cut leaves its ray alone, and the gradient is `weight` ahead of the cut only.
+    let cuts: Vec<f32> = (0..3).map(|r| t[offsets[r] as usize + peaks[r]] - margin).collect();
+    let mut d_cut = vec![0.0f32; m];
+    let given = free_space_before(&offsets, &t, &out.weights, &cuts, 1.0, &mut d_cut);
+    assert!((given - loss).abs() < 1e-9 && d_cut == d_w, "{given} vs {loss}");
+    let mut d_two = vec![0.0f32; m];
+    let two = free_space_before(&offsets, &t, &out.weights, &[f32::NAN, cuts[1], cuts[2]], 2.0, &mut d_two);
+    let ray0: f64 = (0..offsets[1] as usize).map(|i| d_w[i] as f64 * out.weights[i] as f64).sum();
+    assert!((two - 2.0 * (loss - ray0)).abs() < 1e-6, "{two} vs {}", 2.0 * (loss - ray0));
+    assert!(d_two[..offsets[1] as usize].iter().all(|g| *g == 0.0));
+    assert!(d_two[offsets[1] as usize..].iter().zip(&d_w[offsets[1] as usize..]).all(|(a, b)| *a == 2.0 * b));
 }
