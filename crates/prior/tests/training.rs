@@ -1,7 +1,7 @@
 //! The prior's training on a tiny built-in scene: the loss falls, held-out PSNR beats the
 //! first steps', and a run resumed from its checkpoint continues where it stopped.
 
-use prior::config::{Preset, PriorConfig};
+use prior::config::{FreeSpaceCut, Preset, PriorConfig};
 use prior::train::Trainer;
 use render::BackgroundModel;
 
@@ -60,7 +60,13 @@ fn median_depth_error(t: &Trainer, scene: &data::Scene) -> f64 {
 #[test]
 fn free_space_ahead_of_textured_surfaces_clears_the_haze() {
     let scene = tiny_room();
-    let run = |w: f32| train_for_depth(&scene, PriorConfig { free_space_weight: w, ..tiny_config(150) });
+    let peak = |w: f32| PriorConfig {
+        free_space_weight: w,
+        free_space_cut: FreeSpaceCut::Peak,
+        free_space_margin: 0.05,
+        ..tiny_config(150)
+    };
+    let run = |w: f32| train_for_depth(&scene, peak(w));
     let (logs, with) = run(1.0);
     let c = tiny_config(150);
     let from = c.step_at(c.free_space_from);
@@ -76,6 +82,42 @@ fn free_space_ahead_of_textured_surfaces_clears_the_haze() {
     bad.free_space_weight = 1.0;
     bad.free_space_from = 1.5;
     assert!(bad.validate().unwrap_err().contains("free_space_from"));
+}
+
+/// The free-space term with the plane sweep's cut (the indoor preset's): on a room seen
+/// sharply enough for the sweep to answer, the haze goes as with the cut at the largest
+/// weight, and the sweep gives some of the textured rays a cut at every step it is on.
+#[test]
+fn free_space_up_to_the_stereo_depth_clears_the_haze() {
+    let mut cfg = synth::SynthConfig::room();
+    cfg.views = 24;
+    cfg.width = 160;
+    cfg.height = 120;
+    let mut scene = synth::generate(&cfg).to_scene();
+    scene.heldout = vec![0];
+    let preset = PriorConfig::preset(Preset::Indoor);
+    assert_eq!((preset.free_space_weight, preset.free_space_cut), (1.0, FreeSpaceCut::Stereo));
+    let c = |w: f32| PriorConfig {
+        free_space_weight: w,
+        free_space_margin: preset.free_space_margin,
+        free_space_min_ncc: preset.free_space_min_ncc,
+        batch_rays: 1024,
+        ..tiny_config(200)
+    };
+    let (logs, with) = train_for_depth(&scene, c(1.0));
+    let from = c(1.0).step_at(c(1.0).free_space_from);
+    assert!(logs[..from].iter().all(|l| l.stereo_rays == 0 && l.free_space == 0.0), "off before free_space_from");
+    assert!(logs[from..].iter().all(|l| l.stereo_rays > 0), "cuts at every step after it");
+    let (off, without) = train_for_depth(&scene, c(0.0));
+    assert!(off.iter().all(|l| l.stereo_rays == 0));
+    let cut = logs[from..].iter().map(|l| l.stereo_rays).sum::<usize>() / (logs.len() - from);
+    println!(
+        "median depth error {with:.3} m with the stereo cut ({cut} of 1024 rays cut per step), {without:.3} m without"
+    );
+    assert!(with < 0.8 * without, "the stereo-cut term clears the haze: {with} vs {without}");
+    let mut bad = c(1.0);
+    bad.free_space_min_ncc = 1.5;
+    assert!(bad.validate().unwrap_err().contains("free_space_min_ncc"));
 }
 
 #[test]
