@@ -7,7 +7,7 @@
 //! For a pixel of frame `f`, depths `t` are swept over the ray's span inside the box. At
 //! each, the point is projected into the frame's source views and a grey-level patch
 //! around the projection is compared with the pixel's patch by normalised
-//! cross-correlation (NCC; fronto-parallel patches, nearest pixels). A depth scores the
+//! cross-correlation (NCC; fronto-parallel patches sampled bilinearly). A depth scores the
 //! mean of the best two views' NCC, so one view in which the point is occluded does not
 //! spoil it. The answer is the best-scoring depth, kept only when it is convincing: a
 //! score of at least `min_ncc`, and no depth farther than `window` from it scoring within
@@ -141,8 +141,8 @@ impl Stereo {
     fn correlate(&self, reference: &[f32], j: usize, x: f64, y: f64) -> Option<f32> {
         let (w, h) = self.size[j];
         let r = PATCH_RADIUS as f64;
-        let (x, y) = (x - 0.5, y - 0.5); // pixel centres at integers
-                                         // Written so that a NaN position is refused too.
+        // Pixel centres at integers; the test is written so that a NaN position fails it.
+        let (x, y) = (x - 0.5, y - 0.5);
         if !(x >= r && y >= r && x + r + 1.0 < w as f64 && y + r + 1.0 < h as f64) {
             return None;
         }

@@ -323,8 +323,7 @@ impl<'a> Trainer<'a> {
                 if !on.is_empty() && !on[r] {
                     return f32::NAN;
                 }
-                let o: [f32; 3] = rays.origins[r * 3..r * 3 + 3].try_into().expect("3 floats");
-                let d: [f32; 3] = rays.directions[r * 3..r * 3 + 3].try_into().expect("3 floats");
+                let (o, d) = (rays.origin(r), rays.direction(r));
                 let Some((_, t_far)) = render::ray_box(o, d, &bbox) else { return f32::NAN };
                 match st.depth(rays.frames[r] as usize, rays.pixels[r], o, d, t_far) {
                     Some(t) => t - margin,
@@ -336,8 +335,9 @@ impl<'a> Trainer<'a> {
 
     /// Forward and backward of rays `r0..r1` (`rays.len()` in the batch, `depth` the
     /// batch's depth targets and how many rays have one, then the rays the distortion and
-    /// free-space terms apply to and the latter's weight); adds gradients, returns the
-    /// summed squared error, the distortion loss, the summed depth L1 and the free-space loss.
+    /// free-space terms apply to, the plane sweep's cuts and the term's weight); adds
+    /// gradients, returns the summed squared error, the distortion loss, the summed depth
+    /// L1 and the free-space loss.
     fn sub_batch(
         &self,
         w: &[f32],

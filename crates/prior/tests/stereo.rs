@@ -27,8 +27,7 @@ fn sweep(scene: &data::Scene, st: &Stereo, n: usize) -> (usize, Vec<f32>) {
             continue;
         }
         textured += 1;
-        let o: [f32; 3] = rays.origins[r * 3..r * 3 + 3].try_into().unwrap();
-        let d: [f32; 3] = rays.directions[r * 3..r * 3 + 3].try_into().unwrap();
+        let (o, d) = (rays.origin(r), rays.direction(r));
         let (_, t_far) = render::ray_box(o, d, &bbox).unwrap();
         if let (Some(t), Some(Some(g))) = (st.depth(f, [c, row], o, d, t_far), truth.get(r)) {
             errors.push(t - g);
