@@ -78,6 +78,18 @@ pub struct PriorConfig {
     /// The sweep's least score (mean NCC of the best two source views) for `"stereo"`.
     #[serde(default = "default_free_space_min_ncc")]
     pub free_space_min_ncc: f32,
+    /// Where the plane sweep answers (`free_space_cut = "stereo"`, from `free_space_from`
+    /// on), also pull the ray's rendered depth Σ w t towards the sweep's depth, once it is
+    /// more than `free_space_margin` away: L1 beyond that band with this weight, mean over
+    /// the batch's rays (as the carving); 0 turns it off. Only where the dataset has no metric depth
+    /// of its own. The carving alone empties the space before a surface the photographs
+    /// pin but does not put the surface there: furniture few views see stays painted on
+    /// the wall behind it. Off in the presets: on the built-in room (2.5) the objects' F
+    /// rises from 0.33 to 0.49 but the whole room's falls from 0.66 to 0.56, and on
+    /// 7scenes-50, whose sweep answers lie mostly in front of the surface, the depth error
+    /// doubles; the fox gains 0.65 dB (BENCHMARKS.md, "The stereo depth as a target").
+    #[serde(default)]
+    pub stereo_depth_weight: f32,
     /// Train against a random background colour per ray (then no background is learned).
     #[serde(default)]
     pub random_background: bool,
@@ -260,6 +272,7 @@ impl PriorConfig {
             ("free_space_min_texture", self.free_space_min_texture),
             ("free_space_margin", self.free_space_margin),
             ("free_space_min_peak", self.free_space_min_peak),
+            ("stereo_depth_weight", self.stereo_depth_weight),
         ] {
             if !(v >= 0.0 && v.is_finite()) {
                 return Err(format!("{name} must be finite and ≥ 0, got {v}"));
@@ -274,6 +287,14 @@ impl PriorConfig {
         }
         if !(-1.0..=1.0).contains(&self.free_space_min_ncc) {
             return Err(format!("free_space_min_ncc is a correlation (−1–1), got {}", self.free_space_min_ncc));
+        }
+        if self.stereo_depth_weight > 0.0
+            && !(self.free_space_weight > 0.0 && self.free_space_cut == FreeSpaceCut::Stereo)
+        {
+            return Err(
+                "stereo_depth_weight needs the plane sweep: free_space_weight > 0 and free_space_cut = \"stereo\""
+                    .into(),
+            );
         }
         if !(0.0..=1.0).contains(&self.free_space_from) {
             return Err(format!("free_space_from is a fraction of the run (0–1), got {}", self.free_space_from));

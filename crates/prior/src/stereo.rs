@@ -11,7 +11,8 @@
 //! mean of the best two views' NCC, so one view in which the point is occluded does not
 //! spoil it. The answer is the best-scoring depth, kept only when it is convincing: a
 //! score of at least `min_ncc`, and no depth farther than `window` from it scoring within
-//! [`UNIQUENESS`] of it. A flat or repetitive patch, or views too close together to
+//! [`UNIQUENESS`] of it, refined between the swept depths by the parabola through the
+//! best score and its neighbours. A flat or repetitive patch, or views too close together to
 //! triangulate it (a video's neighbouring frames), gives a broad or ambiguous score curve
 //! and no answer.
 
@@ -119,7 +120,24 @@ impl Stereo {
             .enumerate()
             .filter(|(k, _)| (NEAR + step * *k as f32 - t_best).abs() > self.window)
             .any(|(_, &s)| s > s_best - self.uniqueness);
-        (!rival).then_some(t_best)
+        if rival {
+            return None;
+        }
+        // Between the sweep's depths: the vertex of the parabola through the best score and
+        // its neighbours (without it the answers come in steps of 1/127 of the ray, and a
+        // surface pulled to them is terraced).
+        let offset = match (best.checked_sub(1).map(|k| scores[k]), scores.get(best + 1)) {
+            (Some(a), Some(&c)) if a.is_finite() && c.is_finite() => {
+                let curvature = a - 2.0 * s_best + c;
+                if curvature < 0.0 {
+                    (0.5 * (a - c) / curvature).clamp(-0.5, 0.5)
+                } else {
+                    0.0
+                }
+            }
+            _ => 0.0,
+        };
+        Some(t_best + offset * step)
     }
 
     /// The zero-mean, unit-norm grey patch of frame `f` centred on pixel (x, y); `None`

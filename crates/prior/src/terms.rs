@@ -5,16 +5,23 @@
 /// Depth supervision: `weight`·|D − t| summed over the rays with a target t, and its
 /// gradient with respect to each ray's rendered depth D (zero for rays without one).
 pub fn depth_l1(depth: &[f32], targets: &[Option<f32>], weight: f32) -> (f64, Vec<f32>) {
+    depth_l1_beyond(depth, targets, 0.0, weight)
+}
+
+/// [`depth_l1`] with a dead band: per ray with a target, `weight`·max(|d − t| − `band`, 0),
+/// no pull while the rendered depth is within `band` of the target. Returns the summed
+/// loss and the gradient with respect to each rendered depth.
+pub fn depth_l1_beyond(depth: &[f32], targets: &[Option<f32>], band: f32, weight: f32) -> (f64, Vec<f32>) {
     let mut loss = 0.0f64;
     let grad = depth
         .iter()
         .enumerate()
         .map(|(r, d)| match targets.get(r).copied().flatten() {
-            Some(t) => {
-                loss += (weight * (d - t).abs()) as f64;
+            Some(t) if band == 0.0 || (d - t).abs() > band => {
+                loss += (weight * ((d - t).abs() - band)) as f64;
                 weight * (d - t).signum()
             }
-            None => 0.0,
+            _ => 0.0,
         })
         .collect();
     (loss, grad)

@@ -55,6 +55,8 @@ struct ChunkTerms<'s> {
     distortion: f32,
     random_background: bool,
     depth: f32,
+    /// Distance from the target within which the depth term does not pull (0: plain L1).
+    depth_band: f32,
     /// Measured depth of rays `ra..rb` as ray parameters (empty: none).
     depth_targets: &'s [Option<f32>],
     /// Which of rays `ra..rb` the distortion loss applies to (empty: all).
@@ -92,8 +94,9 @@ pub struct StepLog {
     pub free_space: f32,
     /// Rays given a cut by the plane sweep (`free_space_cut = "stereo"`).
     pub stereo_rays: usize,
-    /// Depth supervision: mean L1 between rendered and measured depth (normalised units)
-    /// over the rays with a depth, and how many had one.
+    /// Depth supervision: mean L1 between rendered and measured depth (normalised units;
+    /// with `stereo_depth_weight` the sweep's depth, beyond the margin) over the rays with
+    /// a depth, and how many had one.
     pub depth: f32,
     pub depth_rays: usize,
 }
@@ -227,9 +230,10 @@ impl<'a> Trainer<'a> {
         let w = self.field.mlp.effective_weights();
         let mut grads = self.field.zero_grads();
         let n_rays = rays.len();
-        let depth_t =
+        let mut depth_t =
             if cfg.depth_weight > 0.0 { self.sampler.metric_depth_targets(&rays, rays.len()) } else { Vec::new() };
-        let n_depth = depth_t.iter().filter(|t| t.is_some()).count();
+        let mut depth_w = cfg.depth_weight;
+        let mut depth_band = 0.0;
         let textured = |min: f32| -> Vec<bool> {
             let images = &self.sampler.scene().images;
             (0..n_rays)
@@ -255,6 +259,17 @@ impl<'a> Trainer<'a> {
             (Some(st), true) => self.stereo_cuts(st, &rays, &free_rays),
             _ => Vec::new(),
         };
+        // The sweep's depth as a depth target, where the dataset has none of its own; a
+        // mean over the batch's rays, as the carving (each answered ray pulls as hard
+        // however few the sweep answers).
+        if cfg.stereo_depth_weight > 0.0 && !free_cuts.is_empty() && depth_t.iter().all(Option::is_none) {
+            let margin = cfg.free_space_margin;
+            depth_t = free_cuts.iter().map(|c| (!c.is_nan()).then_some(c + margin)).collect();
+            let answered = depth_t.iter().filter(|t| t.is_some()).count();
+            depth_w = cfg.stereo_depth_weight * answered as f32 / n_rays as f32;
+            depth_band = margin;
+        }
+        let n_depth = depth_t.iter().filter(|t| t.is_some()).count();
         // Sub-batches of whole rays holding at most SUB_BATCH_SAMPLES samples.
         let mut sums = [0.0f64; 4]; // squared error, distortion, depth L1, free space
         let mut r0 = 0;
@@ -268,7 +283,7 @@ impl<'a> Trainer<'a> {
                 &rays,
                 &s,
                 (r0, r1),
-                (&depth_t, n_depth),
+                (&depth_t, n_depth, depth_w, depth_band),
                 (&dist_rays, &free_rays, &free_cuts, free_space_weight),
                 &mut grads,
             );
@@ -299,7 +314,7 @@ impl<'a> Trainer<'a> {
         let depth = (depth_l1 / n_depth.max(1) as f64) as f32;
         Ok(StepLog {
             step: self.step,
-            loss: mse + l1 + tv + dist as f32 + free as f32 + cfg.depth_weight * depth,
+            loss: mse + l1 + tv + dist as f32 + free as f32 + depth_w * depth,
             psnr: render::losses::psnr(mse),
             samples: s.len(),
             l1,
@@ -334,7 +349,7 @@ impl<'a> Trainer<'a> {
     }
 
     /// Forward and backward of rays `r0..r1` (`rays.len()` in the batch, `depth` the
-    /// batch's depth targets and how many rays have one, then the rays the distortion and
+    /// batch's depth targets, how many rays have one, their weight and dead band, then the rays the distortion and
     /// free-space terms apply to, the plane sweep's cuts and the term's weight); adds
     /// gradients, returns the summed squared error, the distortion loss, the summed depth
     /// L1 and the free-space loss.
@@ -344,7 +359,7 @@ impl<'a> Trainer<'a> {
         rays: &RayBatch,
         s: &render::Samples,
         (r0, r1): (usize, usize),
-        (depth_t, n_depth): (&[Option<f32>], usize),
+        (depth_t, n_depth, depth_w, depth_band): (&[Option<f32>], usize, f32, f32),
         (dist_rays, free_rays, free_cuts, free_w): (&[bool], &[bool], &[f32], f32),
         grads: &mut FieldGrads,
     ) -> [f64; 4] {
@@ -402,7 +417,8 @@ impl<'a> Trainer<'a> {
                         d_dens: dd,
                         distortion: cfg.distortion_weight / n_total as f32,
                         random_background: cfg.random_background,
-                        depth: cfg.depth_weight / n_depth.max(1) as f32,
+                        depth: depth_w / n_depth.max(1) as f32,
+                        depth_band,
                         depth_targets: depth_t.get(ra..rb).unwrap_or(&[]),
                         distortion_rays: dist_rays.get(ra..rb).unwrap_or(&[]),
                         free_space: free_w / n_total as f32,
@@ -500,6 +516,7 @@ impl<'a> Trainer<'a> {
             d_dens: dd,
             distortion: dist_w,
             depth: depth_w,
+            depth_band,
             depth_targets,
             distortion_rays,
             free_space: free_w,
@@ -560,7 +577,7 @@ impl<'a> Trainer<'a> {
             false => environment::composite_backward(&dcol, &out.opacity, &bg, opts.background),
         };
         // Depth supervision: L1 between Σ w t and the measured depth (ray parameter).
-        let (depth_l1, d_depth) = crate::terms::depth_l1(&out.depth, depth_targets, 1.0);
+        let (depth_l1, d_depth) = crate::terms::depth_l1_beyond(&out.depth, depth_targets, depth_band, 1.0);
         let d_depth: Vec<f32> = d_depth.iter().map(|g| g * depth_w).collect();
         let rg = RenderGrads {
             color: Some(&dcol),

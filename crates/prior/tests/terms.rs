@@ -3,7 +3,7 @@
 //! the volume rendering, against central finite differences.
 
 use engine::gradcheck::{check, Tolerance};
-use prior::terms::{depth_l1, free_space_ahead, free_space_before};
+use prior::terms::{depth_l1, depth_l1_beyond, free_space_ahead, free_space_before};
 use render::environment::{composite, composite_backward};
 use render::volume::{render_density, render_density_backward, RenderGrads, RenderOptions};
 use render::Rng;
@@ -157,4 +157,27 @@ fn free_space_ahead_matches_finite_differences() {
     assert!((two - 2.0 * (loss - ray0)).abs() < 1e-6, "{two} vs {}", 2.0 * (loss - ray0));
     assert!(d_two[..offsets[1] as usize].iter().all(|g| *g == 0.0));
     assert!(d_two[offsets[1] as usize..].iter().zip(&d_w[offsets[1] as usize..]).all(|(a, b)| *a == 2.0 * b));
+}
+
+/// The stereo depth's L1 with a dead band: no pull within the band, the L1's pull beyond
+/// it, and its loss the central differences' integral.
+#[test]
+fn depth_beyond_a_band_pulls_only_outside_it() {
+    let targets = [Some(1.0f32), Some(1.0), Some(1.0), None];
+    let depth = [1.05f32, 1.3, 0.6, 5.0];
+    let (l, g) = depth_l1_beyond(&depth, &targets, 0.1, 2.0);
+    assert_eq!(g, vec![0.0, 2.0, -2.0, 0.0]);
+    assert!((l - 2.0 * (0.2 + 0.3)).abs() < 1e-5, "{l}");
+    for r in 0..4 {
+        let h = 1e-3f32;
+        let at = |x: f32| {
+            let mut d = depth;
+            d[r] = x;
+            depth_l1_beyond(&d, &targets, 0.1, 2.0).0
+        };
+        let fd = (at(depth[r] + h) - at(depth[r] - h)) / (2.0 * h as f64);
+        assert!((fd - g[r] as f64).abs() < 1e-2, "ray {r}: {fd} vs {}", g[r]);
+    }
+    // With no band it is the plain L1.
+    assert_eq!(depth_l1_beyond(&depth, &targets, 0.0, 2.0), depth_l1(&depth, &targets, 2.0));
 }

@@ -41,6 +41,12 @@ fn train_for_depth(scene: &data::Scene, c: PriorConfig) -> (Vec<prior::train::St
 
 /// Median |rendered − true depth| over the pixels of frame 0 the prior renders with a depth.
 fn median_depth_error(t: &Trainer, scene: &data::Scene) -> f64 {
+    depth_error_quantile(t, scene, 0.5)
+}
+
+/// The `q` quantile of |rendered − true depth| over the pixels of frame 0 the prior
+/// renders with a depth.
+fn depth_error_quantile(t: &Trainer, scene: &data::Scene, q: f64) -> f64 {
     let fr = t.render_frame(0).unwrap();
     let d = scene.depths[0].as_ref().unwrap();
     let w = scene.frames[0].intrinsics.width;
@@ -51,7 +57,7 @@ fn median_depth_error(t: &Trainer, scene: &data::Scene) -> f64 {
         })
         .collect();
     err.sort_by(f64::total_cmp);
-    err.get(err.len() / 2).copied().unwrap_or(f64::INFINITY)
+    err.get((q * err.len() as f64) as usize).copied().unwrap_or(f64::INFINITY)
 }
 
 /// The free space ahead of the textured rays' surfaces (`free_space_weight`): nothing before
@@ -118,6 +124,50 @@ fn free_space_up_to_the_stereo_depth_clears_the_haze() {
     let mut bad = c(1.0);
     bad.free_space_min_ncc = 1.5;
     assert!(bad.validate().unwrap_err().contains("free_space_min_ncc"));
+}
+
+/// The sweep's depth as a target (`stereo_depth_weight`): on the rays the sweep answers,
+/// from `free_space_from` on, and nowhere else; it puts the furniture the carving alone leaves
+/// painted on the walls behind it where it stands, which shows in the large depth errors
+/// (the 90th percentile over a view).
+#[test]
+fn the_stereo_depth_puts_the_surfaces_where_the_sweep_sees_them() {
+    let mut cfg = synth::SynthConfig::room();
+    cfg.views = 24;
+    cfg.width = 160;
+    cfg.height = 120;
+    let mut scene = synth::generate(&cfg).to_scene();
+    scene.heldout = vec![0];
+    let preset = PriorConfig::preset(Preset::Indoor);
+    let c = |w: f32| PriorConfig {
+        free_space_weight: preset.free_space_weight,
+        free_space_margin: preset.free_space_margin,
+        free_space_min_ncc: preset.free_space_min_ncc,
+        stereo_depth_weight: w,
+        batch_rays: 1024,
+        ..tiny_config(200)
+    };
+    let run = |w: f32| {
+        let mut t = Trainer::new(&scene, c(w), 4).unwrap();
+        let logs: Vec<_> = (0..t.config.iterations).map(|_| t.train_step().unwrap()).collect();
+        let q = [0.5, 0.9].map(|q| depth_error_quantile(&t, &scene, q));
+        (logs, q)
+    };
+    let (logs, with) = run(2.5);
+    let from = c(2.5).step_at(c(2.5).free_space_from);
+    assert!(logs[..from].iter().all(|l| l.depth_rays == 0 && l.depth == 0.0), "off before free_space_from");
+    assert!(logs[from..].iter().all(|l| l.depth_rays == l.stereo_rays && l.depth_rays > 0), "on every answered ray");
+    let (off, without) = run(0.0);
+    assert!(off.iter().all(|l| l.depth_rays == 0));
+    println!(
+        "depth error median / 90th percentile: {:.3} / {:.3} m with the sweep's depth, {:.3} / {:.3} m without",
+        with[0], with[1], without[0], without[1]
+    );
+    assert!(with[1] < 0.9 * without[1], "the large errors shrink: {with:?} vs {without:?}");
+    assert!(with[0] < 1.1 * without[0], "the median does not grow: {with:?} vs {without:?}");
+    let mut bad = c(2.5);
+    bad.free_space_weight = 0.0;
+    assert!(bad.validate().unwrap_err().contains("stereo_depth_weight"));
 }
 
 #[test]
