@@ -31,6 +31,17 @@ fn tiny_config(iterations: usize) -> PriorConfig {
     c
 }
 
+/// A room seen sharply enough for the plane sweep to answer (24 views, 160 × 120).
+fn sweepable_room() -> data::Scene {
+    let mut cfg = synth::SynthConfig::room();
+    cfg.views = 24;
+    cfg.width = 160;
+    cfg.height = 120;
+    let mut scene = synth::generate(&cfg).to_scene();
+    scene.heldout = vec![0];
+    scene
+}
+
 /// Trains `c.iterations` steps on `scene` (seed 4); the step logs and the median depth
 /// error of frame 0 after them.
 fn train_for_depth(scene: &data::Scene, c: PriorConfig) -> (Vec<prior::train::StepLog>, f64) {
@@ -95,12 +106,7 @@ fn free_space_ahead_of_textured_surfaces_clears_the_haze() {
 /// weight, and the sweep gives some of the textured rays a cut at every step it is on.
 #[test]
 fn free_space_up_to_the_stereo_depth_clears_the_haze() {
-    let mut cfg = synth::SynthConfig::room();
-    cfg.views = 24;
-    cfg.width = 160;
-    cfg.height = 120;
-    let mut scene = synth::generate(&cfg).to_scene();
-    scene.heldout = vec![0];
+    let scene = sweepable_room();
     let preset = PriorConfig::preset(Preset::Indoor);
     assert_eq!((preset.free_space_weight, preset.free_space_cut), (1.0, FreeSpaceCut::Stereo));
     let c = |w: f32| PriorConfig {
@@ -132,12 +138,7 @@ fn free_space_up_to_the_stereo_depth_clears_the_haze() {
 /// (the 90th percentile over a view).
 #[test]
 fn the_stereo_depth_puts_the_surfaces_where_the_sweep_sees_them() {
-    let mut cfg = synth::SynthConfig::room();
-    cfg.views = 24;
-    cfg.width = 160;
-    cfg.height = 120;
-    let mut scene = synth::generate(&cfg).to_scene();
-    scene.heldout = vec![0];
+    let scene = sweepable_room();
     let preset = PriorConfig::preset(Preset::Indoor);
     let c = |w: f32| PriorConfig {
         free_space_weight: preset.free_space_weight,
