@@ -349,8 +349,9 @@ impl<'a> Trainer<'a> {
     }
 
     /// Forward and backward of rays `r0..r1` (`rays.len()` in the batch, `depth` the
-    /// batch's depth targets, how many rays have one, their weight and dead band, then the rays the distortion and
-    /// free-space terms apply to, the plane sweep's cuts and the term's weight); adds
+    /// batch's depth targets, how many rays have one, their weight and dead band, then the
+    /// rays the distortion and free-space terms apply to, the plane sweep's cuts and the
+    /// term's weight); adds
     /// gradients, returns the summed squared error, the distortion loss, the summed depth
     /// L1 and the free-space loss.
     fn sub_batch(
