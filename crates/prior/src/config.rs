@@ -81,10 +81,10 @@ pub struct PriorConfig {
     /// Where the plane sweep answers (`free_space_cut = "stereo"`, from `free_space_from`
     /// on), also pull the ray's rendered depth Σ w t towards the sweep's depth, once it is
     /// more than `free_space_margin` away: L1 beyond that band with this weight, mean over
-    /// the batch's rays (as the carving); 0 turns it off. Only where the dataset has no metric depth
-    /// of its own. The carving alone empties the space before a surface the photographs
-    /// pin but does not put the surface there: furniture few views see stays painted on
-    /// the wall behind it. Off in the presets: on the built-in room (2.5) the objects' F
+    /// the batch's rays (as the carving); 0 turns it off. Only where the dataset has no
+    /// metric depth of its own. The carving alone empties the space before a surface the
+    /// photographs pin but does not put the surface there: furniture few views see stays
+    /// painted on the wall behind it. Off in the presets: on the built-in room (2.5) the objects' F
     /// rises from 0.33 to 0.49 but the whole room's falls from 0.66 to 0.56, and on
     /// 7scenes-50, whose sweep answers lie mostly in front of the surface, the depth error
     /// doubles; the fox gains 0.65 dB (BENCHMARKS.md, "The stereo depth as a target").

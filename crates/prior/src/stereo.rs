@@ -12,9 +12,9 @@
 //! spoil it. The answer is the best-scoring depth, kept only when it is convincing: a
 //! score of at least `min_ncc`, and no depth farther than `window` from it scoring within
 //! [`UNIQUENESS`] of it, refined between the swept depths by the parabola through the
-//! best score and its neighbours. A flat or repetitive patch, or views too close together to
-//! triangulate it (a video's neighbouring frames), gives a broad or ambiguous score curve
-//! and no answer.
+//! best score and its neighbours. A flat or repetitive patch, or views too close together
+//! to triangulate it (a video's neighbouring frames), gives a broad or ambiguous score
+//! curve and no answer.
 
 use data::Scene;
 use geom::{Intrinsics, Normalization, Pose};

@@ -255,19 +255,20 @@ impl<'a> Trainer<'a> {
             true => textured(cfg.free_space_min_texture),
             false => Vec::new(),
         };
-        let free_cuts = match (&self.stereo, free_space_weight > 0.0) {
-            (Some(st), true) => self.stereo_cuts(st, &rays, &free_rays),
+        let stereo_t = match (&self.stereo, free_space_weight > 0.0) {
+            (Some(st), true) => self.stereo_depths(st, &rays, &free_rays),
             _ => Vec::new(),
         };
+        // The carving stops the margin before the sweep's depth (NaN stays NaN: not carved).
+        let free_cuts: Vec<f32> = stereo_t.iter().map(|t| t - cfg.free_space_margin).collect();
         // The sweep's depth as a depth target, where the dataset has none of its own; a
         // mean over the batch's rays, as the carving (each answered ray pulls as hard
         // however few the sweep answers).
-        if cfg.stereo_depth_weight > 0.0 && !free_cuts.is_empty() && depth_t.iter().all(Option::is_none) {
-            let margin = cfg.free_space_margin;
-            depth_t = free_cuts.iter().map(|c| (!c.is_nan()).then_some(c + margin)).collect();
+        if cfg.stereo_depth_weight > 0.0 && !stereo_t.is_empty() && depth_t.iter().all(Option::is_none) {
+            depth_t = stereo_t.iter().map(|t| (!t.is_nan()).then_some(*t)).collect();
             let answered = depth_t.iter().filter(|t| t.is_some()).count();
             depth_w = cfg.stereo_depth_weight * answered as f32 / n_rays as f32;
-            depth_band = margin;
+            depth_band = cfg.free_space_margin;
         }
         let n_depth = depth_t.iter().filter(|t| t.is_some()).count();
         // Sub-batches of whole rays holding at most SUB_BATCH_SAMPLES samples.
@@ -321,17 +322,16 @@ impl<'a> Trainer<'a> {
             tv,
             distortion: dist as f32,
             free_space: free as f32,
-            stereo_rays: free_cuts.iter().filter(|c| !c.is_nan()).count(),
+            stereo_rays: stereo_t.iter().filter(|t| !t.is_nan()).count(),
             depth,
             depth_rays: n_depth,
         })
     }
 
-    /// Per ray of the batch, where its carving stops: `free_space_margin` before the depth
-    /// the plane sweep finds for its pixel, or NaN (no convincing depth, or `on` false).
-    fn stereo_cuts(&self, st: &crate::stereo::Stereo, rays: &RayBatch, on: &[bool]) -> Vec<f32> {
+    /// Per ray of the batch, the depth (ray parameter) the plane sweep finds for its pixel,
+    /// or NaN (no convincing depth, or `on` false).
+    fn stereo_depths(&self, st: &crate::stereo::Stereo, rays: &RayBatch, on: &[bool]) -> Vec<f32> {
         let bbox = bbox32(&self.field.bbox);
-        let margin = self.config.free_space_margin;
         (0..rays.len())
             .into_par_iter()
             .map(|r| {
@@ -340,10 +340,7 @@ impl<'a> Trainer<'a> {
                 }
                 let (o, d) = (rays.origin(r), rays.direction(r));
                 let Some((_, t_far)) = render::ray_box(o, d, &bbox) else { return f32::NAN };
-                match st.depth(rays.frames[r] as usize, rays.pixels[r], o, d, t_far) {
-                    Some(t) => t - margin,
-                    None => f32::NAN,
-                }
+                st.depth(rays.frames[r] as usize, rays.pixels[r], o, d, t_far).unwrap_or(f32::NAN)
             })
             .collect()
     }
@@ -351,9 +348,8 @@ impl<'a> Trainer<'a> {
     /// Forward and backward of rays `r0..r1` (`rays.len()` in the batch, `depth` the
     /// batch's depth targets, how many rays have one, their weight and dead band, then the
     /// rays the distortion and free-space terms apply to, the plane sweep's cuts and the
-    /// term's weight); adds
-    /// gradients, returns the summed squared error, the distortion loss, the summed depth
-    /// L1 and the free-space loss.
+    /// term's weight); adds gradients, returns the summed squared error, the distortion
+    /// loss, the summed depth L1 and the free-space loss.
     fn sub_batch(
         &self,
         w: &[f32],

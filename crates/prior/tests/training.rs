@@ -42,11 +42,29 @@ fn sweepable_room() -> data::Scene {
     scene
 }
 
-/// Trains `c.iterations` steps on `scene` (seed 4); the step logs and the median depth
-/// error of frame 0 after them.
-fn train_for_depth(scene: &data::Scene, c: PriorConfig) -> (Vec<prior::train::StepLog>, f64) {
+/// The tiny configuration with the indoor preset's free-space term and sweep, at 1024
+/// rays a step.
+fn sweep_config(iterations: usize) -> PriorConfig {
+    let preset = PriorConfig::preset(Preset::Indoor);
+    PriorConfig {
+        free_space_weight: preset.free_space_weight,
+        free_space_margin: preset.free_space_margin,
+        free_space_min_ncc: preset.free_space_min_ncc,
+        batch_rays: 1024,
+        ..tiny_config(iterations)
+    }
+}
+
+/// Trains `c.iterations` steps on `scene` (seed 4); the step logs and the trainer.
+fn train(scene: &data::Scene, c: PriorConfig) -> (Vec<prior::train::StepLog>, Trainer<'_>) {
     let mut t = Trainer::new(scene, c, 4).unwrap();
     let logs = (0..t.config.iterations).map(|_| t.train_step().unwrap()).collect();
+    (logs, t)
+}
+
+/// [`train`], and the median depth error of frame 0 after it.
+fn train_for_depth(scene: &data::Scene, c: PriorConfig) -> (Vec<prior::train::StepLog>, f64) {
+    let (logs, t) = train(scene, c);
     (logs, median_depth_error(&t, scene))
 }
 
@@ -109,13 +127,7 @@ fn free_space_up_to_the_stereo_depth_clears_the_haze() {
     let scene = sweepable_room();
     let preset = PriorConfig::preset(Preset::Indoor);
     assert_eq!((preset.free_space_weight, preset.free_space_cut), (1.0, FreeSpaceCut::Stereo));
-    let c = |w: f32| PriorConfig {
-        free_space_weight: w,
-        free_space_margin: preset.free_space_margin,
-        free_space_min_ncc: preset.free_space_min_ncc,
-        batch_rays: 1024,
-        ..tiny_config(200)
-    };
+    let c = |w: f32| PriorConfig { free_space_weight: w, ..sweep_config(200) };
     let (logs, with) = train_for_depth(&scene, c(1.0));
     let from = c(1.0).step_at(c(1.0).free_space_from);
     assert!(logs[..from].iter().all(|l| l.stereo_rays == 0 && l.free_space == 0.0), "off before free_space_from");
@@ -133,26 +145,16 @@ fn free_space_up_to_the_stereo_depth_clears_the_haze() {
 }
 
 /// The sweep's depth as a target (`stereo_depth_weight`): on the rays the sweep answers,
-/// from `free_space_from` on, and nowhere else; it puts the furniture the carving alone leaves
-/// painted on the walls behind it where it stands, which shows in the large depth errors
-/// (the 90th percentile over a view).
+/// from `free_space_from` on, and nowhere else; it puts the furniture the carving alone
+/// leaves painted on the walls behind it where it stands, which shows in the large depth
+/// errors (the 90th percentile over a view).
 #[test]
 fn the_stereo_depth_puts_the_surfaces_where_the_sweep_sees_them() {
     let scene = sweepable_room();
-    let preset = PriorConfig::preset(Preset::Indoor);
-    let c = |w: f32| PriorConfig {
-        free_space_weight: preset.free_space_weight,
-        free_space_margin: preset.free_space_margin,
-        free_space_min_ncc: preset.free_space_min_ncc,
-        stereo_depth_weight: w,
-        batch_rays: 1024,
-        ..tiny_config(200)
-    };
+    let c = |w: f32| PriorConfig { stereo_depth_weight: w, ..sweep_config(200) };
     let run = |w: f32| {
-        let mut t = Trainer::new(&scene, c(w), 4).unwrap();
-        let logs: Vec<_> = (0..t.config.iterations).map(|_| t.train_step().unwrap()).collect();
-        let q = [0.5, 0.9].map(|q| depth_error_quantile(&t, &scene, q));
-        (logs, q)
+        let (logs, t) = train(&scene, c(w));
+        (logs, [0.5, 0.9].map(|q| depth_error_quantile(&t, &scene, q)))
     };
     let (logs, with) = run(2.5);
     let from = c(2.5).step_at(c(2.5).free_space_from);
