@@ -5,14 +5,17 @@ use prior::config::{FreeSpaceCut, Preset, PriorConfig};
 use prior::train::Trainer;
 use render::BackgroundModel;
 
-fn tiny_room() -> data::Scene {
+/// The built-in room with `views` views of `width` × `height`, frame 0 held out.
+fn room(views: usize, width: u32, height: u32) -> data::Scene {
     let mut cfg = synth::SynthConfig::room();
-    cfg.views = 8;
-    cfg.width = 40;
-    cfg.height = 30;
+    (cfg.views, cfg.width, cfg.height) = (views, width, height);
     let mut scene = synth::generate(&cfg).to_scene();
     scene.heldout = vec![0];
     scene
+}
+
+fn tiny_room() -> data::Scene {
+    room(8, 40, 30)
 }
 
 fn tiny_config(iterations: usize) -> PriorConfig {
@@ -31,15 +34,9 @@ fn tiny_config(iterations: usize) -> PriorConfig {
     c
 }
 
-/// A room seen sharply enough for the plane sweep to answer (24 views, 160 × 120).
+/// A room seen sharply enough for the plane sweep to answer.
 fn sweepable_room() -> data::Scene {
-    let mut cfg = synth::SynthConfig::room();
-    cfg.views = 24;
-    cfg.width = 160;
-    cfg.height = 120;
-    let mut scene = synth::generate(&cfg).to_scene();
-    scene.heldout = vec![0];
-    scene
+    room(24, 160, 120)
 }
 
 /// The tiny configuration with the indoor preset's free-space term and sweep, at 1024
