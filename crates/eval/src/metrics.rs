@@ -113,6 +113,12 @@ pub struct Metrics {
     /// cm²).
     #[serde(default)]
     pub structure_rms: Option<f64>,
+    /// Mean signed offset of the same points along the ground truth's normal: positive
+    /// when the reconstructed walls stand in front of the true ones (on the side the normal
+    /// points to, the room's inside for a room), negative behind them. A bias rather than
+    /// a spread: the part of `structure_rms` a uniform shift of the walls would remove.
+    #[serde(default)]
+    pub structure_offset: Option<f64>,
     /// Number of points compared.
     pub points_pred: usize,
     pub points_gt: usize,
@@ -175,6 +181,9 @@ impl std::fmt::Display for Metrics {
             }
             if let Some(r) = self.structure_rms {
                 dist(&mut rows, "walls/floor/ceiling RMS", r);
+            }
+            if let Some(o) = self.structure_offset {
+                dist(&mut rows, "walls/floor/ceiling offset", o);
             }
         }
         if let Some(cap) = self.distance_cap {
@@ -330,6 +339,7 @@ pub(crate) fn compare(pred: &PointSet, gt: &PointSet, spec: &CompareSpec) -> Met
         objects_accuracy: None,
         objects_completeness: None,
         structure_rms: None,
+        structure_offset: None,
         points_pred: pred.points.len(),
         points_gt: gt.points.len(),
         points_objects_pred: None,
@@ -346,12 +356,18 @@ pub(crate) fn compare(pred: &PointSet, gt: &PointSet, spec: &CompareSpec) -> Met
 
     if let Some(labels) = &gt.labels {
         let near = 2.0 * spec.threshold;
-        let (ss, n_s) = acc_nn
+        let (ss, so, n_s) = acc_nn
             .par_iter()
-            .filter(|x| label::is_structure(labels[x.index as usize]) && x.distance as f64 <= near)
-            .map(|x| ((x.distance as f64).powi(2), 1usize))
-            .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+            .enumerate()
+            .filter(|(_, x)| label::is_structure(labels[x.index as usize]) && x.distance as f64 <= near)
+            .map(|(i, x)| {
+                let (p, q, n) = (&pred.points[i], &gt.points[x.index as usize], &gt.normals[x.index as usize]);
+                let along: f64 = (0..3).map(|a| (p[a] as f64 - q[a] as f64) * n[a] as f64).sum();
+                ((x.distance as f64).powi(2), along, 1usize)
+            })
+            .reduce(|| (0.0, 0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
         m.structure_rms = (n_s > 0).then(|| (ss / n_s as f64).sqrt() * s);
+        m.structure_offset = (n_s > 0).then(|| so / n_s as f64 * s);
         let gt_obj = |i: usize| labels[i] == label::OBJECT;
         let n_gt_obj = (0..labels.len()).into_par_iter().filter(|&i| gt_obj(i)).count();
         if n_gt_obj > 0 {
@@ -456,5 +472,12 @@ mod tests {
         let m = compare(&pred, &gt, &spec(false));
         let want = ((0.01f64.powi(2) + 0.03f64.powi(2)) / 2.0).sqrt();
         assert!((m.structure_rms.unwrap() - want).abs() < 1e-6, "{:?} vs {want}", m.structure_rms);
+        // Both in front of it (the normal's side): the offset is their mean, +2 cm.
+        assert!((m.structure_offset.unwrap() - 0.02).abs() < 1e-6, "{:?}", m.structure_offset);
+        // One of them behind it instead: the signs cancel, the RMS does not change.
+        let pred = set(vec![[0.2, 0.2, -0.01], [0.3, 0.3, 0.01], [0.2, 0.2, 0.5]], None);
+        let m = compare(&pred, &gt, &spec(false));
+        assert!(m.structure_offset.unwrap().abs() < 1e-6, "{:?}", m.structure_offset);
+        assert!((m.structure_rms.unwrap() - 0.01).abs() < 1e-6, "{:?}", m.structure_rms);
     }
 }

@@ -43,6 +43,9 @@ pub struct PriorMetrics {
     /// consistency fixes depth where there is texture and cannot on plain walls.
     pub depth_median_abs_error_textured: Option<f64>,
     pub depth_median_abs_error_plain: Option<f64>,
+    /// Median of rendered − true z-depth (world units): positive when the prior's surfaces
+    /// lie behind the true ones, negative when its density stands in front of them.
+    pub depth_median_signed_error: Option<f64>,
     pub iterations: usize,
     pub train_seconds: f64,
     pub rays_per_s: f64,
@@ -131,6 +134,7 @@ fn evaluate(scene: &Scene, t: &Trainer, opts: &RunOptions) -> Result<PriorMetric
     let mut psnrs = Vec::new();
     let mut ssims = Vec::new();
     let mut depth_err = Vec::new();
+    let mut depth_signed = Vec::new();
     let (mut err_textured, mut err_plain) = (Vec::new(), Vec::new());
     let renders = opts.out.join("renders");
     if opts.renders {
@@ -152,6 +156,7 @@ fn evaluate(scene: &Scene, t: &Trainer, opts: &RunOptions) -> Result<PriorMetric
                         if let (Some(gt), true) = (d.get(col, row), fr.depth[j] > 0.0) {
                             let e = (fr.depth[j] as f64 - gt).abs();
                             depth_err.push(e);
+                            depth_signed.push(fr.depth[j] as f64 - gt);
                             if scene.images[i].texture_std(col, row) > TEXTURED_STD {
                                 err_textured.push(e);
                             } else {
@@ -200,6 +205,7 @@ fn evaluate(scene: &Scene, t: &Trainer, opts: &RunOptions) -> Result<PriorMetric
         depth_median_abs_error_rel_diagonal: dmed.map(|d| d / scene.bounds.diagonal()),
         depth_median_abs_error_textured: dtex,
         depth_median_abs_error_plain: dplain,
+        depth_median_signed_error: median(depth_signed),
         iterations: t.step,
         train_seconds,
         rays_per_s: rays as f64 / train_seconds.max(1e-9),

@@ -28,6 +28,7 @@ fn label(key: &str) -> Option<&'static str> {
         "depth_median_abs_error" => "depth median |error| (world units)",
         "depth_median_abs_error_rel_diagonal" => "depth median |error| / scene diagonal",
         "depth_median_abs_error_textured" => "depth median |error|, textured pixels (world units)",
+        "depth_median_signed_error" => "depth median error, rendered − true (world units)",
         "depth_median_abs_error_plain" => "depth median |error|, plain pixels (world units)",
         "iterations" => "iterations",
         "train_seconds" => "training time (s)",
