@@ -248,7 +248,7 @@ enum Command {
         /// Output folder (scene/, prior/, surface/, metrics.json, report.html).
         #[arg(long, default_value = "runs/demo")]
         out: PathBuf,
-        /// fast (≈ 8–9 min on 2 cores), balanced (2× surface iterations) or best (4×).
+        /// fast (≈ 10–14 min on 2 cores), balanced (2× surface iterations) or best (4×).
         #[arg(long, default_value = "fast")]
         quality: String,
     },

@@ -77,7 +77,9 @@ impl Adapt {
         if self.trust && survey.sharp() {
             config.trust_prior();
             changed.push(format!(
-                "the prior's geometry trusted (λ1 = 3 held, 32 fine points from the prior, no curvature): its opacity rises over {:.1} % of the box diagonal (< {:.0} %)",
+                "the prior's geometry trusted (λ1 = {} held on its opaque core, alpha > {}; 32 fine points from the prior; no curvature): its opacity rises over {:.1} % of the box diagonal (< {:.0} %)",
+                config.lambda_sigma,
+                config.sigma_occupied_alpha,
                 100.0 * survey.rise.unwrap_or(f64::NAN),
                 100.0 * prior::survey::Survey::SHARP
             ));
