@@ -70,8 +70,8 @@ pub struct StepLog {
     /// projections that passed the visibility check).
     pub multiview_rays: usize,
     pub multiview_candidates: usize,
-    /// Depth-consistency loss (mean over the patches that passed both confidence signs)
-    /// and how many did.
+    /// Depth-consistency loss (mean over the patches drawn, zero for those failing a
+    /// confidence sign) and how many passed both signs.
     pub depth: f32,
     pub depth_patches: usize,
     /// Sensor-depth L1 (`+depth`; normalised units, mean over the rays with a valid depth)
@@ -664,6 +664,11 @@ impl<'a> Trainer<'a> {
             rays.append(&pb);
         }
         let n_active = patch_cos.iter().filter(|c| c.is_some()).count();
+        // Eq. 7 sums over the rays with sgn_c·sgn_σ inside the sum: a patch that fails a
+        // sign contributes zero but still counts in the mean, as a ray the colour loss
+        // averages over does. (A mean over the passing patches alone made each of them pull
+        // |R|/|passing| times harder, ~2.7× on the small room, and raised the walls' RMS.)
+        let n_patches = patch_cos.len();
         // `+mono` groups go after the patches, one group per chunk.
         let n_mono0 = rays.len();
         let mc = &cfg.mono;
@@ -679,7 +684,7 @@ impl<'a> Trainer<'a> {
         };
         let n_sensor = sensor_t.iter().filter(|t| t.is_some()).count();
         let lam_z = cfg.sensor_depth.weight / n_sensor.max(1) as f32;
-        let lam_d = cfg.depth.weight / n_active.max(1) as f32;
+        let lam_d = cfg.depth.weight / n_patches.max(1) as f32;
         let n_rays = rays.len();
         let jitter: Vec<f32> = (0..n_rays).map(|_| rng.uniform()).collect();
         let eik_pick: Vec<f32> = (0..n_rays).map(|_| rng.uniform()).collect();
@@ -1001,7 +1006,7 @@ impl<'a> Trainer<'a> {
         let rgb = (l1 / (3 * n_rays.max(1)) as f64) as f32;
         let sigma = (sig / n_sup as f64) as f32;
         let color = (col / (3.0 * n_occ as f64)) as f32;
-        let depth = (dep / n_active.max(1) as f64) as f32;
+        let depth = (dep / n_patches.max(1) as f64) as f32;
         let sensor_depth = (sdep / n_sensor.max(1) as f64) as f32;
         let mono_depth = (mdep / mono.depth_groups.max(1) as f64) as f32;
         let mono_normal = (mnor / mono.normal_rays.max(1) as f64) as f32;
