@@ -310,7 +310,8 @@ impl SurfaceConfig {
     /// walls, alpha 0.5–0.98, otherwise becomes blobs and an inward offset of the surface. On
     /// the default room with the demo's prior: F @ 5 cm 0.662 → 0.754, F @ 2 cm 0.384 →
     /// 0.443, the walls' RMS 3.55 → 3.09 cm (offset in front 2.18 → 1.93 cm), objects
-    /// 0.324 → 0.335; 0.9 gives 0.692, 0.995 0.764 (BENCHMARKS.md, "The occupied threshold").
+    /// 0.324 → 0.335; 0.9 gives 0.692, 0.995 0.764 (BENCHMARKS.md, "The occupied threshold of
+    /// L_σ on a trusted prior").
     /// For a prior whose rays stop sharply (a textured scene, or one trained with depth):
     /// on the small room with a depth-trained prior F @ 5 cm 0.837 against 0.435 with the
     /// indoor preset; with a hazy photometric prior it is worse (0.281 against 0.332), the
