@@ -45,7 +45,9 @@ pub struct Adapt {
     pub start: bool,
     /// The prior's geometry is trusted ([`surface::SurfaceConfig::trust_prior`]) when the
     /// rays it stops, it stops sharply ([`prior::survey::Survey::sharp`]). Off where the
-    /// surface gets sensor depth itself (there the preset measured better).
+    /// surface gets sensor depth itself (there the preset measured better). In a closed
+    /// scene ([`prior::survey::Survey::closed`]) L_σ then matches only the prior's opaque
+    /// core ([`surface::SurfaceConfig::occupied_core_only`]).
     pub trust: bool,
 }
 
@@ -76,8 +78,16 @@ impl Adapt {
         }
         if self.trust && survey.sharp() {
             config.trust_prior();
+            if survey.closed() {
+                config.occupied_core_only();
+            }
+            let core = if survey.closed() {
+                format!(", its opaque core: it stops {:.0} % of the rays, a closed scene", 100.0 * survey.coverage)
+            } else {
+                String::new()
+            };
             changed.push(format!(
-                "the prior's geometry trusted (λ1 = {} held on its opaque core, alpha > {}; 32 fine points from the prior; no curvature): its opacity rises over {:.1} % of the box diagonal (< {:.0} %)",
+                "the prior's geometry trusted (λ1 = {} held where the prior's alpha > {}{core}; 32 fine points from the prior; no curvature): its opacity rises over {:.1} % of the box diagonal (< {:.0} %)",
                 config.lambda_sigma,
                 config.sigma_occupied_alpha,
                 100.0 * survey.rise.unwrap_or(f64::NAN),
@@ -431,6 +441,12 @@ mod tests {
         let mut c = indoor.clone();
         assert_eq!(Adapt::AUTO.apply(&survey(1.0, 0.01), &mut c).len(), 1);
         assert_eq!(c.lambda_sigma, 3.0);
+        // Every ray stopped (a closed room): L_σ on the prior's opaque core only; most but
+        // not all (a capture, like the fox's 89 %): the usual threshold.
+        assert_eq!(c.sigma_occupied_alpha, 0.98);
+        let mut c = indoor.clone();
+        Adapt::AUTO.apply(&survey(0.95, 0.01), &mut c);
+        assert_eq!((c.lambda_sigma, c.sigma_occupied_alpha), (3.0, indoor.sigma_occupied_alpha));
         let mut c = indoor.clone();
         assert!(Adapt::AUTO.apply(&survey(1.0, 0.28), &mut c).is_empty());
         // Switched off, or only in part.

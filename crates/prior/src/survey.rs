@@ -122,6 +122,16 @@ impl Survey {
     /// stopped ray counts as stopped at the box's edge ([`Survey::at_faces`]).
     pub const FACE_DISTANCE: f64 = 0.02;
 
+    /// Rays stopped at least this often: a closed scene (a room), every ray ending on an
+    /// opaque surface.
+    pub const CLOSED: f64 = 0.99;
+
+    /// True when the prior stops essentially every training ray inside its box: the built-in
+    /// room 100 %, the fox capture 89 %.
+    pub fn closed(&self) -> bool {
+        self.coverage >= Self::CLOSED
+    }
+
     /// True when the prior stops nearly every training ray inside its box.
     pub fn fills_view(&self) -> bool {
         self.coverage >= Self::FILLS_VIEW

@@ -305,13 +305,7 @@ impl SurfaceConfig {
     /// Trusts the prior's geometry: L_σ held strongly for the whole run (λ1 = 3; no decay of
     /// λ1 nor of λ2, the prior colour's weight), 32 fine points per ray drawn from the
     /// prior's rendering weights, no curvature term (`lambda_curvature` and `curvature_until`
-    /// 0), and L_σ's occupied samples only where the prior is opaque over its own step
-    /// (`sigma_occupied_alpha` 0.98 instead of 0.5): the soft front of a photometric prior's
-    /// walls, alpha 0.5–0.98, otherwise becomes blobs and an inward offset of the surface. On
-    /// the default room with the demo's prior: F @ 5 cm 0.662 → 0.754, F @ 2 cm 0.384 →
-    /// 0.443, the walls' RMS 3.55 → 3.09 cm (offset in front 2.18 → 1.93 cm), objects
-    /// 0.324 → 0.335; 0.9 gives 0.692, 0.995 0.764 (BENCHMARKS.md, "The occupied threshold of
-    /// L_σ on a trusted prior").
+    /// 0).
     /// For a prior whose rays stop sharply (a textured scene, or one trained with depth):
     /// on the small room with a depth-trained prior F @ 5 cm 0.837 against 0.435 with the
     /// indoor preset; with a hazy photometric prior it is worse (0.281 against 0.332), the
@@ -322,9 +316,21 @@ impl SurfaceConfig {
         self.prior_final_factor = 1.0;
         self.fine_samples = 32;
         self.fine_sampler = FineSampler::Prior;
-        self.sigma_occupied_alpha = 0.98;
         self.lambda_curvature = 0.0;
         self.curvature_until = 0.0;
+    }
+
+    /// L_σ's occupied samples only where the prior is opaque over its own step
+    /// (`sigma_occupied_alpha` 0.98 instead of 0.5), for a trusted prior of a closed scene:
+    /// there the band of alpha 0.5–0.98 is the soft front of the walls, which otherwise
+    /// becomes lumps, blobs and an inward offset of the surface. On the default room with
+    /// the demo's prior: F @ 5 cm 0.662 → 0.754, F @ 2 cm 0.384 → 0.443, the walls' RMS 3.55
+    /// → 3.09 cm, objects 0.324 → 0.335 (0.9 gives 0.692, 0.995 0.764). On the fox capture,
+    /// whose prior stops 89 % of the rays, that band carries the geometry: held-out PSNR 14.8
+    /// dB against 22+ dB with 0.5 (BENCHMARKS.md, "The occupied threshold of L_σ on a
+    /// trusted prior").
+    pub fn occupied_core_only(&mut self) {
+        self.sigma_occupied_alpha = 0.98;
     }
 
     /// λ(progress) of the prior terms: exponential decay from λ to λ·final_factor.
