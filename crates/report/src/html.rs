@@ -52,6 +52,8 @@ fn label(key: &str) -> Option<&'static str> {
         "objects_recall" => "objects: recall (5 cm)",
         "objects_fscore" => "objects: F-score (5 cm)",
         "objects_fscore_2cm" => "objects: F-score (2 cm)",
+        "structure_rms" => "walls, floor, ceiling: RMS distance (world units)",
+        "structure_offset" => "walls, floor, ceiling: mean offset in front of the truth (world units)",
         "faces_gt" => "ground-truth faces evaluated",
         "faces_pred" => "predicted faces evaluated",
         "rays" => "training rays asked",
