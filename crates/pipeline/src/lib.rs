@@ -78,10 +78,8 @@ impl Adapt {
         }
         if self.trust && survey.sharp() {
             config.trust_prior();
-            if survey.closed() {
-                config.occupied_core_only();
-            }
             let core = if survey.closed() {
+                config.occupied_core_only();
                 format!(", its opaque core: it stops {:.0} % of the rays, a closed scene", 100.0 * survey.coverage)
             } else {
                 String::new()

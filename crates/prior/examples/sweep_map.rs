@@ -1,6 +1,6 @@
 //! Where the plane sweep answers in one training frame, and how well: a picture of the
 //! frame with each answered pixel coloured by its error against the scene's metric depth,
-//! and the counts. The free-space term carves up to the sweep's depth, so an answer behind
+//! and the counts. The sweep is the one the indoor prior preset carves with. The free-space term carves up to the sweep's depth, so an answer behind
 //! the truth carves through whatever stands in front.
 //!
 //!   cargo run --release -p nerfprior-prior --example sweep_map -- DATA FRAME OUT.png
@@ -21,7 +21,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if !scene.train_indices().contains(&f) {
         return Err(format!("frame {f} is not a training frame of {data}").into());
     }
-    let st = Stereo::new(&scene, 0.8, 0.1);
+    let st = Stereo::for_config(&scene, &prior::config::PriorConfig::preset(prior::config::Preset::Indoor));
     let sampler = RaySampler::new(&scene)?;
     let rays = sampler.frame_rays(f)?;
     let truth = sampler.metric_depth_targets(&rays, rays.len());

@@ -154,9 +154,10 @@ fn evaluate(scene: &Scene, t: &Trainer, opts: &RunOptions) -> Result<PriorMetric
                     for col in 0..w as u32 {
                         let j = row as usize * w + col as usize;
                         if let (Some(gt), true) = (d.get(col, row), fr.depth[j] > 0.0) {
-                            let e = (fr.depth[j] as f64 - gt).abs();
+                            let signed = fr.depth[j] as f64 - gt;
+                            let e = signed.abs();
                             depth_err.push(e);
-                            depth_signed.push(fr.depth[j] as f64 - gt);
+                            depth_signed.push(signed);
                             if scene.images[i].texture_std(col, row) > TEXTURED_STD {
                                 err_textured.push(e);
                             } else {

@@ -76,6 +76,12 @@ impl Stereo {
         }
     }
 
+    /// The sweep a prior trained with `config` carves with (`free_space_cut = "stereo"`):
+    /// its least score `free_space_min_ncc`, rivals beyond twice `free_space_margin`.
+    pub fn for_config(scene: &Scene, config: &crate::config::PriorConfig) -> Self {
+        Stereo::new(scene, config.free_space_min_ncc, 2.0 * config.free_space_margin)
+    }
+
     /// Source views of frame `f` (training frames, `f` excluded).
     pub fn sources(&self, f: usize) -> &[usize] {
         &self.sources[f]

@@ -176,7 +176,7 @@ impl<'a> Trainer<'a> {
         let opt = adams(&field, &config, 0);
         let march_step = grid_step(&bbox32(&bbox), res.map(|r| r as u32), config.step_ratio);
         let stereo = (config.free_space_weight > 0.0 && config.free_space_cut == FreeSpaceCut::Stereo)
-            .then(|| crate::stereo::Stereo::new(scene, config.free_space_min_ncc, 2.0 * config.free_space_margin));
+            .then(|| crate::stereo::Stereo::for_config(scene, &config));
         Ok(Trainer {
             field,
             opt,
