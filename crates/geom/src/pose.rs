@@ -159,6 +159,23 @@ impl Pose {
 }
 
 /// Largest entry of |RᵀR − I|.
+/// The frames of `candidates` other than `i` that look the same way as frame `i` (forward
+/// axes within `max_angle` radians) from another place, as `(frame, centre distance,
+/// angle)`: what source views for frame `i` are chosen from (the plane sweep's, the
+/// multi-view constraint's), each ranking them its own way.
+pub fn views_facing_alike(poses: &[Pose], candidates: &[usize], i: usize, max_angle: f64) -> Vec<(usize, f64, f64)> {
+    candidates
+        .iter()
+        .copied()
+        .filter(|&j| j != i)
+        .filter_map(|j| {
+            let angle = poses[i].forward().angle_between(poses[j].forward());
+            let d = (poses[i].center() - poses[j].center()).length();
+            (angle <= max_angle && d > 1e-9).then_some((j, d, angle))
+        })
+        .collect()
+}
+
 pub fn orthonormality_error(r: DMat3) -> f64 {
     let d = r.transpose() * r - DMat3::IDENTITY;
     d.to_cols_array().iter().fold(0.0f64, |m, v| m.max(v.abs()))
@@ -181,6 +198,26 @@ pub fn quat_to_mat(w: f64, x: f64, y: f64, z: f64) -> DMat3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn views_facing_alike_keeps_other_places_looking_the_same_way() {
+        let at = |eye: DVec3, target: DVec3| Pose::look_at(eye, target, DVec3::Z).unwrap();
+        let poses = [
+            at(DVec3::ZERO, DVec3::X),
+            at(DVec3::new(0.0, 1.0, 0.0), DVec3::new(1.0, 1.1, 0.0)), // parallel, 1 m aside
+            at(DVec3::new(0.0, -2.0, 0.0), DVec3::new(0.0, -3.0, 0.0)), // 90° away
+            at(DVec3::ZERO, DVec3::new(1.0, 0.01, 0.0)),              // the same place
+            at(DVec3::new(0.0, 0.0, 0.5), DVec3::new(1.0, 0.0, 0.5)), // the same way, 0.5 m up
+        ];
+        let all = [0, 1, 2, 3, 4];
+        let got = views_facing_alike(&poses, &all, 0, 30f64.to_radians());
+        let frames: Vec<usize> = got.iter().map(|g| g.0).collect();
+        assert_eq!(frames, vec![1, 4]);
+        assert!((got[0].1 - 1.0).abs() < 1e-12 && got[0].2 > 0.0 && got[0].2 < 0.2);
+        assert!((got[1].1 - 0.5).abs() < 1e-12 && got[1].2 < 1e-12);
+        // Only the candidates given are considered.
+        assert_eq!(views_facing_alike(&poses, &[0, 2, 3], 0, 30f64.to_radians()), vec![]);
+    }
 
     #[test]
     fn opengl_round_trip() {

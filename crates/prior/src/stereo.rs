@@ -215,12 +215,9 @@ pub fn source_views(poses: &[Pose], train: &[usize]) -> Vec<Vec<usize>> {
     let max_angle = MAX_ANGLE_DEG.to_radians();
     (0..poses.len())
         .map(|i| {
-            let mut cand: Vec<(f64, usize)> = train
-                .iter()
-                .copied()
-                .filter(|&j| j != i && poses[i].forward().angle_between(poses[j].forward()) <= max_angle)
-                .map(|j| ((poses[i].center() - poses[j].center()).length(), j))
-                .filter(|(d, _)| *d > 1e-9)
+            let mut cand: Vec<(f64, usize)> = geom::pose::views_facing_alike(poses, train, i, max_angle)
+                .into_iter()
+                .map(|(j, d, _)| (d, j))
                 .collect();
             cand.sort_by(|a, b| a.0.total_cmp(&b.0));
             cand.truncate(CANDIDATES);

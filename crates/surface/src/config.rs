@@ -94,6 +94,10 @@ pub struct SurfaceConfig {
     /// `+mono`: monocular depth and normal cues.
     #[serde(default)]
     pub mono: crate::mono::MonoConfig,
+    /// Points the plane sweep through the photographs finds, held on the zero level
+    /// (off by default; `sweep`).
+    #[serde(default)]
+    pub sweep_points: crate::sweep::SweepPointsConfig,
 }
 
 /// What places the hierarchical (fine) points along each ray.
@@ -281,6 +285,7 @@ impl SurfaceConfig {
             return Err("sensor_depth: from is a fraction of the run (0–1) and weight must be finite and ≥ 0".into());
         }
         self.mono.validate()?;
+        self.sweep_points.validate()?;
         if self.mesh_resolution < 8 {
             return Err("mesh_resolution must be at least 8".into());
         }

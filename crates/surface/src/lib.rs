@@ -14,6 +14,7 @@ pub mod field;
 pub mod mono;
 pub mod multiview;
 pub mod neus;
+pub mod sweep;
 pub mod train;
 
 pub use config::{Preset, SurfaceConfig};

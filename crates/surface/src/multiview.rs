@@ -124,15 +124,9 @@ impl SourceViews {
         let scale = dists.get(dists.len() / 4).copied().unwrap_or(1.0).max(1e-9);
         let of_frame = (0..poses.len())
             .map(|i| {
-                let mut cand: Vec<(f64, usize)> = train
-                    .iter()
-                    .copied()
-                    .filter(|&j| j != i)
-                    .filter_map(|j| {
-                        let ang = poses[i].forward().angle_between(poses[j].forward());
-                        let d = (poses[i].center() - poses[j].center()).length();
-                        (ang <= max_angle && d > 1e-9).then_some((d / scale + ang / max_angle, j))
-                    })
+                let mut cand: Vec<(f64, usize)> = geom::pose::views_facing_alike(poses, train, i, max_angle)
+                    .into_iter()
+                    .map(|(j, d, ang)| (d / scale + ang / max_angle, j))
                     .collect();
                 cand.sort_by(|a, b| a.0.total_cmp(&b.0));
                 cand.into_iter().take(k).map(|c| c.1).collect()

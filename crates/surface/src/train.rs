@@ -80,6 +80,9 @@ pub struct StepLog {
     pub sensor_depth_rays: usize,
     /// Mean hinge max(0, m − f) at the training cameras (0 when they are all in free space).
     pub camera_free_space: f32,
+    /// Mean banded |f| at the sweep points drawn, and how many the sweep found in all.
+    pub sweep_points: f32,
+    pub sweep_points_total: usize,
     /// `+mono`: scale-and-shift invariant depth loss (mean over the groups with a
     /// determined fit), normal loss (mean over the rays with a normal) and the rays drawn.
     pub mono_depth: f32,
@@ -113,6 +116,12 @@ pub struct Trainer<'a> {
     camera_points: Vec<f32>,
     /// Training frames with a depth map or normals (`+mono` draws its groups from them).
     mono_frames: Vec<usize>,
+    /// The plane sweep's surface points (normalised frame, n × 3; empty while
+    /// `sweep_points.weight` is 0).
+    sweep_points: Vec<f32>,
+    /// Their cells (`sweep_points.override_cell`), where L_σ does not hold the prior's
+    /// empty space.
+    sweep_cells: crate::sweep::Cells,
 }
 
 /// The `+mono` cues of a step's groups.
@@ -250,7 +259,15 @@ impl<'a> Trainer<'a> {
                 "mono: no training frame has a depth map or normals (monocular cues, e.g. MonoSDF's *_depth.npy and *_normal.npy)".into(),
             ));
         }
+        let sweep_points = if config.sweep_points.weight > 0.0 {
+            crate::sweep::sweep_points(scene, &sampler, &config.sweep_points, &bbox)?
+        } else {
+            Vec::new()
+        };
+        let sweep_cells = crate::sweep::Cells::new(&sweep_points, config.sweep_points.override_cell);
         Ok(Trainer {
+            sweep_cells,
+            sweep_points,
             mono_frames,
             camera_points,
             sources,
@@ -689,6 +706,13 @@ impl<'a> Trainer<'a> {
         let jitter: Vec<f32> = (0..n_rays).map(|_| rng.uniform()).collect();
         let eik_pick: Vec<f32> = (0..n_rays).map(|_| rng.uniform()).collect();
         let eik_box: Vec<f32> = (0..n_rays * 3).map(|_| rng.uniform()).collect();
+        let sp = &cfg.sweep_points;
+        let n_sweep = self.sweep_points.len() / 3;
+        let sweep_pick: Vec<usize> = if sp.weight > 0.0 && n_sweep > 0 && self.progress() >= sp.from {
+            (0..sp.batch).map(|_| (rng.next_u64() % n_sweep as u64) as usize).collect()
+        } else {
+            Vec::new()
+        };
         self.rng = rng;
         let (ends, ts) = self.ray_points(&rays.origins, &rays.directions, &jitter);
         let ray_of_end: Vec<usize> =
@@ -956,6 +980,10 @@ impl<'a> Trainer<'a> {
         let (cam_loss, cam_pts, cam_feat, cam_g) = self.camera_free_space(&w_sdf);
         eik_probes.extend(cam_pts);
         eik_feat.extend(cam_feat);
+        let (sweep_loss, sweep_pts, sweep_feat, sweep_g) = self.sweep_point_loss(&w_sdf, &sweep_pick);
+        eik_probes.extend(sweep_pts);
+        eik_feat.extend(sweep_feat);
+        engine::parallel::add_assign(&mut eik_g, &sweep_g);
         // `+mono` normals: the backward through the central differences, at the sections
         // that carried rendering weight.
         let mono_d_g: Vec<(usize, [f32; 3])> = parts.iter().flat_map(|p| p.mono_d_g.iter().copied()).collect();
@@ -1018,6 +1046,7 @@ impl<'a> Trainer<'a> {
             + cfg.depth.weight * depth
             + cfg.sensor_depth.weight * sensor_depth
             + cfg.camera_free_space * cam_loss
+            + sp.weight * sweep_loss
             + mc.depth_weight * mono_depth
             + mc.normal_weight * mono_normal;
         let finite = loss.is_finite()
@@ -1043,6 +1072,8 @@ impl<'a> Trainer<'a> {
             sensor_depth,
             sensor_depth_rays: n_sensor,
             camera_free_space: cam_loss,
+            sweep_points: sweep_loss,
+            sweep_points_total: n_sweep,
             mono_depth,
             mono_normal,
             mono_rays: n_rays - n_mono0,
@@ -1123,7 +1154,7 @@ impl<'a> Trainer<'a> {
             w.push(if a_ref > self.config.sigma_occupied_alpha {
                 occupied.push(j);
                 1.0
-            } else if a_ref < self.config.sigma_empty_alpha {
+            } else if a_ref < self.config.sigma_empty_alpha && !self.sweep_cells.contains(&mids[j * 3..j * 3 + 3]) {
                 0.5
             } else {
                 0.0
@@ -1180,6 +1211,24 @@ impl<'a> Trainer<'a> {
         }
         self.field.sdf_backward(w, &d_out, &mut ws, &mut g, &mut d_feat);
         ((loss / n as f64) as f32, pts.clone(), d_feat, g)
+    }
+
+    /// The sweep points' term at points `pick` of them: the mean of `max(0, |f| − margin)`
+    /// ([`crate::sweep`]), the points, their feature gradients and the SDF MLP's gradient,
+    /// all already multiplied by the term's weight.
+    fn sweep_point_loss(&self, w: &[f32], pick: &[usize]) -> (f32, Vec<f32>, Vec<f32>, Vec<f32>) {
+        if pick.is_empty() {
+            return (0.0, Vec::new(), Vec::new(), vec![0.0f32; self.field.sdf_mlp.grad_len()]);
+        }
+        let sp = &self.config.sweep_points;
+        let pts: Vec<f32> = pick.iter().flat_map(|&i| self.sweep_points[i * 3..i * 3 + 3].to_vec()).collect();
+        let mut f = vec![0.0f32; pick.len()];
+        self.field.sdf_with_weights(w, &pts, &mut f);
+        let n = pick.len() as f32;
+        let terms: Vec<(f32, f32)> = f.iter().map(|&v| crate::sweep::banded_l1(v, sp.margin)).collect();
+        let loss = terms.iter().map(|t| t.0 as f64).sum::<f64>() / n as f64;
+        let (feat, g) = self.sdf_value_backward(w, &pts, |i| sp.weight * terms[i].1 / n);
+        (loss as f32, pts, feat, g)
     }
 
     /// Eikonal loss mean (|∇f| − 1)² over `pts` with central differences of step `h`, and
@@ -1539,6 +1588,55 @@ mod tests {
         let probes = crate::field::central_difference_probes(&x, 0.05);
         let sum: f32 = probes.chunks(3).map(|p| q([p[0], p[1], p[2]])).sum();
         assert!(((sum - 6.0 * q(x)) / (0.05 * 0.05) - 4.0).abs() < 1e-2);
+    }
+
+    /// The sweep points' banded L1 on the SDF values against finite differences in the
+    /// hash-grid parameters and the SDF MLP's weights, with points inside and outside the
+    /// dead band.
+    #[test]
+    fn sweep_point_backward_matches_finite_differences() {
+        let mut sc = synth::SynthConfig::room();
+        sc.views = 2;
+        sc.width = 8;
+        sc.height = 6;
+        let scene = synth::generate(&sc).to_scene();
+        let mut cfg = SurfaceConfig::preset(crate::Preset::Indoor);
+        cfg.sweep_points.weight = 0.7;
+        cfg.sweep_points.margin = 0.02;
+        let mut t = Trainer::new(&scene, cfg, None, 5).unwrap();
+        let mut rng = Rng::new(11);
+        for v in t.field.encoder.params_mut() {
+            *v = 0.05 * (2.0 * rng.uniform() - 1.0);
+        }
+        // Points of our own: a few at the initial sphere's surface (|f| small), most off it.
+        t.sweep_points = (0..30).map(|_| 1.6 * rng.uniform() - 0.8).collect();
+        let pick: Vec<usize> = vec![0, 3, 3, 7, 9, 1, 5];
+        let ng = t.field.encoder.params().len();
+        let w0 = t.field.sdf_mlp.effective_weights();
+        let (loss, ..) = t.sweep_point_loss(&w0, &pick);
+        assert!(loss > 0.0, "random points lie off the zero level: {loss}");
+        let mut params = t.field.encoder.params().to_vec();
+        params.extend_from_slice(&w0);
+        let cell = std::cell::RefCell::new(t);
+        let eval = |p: &[f32], _: &[f32]| {
+            let mut t = cell.borrow_mut();
+            t.field.encoder.params_mut().copy_from_slice(&p[..ng]);
+            let (l, ..) = t.sweep_point_loss(&p[ng..], &pick);
+            vec![t.config.sweep_points.weight * l]
+        };
+        let analytic = |p: &[f32], _: &[f32], r: &[f32]| {
+            let mut t = cell.borrow_mut();
+            t.field.encoder.params_mut().copy_from_slice(&p[..ng]);
+            let (_, positions, d_feat, g_mlp) = t.sweep_point_loss(&p[ng..], &pick);
+            let mut g = vec![0.0f32; ng];
+            t.field.grid_backward(&positions, &d_feat, &mut g);
+            g.extend(g_mlp);
+            (g.iter().map(|v| v * r[0]).collect(), Vec::new())
+        };
+        let tol = engine::gradcheck::Tolerance { h: 1e-3, rtol: 5e-2, atol: 5e-3, max_params: 64 };
+        let report = engine::gradcheck::check("sweep points", &params, &[], eval, analytic, tol).unwrap();
+        println!("{report:?}");
+        assert!(report.checked >= 40, "{report:?}");
     }
 
     /// `fine_sampler = "prior"`: the fine points are an inverse-CDF sample of the prior's
