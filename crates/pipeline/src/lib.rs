@@ -47,7 +47,8 @@ pub struct Adapt {
     /// rays it stops, it stops sharply ([`prior::survey::Survey::sharp`]). Off where the
     /// surface gets sensor depth itself (there the preset measured better). In a closed
     /// scene ([`prior::survey::Survey::closed`]) L_σ then matches only the prior's opaque
-    /// core ([`surface::SurfaceConfig::occupied_core_only`]).
+    /// core ([`surface::SurfaceConfig::occupied_core_only`]) and the plane sweep's points
+    /// are held on the zero level ([`surface::SurfaceConfig::hold_sweep_points`]).
     pub trust: bool,
 }
 
@@ -78,14 +79,21 @@ impl Adapt {
         }
         if self.trust && survey.sharp() {
             config.trust_prior();
-            let core = if survey.closed() {
+            let (core, sweep) = if survey.closed() {
                 config.occupied_core_only();
-                format!(", its opaque core: it stops {:.0} % of the rays, a closed scene", 100.0 * survey.coverage)
+                config.hold_sweep_points();
+                (
+                    format!(", its opaque core: it stops {:.0} % of the rays, a closed scene", 100.0 * survey.coverage),
+                    format!(
+                        "; the plane sweep's points held on the zero level (weight {})",
+                        config.sweep_points.weight
+                    ),
+                )
             } else {
-                String::new()
+                (String::new(), String::new())
             };
             changed.push(format!(
-                "the prior's geometry trusted (λ1 = {} held where the prior's alpha > {}{core}; 32 fine points from the prior; no curvature): its opacity rises over {:.1} % of the box diagonal (< {:.0} %)",
+                "the prior's geometry trusted (λ1 = {} held where the prior's alpha > {}{core}; 32 fine points from the prior; no curvature{sweep}): its opacity rises over {:.1} % of the box diagonal (< {:.0} %)",
                 config.lambda_sigma,
                 config.sigma_occupied_alpha,
                 100.0 * survey.rise.unwrap_or(f64::NAN),
@@ -439,12 +447,13 @@ mod tests {
         let mut c = indoor.clone();
         assert_eq!(Adapt::AUTO.apply(&survey(1.0, 0.01), &mut c).len(), 1);
         assert_eq!(c.lambda_sigma, 3.0);
-        // Every ray stopped (a closed room): L_σ on the prior's opaque core only; most but
-        // not all (a capture, like the fox's 89 %): the usual threshold.
-        assert_eq!(c.sigma_occupied_alpha, 0.98);
+        // Every ray stopped (a closed room): L_σ on the prior's opaque core only and the sweep
+        // points held; most but not all (a capture, like the fox's 89 %): neither.
+        assert_eq!((c.sigma_occupied_alpha, c.sweep_points.weight), (0.98, 1.0));
         let mut c = indoor.clone();
         Adapt::AUTO.apply(&survey(0.95, 0.01), &mut c);
         assert_eq!((c.lambda_sigma, c.sigma_occupied_alpha), (3.0, indoor.sigma_occupied_alpha));
+        assert_eq!(c.sweep_points.weight, 0.0);
         let mut c = indoor.clone();
         assert!(Adapt::AUTO.apply(&survey(1.0, 0.28), &mut c).is_empty());
         // Switched off, or only in part.

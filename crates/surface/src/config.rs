@@ -338,6 +338,15 @@ impl SurfaceConfig {
         self.sigma_occupied_alpha = 0.98;
     }
 
+    /// The plane sweep's points held on the zero level (`sweep_points.weight` 1), for a
+    /// trusted prior of a closed scene: where the prior paints the furniture onto the walls
+    /// behind it, the sweep still finds the furniture's textured edges. On the default
+    /// room with the demo's prior (and 0.98 above): F @ 5 cm 0.754 → 0.800, F @ 2 cm 0.443
+    /// → 0.572, objects 0.335 → 0.684 (BENCHMARKS.md, "Sweep points").
+    pub fn hold_sweep_points(&mut self) {
+        self.sweep_points.weight = 1.0;
+    }
+
     /// λ(progress) of the prior terms: exponential decay from λ to λ·final_factor.
     pub fn prior_weight(&self, lambda: f32, progress: f64) -> f32 {
         lambda * self.prior_final_factor.max(1e-12).powf(progress.clamp(0.0, 1.0) as f32)

@@ -133,7 +133,16 @@ fn io_err(path: &Path, e: std::io::Error) -> TrainError {
 pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Result<SurfaceMetrics, TrainError> {
     // The trainer checks the configuration, the scene and the prior first, so a refused run
     // leaves the output folder as it was (a finished run's config.toml is not overwritten).
+    let setup = Instant::now();
     let mut trainer = Trainer::new(scene, opts.config.clone(), prior, opts.seed)?;
+    if opts.config.sweep_points.weight > 0.0 && !opts.quiet {
+        eprintln!(
+            "surface: {} sweep points held on the zero level (plane sweep over {} training frames, {:.1} s)",
+            trainer.sweep_point_count(),
+            scene.train_indices().len(),
+            setup.elapsed().as_secs_f64()
+        );
+    }
     geom::create_dir_all(&opts.out).map_err(|e| io_err(&opts.out, e))?;
     geom::remove_stale_temporaries(&opts.out);
     let ckpt = opts.out.join("checkpoint.safetensors");

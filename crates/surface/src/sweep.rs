@@ -1,20 +1,23 @@
 //! Sweep points: surface points found by the plane sweep through the training photographs
-//! (`prior::stereo`, the same sweep the indoor prior carves with), held on the SDF's zero
-//! level. It is the explicit SDF supervision at sparse points of Geo-NeuS (NeurIPS 2022),
-//! there with structure-from-motion points. Here the points come from the photographs and
-//! the cameras alone.
+//! (`prior::stereo`, the sweep the indoor prior carves with, here with its library
+//! defaults: least score 0.7, rivals beyond 0.1), held on the SDF's zero level. It is the
+//! explicit SDF supervision at sparse points of Geo-NeuS (NeurIPS 2022), there with
+//! structure-from-motion points. Here the points come from the photographs and the
+//! cameras alone.
 //!
 //! Why: where the prior paints an object onto the wall behind it (plain faces, which
 //! neither its colour loss nor the photographs' colour in the surface stage resolve), the
 //! sweep still answers at the object's textured edges and corners, at the right depth.
 //! Holding the SDF's zero level there puts those edges in place, and the eikonal term and
-//! the photographs fill in between.
+//! the photographs fill in between. L_σ, though, holds the space the prior calls empty
+//! empty, the object's volume included; `override_cell` releases it where a point lies.
 //!
 //! The loss at each drawn point p is `max(0, |f(p)| − margin)`, a mean over the points
 //! drawn per step, weighted by `weight`. The dead band leaves the fine placement to the
 //! photographs, since the sweep's depths carry an error of about a centimetre. The L1 keeps
-//! the pull of a wrong answer bounded (about 5 % of the answers lie more than 0.03 from the
-//! truth on the built-in room).
+//! the pull of a wrong answer bounded: on the default room 5–21 % of a frame's answers lie
+//! more than 0.03 from the truth, most of them in front of a plain wall seen at a grazing
+//! angle.
 
 use data::Scene;
 use render::RaySampler;
@@ -37,12 +40,16 @@ pub struct SweepPointsConfig {
     pub window: f32,
     /// A point is kept only when the sweep from its frame's first source view, at the
     /// pixel it projects to, answers within this distance of it (normalised units; 0: no
-    /// check). On the built-in room a single sweep answers a plain wall seen at a grazing
-    /// angle in front of it; seen from the other view the same wall is less foreshortened.
+    /// check, the default). A single sweep answers a plain wall seen at a grazing angle in
+    /// front of it; seen from the other view the same wall is less foreshortened. On the
+    /// small test room it raises the share of right answers from 70 % to 90 %, but it keeps
+    /// less than half of them, and on the default room it loses the furniture's edges
+    /// (objects F 0.506 → 0.433 at weight 1, BENCHMARKS.md).
     pub cross_check: f32,
     /// Where the prior calls a sample empty but a sweep point lies in the sample's cell of
     /// this size (normalised units; 0: off), L_σ leaves the sample unsupervised: the sweep
-    /// has seen a surface there that the prior missed, and L_σ would hold it empty.
+    /// has seen a surface there that the prior missed, and L_σ would hold it empty. On the
+    /// default room this is what lets the boxes in: objects F 0.506 → 0.684 (BENCHMARKS.md).
     pub override_cell: f32,
     /// Fraction of the run from which it applies.
     pub from: f64,
@@ -57,8 +64,8 @@ impl Default for SweepPointsConfig {
             margin: 0.004,
             min_ncc: 0.7,
             window: 0.1,
-            cross_check: 0.02,
-            override_cell: 0.0,
+            cross_check: 0.0,
+            override_cell: 0.03,
             from: 0.0,
         }
     }

@@ -292,6 +292,11 @@ impl<'a> Trainer<'a> {
         self.sampler.scene()
     }
 
+    /// How many points the plane sweep found (`sweep_points`; 0 when the term is off).
+    pub fn sweep_point_count(&self) -> usize {
+        self.sweep_points.len() / 3
+    }
+
     fn progress(&self) -> f64 {
         self.step as f64 / self.config.iterations.max(1) as f64
     }
