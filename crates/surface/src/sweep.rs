@@ -143,11 +143,7 @@ fn sweep_hits(
             Ok(pts)
         })
         .collect();
-    let mut all = Vec::new();
-    for p in per_frame {
-        all.extend(p?);
-    }
-    Ok(all)
+    Ok(per_frame.into_iter().collect::<Result<Vec<_>, _>>()?.concat())
 }
 
 /// The ray parameter and point the sweep finds along the ray `o + t·d` of pixel `px` of frame `f`.

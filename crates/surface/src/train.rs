@@ -1532,32 +1532,58 @@ mod tests {
     use super::*;
     use crate::config::FineSampler;
 
+    /// A two-view 8 × 6 room: enough for a trainer whose terms are checked at points of
+    /// the test's own.
+    fn tiny_room() -> Scene {
+        let mut sc = synth::SynthConfig::room();
+        sc.views = 2;
+        sc.width = 8;
+        sc.height = 6;
+        synth::generate(&sc).to_scene()
+    }
+
+    /// Random hash-grid parameters, so that every level of the field has structure.
+    fn randomise_grid(t: &mut Trainer, rng: &mut Rng) {
+        for v in t.field.encoder.params_mut() {
+            *v = 0.05 * (2.0 * rng.uniform() - 1.0);
+        }
+    }
+
+    /// The parameters a check of an SDF term perturbs: the hash grid's, then the SDF MLP's
+    /// effective weights; and how many of them are the grid's.
+    fn checked_params(t: &Trainer) -> (Vec<f32>, usize) {
+        let mut p = t.field.encoder.params().to_vec();
+        let ng = p.len();
+        p.extend(t.field.sdf_mlp.effective_weights());
+        (p, ng)
+    }
+
+    /// A term's gradient in [`checked_params`] from its positions, their feature gradients
+    /// and its SDF MLP gradient, scaled by the check's output weight `r`.
+    fn checked_gradient(t: &Trainer, positions: &[f32], d_feat: &[f32], g_mlp: Vec<f32>, r: f32) -> Vec<f32> {
+        let mut g = vec![0.0f32; t.field.encoder.params().len()];
+        t.field.grid_backward(positions, d_feat, &mut g);
+        g.extend(g_mlp);
+        g.iter().map(|v| v * r).collect()
+    }
+
     /// The eikonal and curvature terms (central differences of the SDF, then a loss on
     /// them) against finite differences in the hash-grid parameters and the SDF MLP's
     /// weights; and the Laplacian of the central differences is exact on a quadratic.
     #[test]
     fn eikonal_and_curvature_backward_match_finite_differences() {
-        let mut sc = synth::SynthConfig::room();
-        sc.views = 2;
-        sc.width = 8;
-        sc.height = 6;
-        let scene = synth::generate(&sc).to_scene();
+        let scene = tiny_room();
         let mut cfg = SurfaceConfig::preset(crate::Preset::Indoor);
         cfg.lambda_eikonal = 0.3;
         cfg.lambda_curvature = 0.01;
         let mut t = Trainer::new(&scene, cfg, None, 5).unwrap();
         let mut rng = Rng::new(9);
-        for v in t.field.encoder.params_mut() {
-            *v = 0.05 * (2.0 * rng.uniform() - 1.0);
-        }
-        let ng = t.field.encoder.params().len();
-        let w0 = t.field.sdf_mlp.effective_weights();
+        randomise_grid(&mut t, &mut rng);
+        let (params, ng) = checked_params(&t);
         let pts: Vec<f32> = (0..24).map(|_| 1.6 * rng.uniform() - 0.8).collect();
         let h = 0.04;
-        let (_, curv, ..) = t.eikonal(&w0, &pts, h, 0.3, 0.01);
+        let (_, curv, ..) = t.eikonal(&params[ng..], &pts, h, 0.3, 0.01);
         assert!(curv > 0.0, "a random field is curved: {curv}");
-        let mut params = t.field.encoder.params().to_vec();
-        params.extend_from_slice(&w0);
         let cell = std::cell::RefCell::new(t);
         let eval = |p: &[f32], _: &[f32]| {
             let mut t = cell.borrow_mut();
@@ -1571,10 +1597,7 @@ mod tests {
             t.field.encoder.params_mut().copy_from_slice(&p[..ng]);
             let (le, lc) = (t.config.lambda_eikonal, t.config.lambda_curvature);
             let (_, _, positions, d_feat, g_mlp) = t.eikonal(&p[ng..], &pts, h, le, lc);
-            let mut g = vec![0.0f32; ng];
-            t.field.grid_backward(&positions, &d_feat, &mut g);
-            g.extend(g_mlp);
-            (g.iter().map(|v| v * r[0]).collect(), Vec::new())
+            (checked_gradient(&t, &positions, &d_feat, g_mlp, r[0]), Vec::new())
         };
         let tol = engine::gradcheck::Tolerance { h: 2e-3, rtol: 5e-2, atol: 5e-3, max_params: 64 };
         // Each term alone, then both.
@@ -1600,28 +1623,19 @@ mod tests {
     /// dead band.
     #[test]
     fn sweep_point_backward_matches_finite_differences() {
-        let mut sc = synth::SynthConfig::room();
-        sc.views = 2;
-        sc.width = 8;
-        sc.height = 6;
-        let scene = synth::generate(&sc).to_scene();
+        let scene = tiny_room();
         let mut cfg = SurfaceConfig::preset(crate::Preset::Indoor);
         cfg.sweep_points.weight = 0.7;
         cfg.sweep_points.margin = 0.02;
         let mut t = Trainer::new(&scene, cfg, None, 5).unwrap();
         let mut rng = Rng::new(11);
-        for v in t.field.encoder.params_mut() {
-            *v = 0.05 * (2.0 * rng.uniform() - 1.0);
-        }
+        randomise_grid(&mut t, &mut rng);
         // Points of our own: a few at the initial sphere's surface (|f| small), most off it.
         t.sweep_points = (0..30).map(|_| 1.6 * rng.uniform() - 0.8).collect();
         let pick: Vec<usize> = vec![0, 3, 3, 7, 9, 1, 5];
-        let ng = t.field.encoder.params().len();
-        let w0 = t.field.sdf_mlp.effective_weights();
-        let (loss, ..) = t.sweep_point_loss(&w0, &pick);
+        let (params, ng) = checked_params(&t);
+        let (loss, ..) = t.sweep_point_loss(&params[ng..], &pick);
         assert!(loss > 0.0, "random points lie off the zero level: {loss}");
-        let mut params = t.field.encoder.params().to_vec();
-        params.extend_from_slice(&w0);
         let cell = std::cell::RefCell::new(t);
         let eval = |p: &[f32], _: &[f32]| {
             let mut t = cell.borrow_mut();
@@ -1633,10 +1647,7 @@ mod tests {
             let mut t = cell.borrow_mut();
             t.field.encoder.params_mut().copy_from_slice(&p[..ng]);
             let (_, positions, d_feat, g_mlp) = t.sweep_point_loss(&p[ng..], &pick);
-            let mut g = vec![0.0f32; ng];
-            t.field.grid_backward(&positions, &d_feat, &mut g);
-            g.extend(g_mlp);
-            (g.iter().map(|v| v * r[0]).collect(), Vec::new())
+            (checked_gradient(&t, &positions, &d_feat, g_mlp, r[0]), Vec::new())
         };
         let tol = engine::gradcheck::Tolerance { h: 1e-3, rtol: 5e-2, atol: 5e-3, max_params: 64 };
         let report = engine::gradcheck::check("sweep points", &params, &[], eval, analytic, tol).unwrap();
