@@ -158,7 +158,6 @@ impl Pose {
     }
 }
 
-/// Largest entry of |RᵀR − I|.
 /// The frames of `candidates` other than `i` that look the same way as frame `i` (forward
 /// axes within `max_angle` radians) from another place, as `(frame, centre distance,
 /// angle)`: what source views for frame `i` are chosen from (the plane sweep's, the
@@ -176,6 +175,7 @@ pub fn views_facing_alike(poses: &[Pose], candidates: &[usize], i: usize, max_an
         .collect()
 }
 
+/// Largest entry of |RᵀR − I|.
 pub fn orthonormality_error(r: DMat3) -> f64 {
     let d = r.transpose() * r - DMat3::IDENTITY;
     d.to_cols_array().iter().fold(0.0f64, |m, v| m.max(v.abs()))

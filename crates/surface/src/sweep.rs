@@ -35,7 +35,8 @@ pub struct SweepPointsConfig {
     /// Dead band of |f| (normalised units).
     pub margin: f32,
     /// The sweep's least convincing score (NCC) and its rival window (normalised units;
-    /// the indoor prior's sweep: 0.7 and 0.1).
+    /// the prior's defaults, 0.7 and twice its 0.05 margin; its indoor preset carves with
+    /// 0.8 and 0.15).
     pub min_ncc: f32,
     pub window: f32,
     /// A point is kept only when the sweep from its frame's first source view, at the
@@ -120,8 +121,8 @@ fn sweep_hits(
 ) -> Result<Vec<Hit>, render::RenderError> {
     use rayon::prelude::*;
     let stereo = prior::stereo::Stereo::new(scene, cfg.min_ncc, cfg.window);
-    let frames = sampler.train_frames().to_vec();
-    let per_frame: Vec<Result<Vec<Hit>, render::RenderError>> = frames
+    let per_frame: Vec<Result<Vec<Hit>, render::RenderError>> = sampler
+        .train_frames()
         .par_iter()
         .map(|&f| {
             let k = &scene.frames[f].intrinsics;
@@ -174,12 +175,8 @@ fn confirmed(
     let Some(&j) = stereo.sources(f).first() else { return Ok(false) };
     let frame = &scene.frames[j];
     let world = scene.normalization.to_world(glam::DVec3::from(p.map(f64::from)));
-    let Some(px) = frame.intrinsics.project(frame.pose.world_to_camera(world)) else { return Ok(false) };
-    let (col, row) = (px.x.floor(), px.y.floor());
-    if !(col >= 0.0 && row >= 0.0 && col < frame.intrinsics.width as f64 && row < frame.intrinsics.height as f64) {
-        return Ok(false);
-    }
-    let ray = sampler.rays_at(j, &[[col as u32, row as u32]])?;
+    let Some((px, _)) = crate::multiview::project(&frame.intrinsics, &frame.pose, world) else { return Ok(false) };
+    let ray = sampler.rays_at(j, &[[px.x.floor() as u32, px.y.floor() as u32]])?;
     let Some((_, q)) = sweep_point(stereo, bbox, j, ray.pixels[0], ray.origin(0), ray.direction(0)) else {
         return Ok(false);
     };
