@@ -302,6 +302,28 @@ fn surface_mesh_and_view_run_and_reject_bad_input() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(views.join("0000_mesh.png").is_file());
+    // Coloured by the distance to the ground truth; a missing reference or a zero scale is
+    // an error naming it.
+    let gt = data.join("mesh_gt.ply");
+    let errs = dir.path().join("errors");
+    let view_args = |gt: &str, scale: &str| {
+        let mesh = run.join("mesh.ply");
+        let args = [mesh.to_str().unwrap(), "--scene", data.to_str().unwrap(), "--frames", "0", "--out"];
+        let mut v: Vec<String> = std::iter::once("view").chain(args).map(String::from).collect();
+        v.extend([errs.to_str().unwrap(), "--error-to", gt, "--error-scale", scale].map(String::from));
+        v
+    };
+    let run_view = |args: Vec<String>| nerfprior(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let o = run_view(view_args(gt.to_str().unwrap(), "0.05"));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("red in front"));
+    assert!(errs.join("0000_mesh.png").is_file());
+    let o = run_view(view_args(dir.path().join("no-gt.ply").to_str().unwrap(), "0.05"));
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("no-gt.ply") && !stderr(&o).contains("panicked"), "{}", stderr(&o));
+    let o = run_view(view_args(gt.to_str().unwrap(), "0"));
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("--error-scale"), "{}", stderr(&o));
     // Bad input: a grid too coarse to mesh, a missing run folder and a missing prior are
     // errors naming what is wrong.
     let o = nerfprior(&["mesh", run.to_str().unwrap(), "--res", "0"]);

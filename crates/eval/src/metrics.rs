@@ -73,6 +73,18 @@ pub const REQUIRED_KEYS: [&str; 16] = [
     "fscore_2cm",
 ];
 
+/// [`Metrics::structure_rms`] and [`Metrics::structure_offset`] of one part of a room's
+/// structure.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StructurePart {
+    /// `walls`, `floor` or `ceiling`.
+    pub part: String,
+    pub rms: f64,
+    pub offset: f64,
+    /// Predicted points compared.
+    pub points: usize,
+}
+
 /// The result of an evaluation. Distances are in [`Metrics::unit`]; precision, recall and
 /// F-scores are fractions in [0, 1] (the table printed by `Display` shows them in %).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -119,6 +131,11 @@ pub struct Metrics {
     /// a spread: the part of `structure_rms` a uniform shift of the walls would remove.
     #[serde(default)]
     pub structure_offset: Option<f64>,
+    /// The same two figures for each part of the structure on its own (walls, floor,
+    /// ceiling; a part without predicted points near it is left out): a floor standing
+    /// 3 cm proud hides in the mean of all the walls.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub structure_parts: Vec<StructurePart>,
     /// Number of points compared.
     pub points_pred: usize,
     pub points_gt: usize,
@@ -184,6 +201,10 @@ impl std::fmt::Display for Metrics {
             }
             if let Some(o) = self.structure_offset {
                 dist(&mut rows, "walls/floor/ceiling offset", o);
+            }
+            for part in &self.structure_parts {
+                dist(&mut rows, &format!("{} RMS", part.part), part.rms);
+                dist(&mut rows, &format!("{} offset", part.part), part.offset);
             }
         }
         if let Some(cap) = self.distance_cap {
@@ -340,6 +361,7 @@ pub(crate) fn compare(pred: &PointSet, gt: &PointSet, spec: &CompareSpec) -> Met
         objects_completeness: None,
         structure_rms: None,
         structure_offset: None,
+        structure_parts: Vec::new(),
         points_pred: pred.points.len(),
         points_gt: gt.points.len(),
         points_objects_pred: None,
@@ -356,18 +378,41 @@ pub(crate) fn compare(pred: &PointSet, gt: &PointSet, spec: &CompareSpec) -> Met
 
     if let Some(labels) = &gt.labels {
         let near = 2.0 * spec.threshold;
-        let (ss, so, n_s) = acc_nn
+        // Per label (wall, floor, ceiling): sum of squared distances, of signed offsets, count.
+        let per_label = acc_nn
             .par_iter()
             .enumerate()
             .filter(|(_, x)| label::is_structure(labels[x.index as usize]) && x.distance as f64 <= near)
             .map(|(i, x)| {
                 let (p, q, n) = (&pred.points[i], &gt.points[x.index as usize], &gt.normals[x.index as usize]);
                 let along: f64 = (0..3).map(|a| (p[a] as f64 - q[a] as f64) * n[a] as f64).sum();
-                ((x.distance as f64).powi(2), along, 1usize)
+                let mut acc = [(0.0f64, 0.0f64, 0usize); label::OBJECT as usize];
+                acc[labels[x.index as usize] as usize] = ((x.distance as f64).powi(2), along, 1);
+                acc
             })
-            .reduce(|| (0.0, 0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
+            .reduce(
+                || [(0.0, 0.0, 0); label::OBJECT as usize],
+                |mut a, b| {
+                    for (x, y) in a.iter_mut().zip(b) {
+                        *x = (x.0 + y.0, x.1 + y.1, x.2 + y.2);
+                    }
+                    a
+                },
+            );
+        let (ss, so, n_s) = per_label.iter().fold((0.0, 0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
         m.structure_rms = (n_s > 0).then(|| (ss / n_s as f64).sqrt() * s);
         m.structure_offset = (n_s > 0).then(|| so / n_s as f64 * s);
+        m.structure_parts = per_label
+            .iter()
+            .zip([label::WALL, label::FLOOR, label::CEILING])
+            .filter(|(a, _)| a.2 > 0)
+            .map(|(a, l)| StructurePart {
+                part: label::name(l).to_string(),
+                rms: (a.0 / a.2 as f64).sqrt() * s,
+                offset: a.1 / a.2 as f64 * s,
+                points: a.2,
+            })
+            .collect();
         let gt_obj = |i: usize| labels[i] == label::OBJECT;
         let n_gt_obj = (0..labels.len()).into_par_iter().filter(|&i| gt_obj(i)).count();
         if n_gt_obj > 0 {
@@ -479,5 +524,35 @@ mod tests {
         let m = compare(&pred, &gt, &spec(false));
         assert!(m.structure_offset.unwrap().abs() < 1e-6, "{:?}", m.structure_offset);
         assert!((m.structure_rms.unwrap() - 0.01).abs() < 1e-6, "{:?}", m.structure_rms);
+    }
+
+    #[test]
+    fn structure_parts_separate_a_proud_floor_from_flat_walls() {
+        // A wall (x = 0, normal +x) and a floor (z = 0, normal +z), each a 1 cm grid; the
+        // prediction lies on the wall and 3 cm above the floor.
+        let (mut pts, mut labels, mut normals) = (Vec::new(), Vec::new(), Vec::new());
+        for i in 0..40 {
+            for j in 0..40 {
+                let (u, v) = (0.2 + i as f32 * 0.01, 0.2 + j as f32 * 0.01);
+                pts.push([0.0, u, v]);
+                normals.push([1.0, 0.0, 0.0]);
+                labels.push(label::WALL);
+                pts.push([u, v, 0.0]);
+                normals.push([0.0, 0.0, 1.0]);
+                labels.push(label::FLOOR);
+            }
+        }
+        let mut gt = set(pts, Some(labels));
+        gt.normals = normals;
+        let pred = set(vec![[0.0, 0.3, 0.3], [0.0, 0.4, 0.4], [0.3, 0.3, 0.03], [0.4, 0.4, 0.03]], None);
+        let m = compare(&pred, &gt, &spec(false));
+        let names: Vec<&str> = m.structure_parts.iter().map(|p| p.part.as_str()).collect();
+        assert_eq!(names, ["walls", "floor"], "no ceiling points: no ceiling row");
+        let (walls, floor) = (&m.structure_parts[0], &m.structure_parts[1]);
+        assert_eq!((walls.points, floor.points), (2, 2));
+        assert!(walls.rms < 1e-6 && walls.offset.abs() < 1e-6, "{walls:?}");
+        assert!((floor.rms - 0.03).abs() < 1e-6 && (floor.offset - 0.03).abs() < 1e-6, "{floor:?}");
+        // The overall figures are the pooled ones.
+        assert!((m.structure_offset.unwrap() - 0.015).abs() < 1e-6, "{:?}", m.structure_offset);
     }
 }

@@ -18,6 +18,17 @@ pub mod label {
     pub fn is_structure(l: u8) -> bool {
         l < OBJECT
     }
+
+    /// The part's name as the metrics print it (`walls`, `floor`, `ceiling`, `objects`).
+    pub fn name(l: u8) -> &'static str {
+        match l {
+            WALL => "walls",
+            FLOOR => "floor",
+            CEILING => "ceiling",
+            OBJECT => "objects",
+            _ => "unlabelled",
+        }
+    }
 }
 
 /// An indexed triangle mesh. Faces are counter-clockwise seen from the side their normal
