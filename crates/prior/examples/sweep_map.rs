@@ -30,6 +30,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (w, h) = (img.width as usize, img.height as usize);
     let mut px = vec![0u8; w * h * 3];
     let (mut answered, mut ok, mut behind, mut front) = (0usize, 0usize, 0usize, 0usize);
+    // Signed errors of the answers within 0.03, over the whole frame and its bottom third
+    // (in a room, mostly floor): a bias shows as a median away from zero.
+    let (mut close, mut close_low) = (Vec::new(), Vec::new());
     for r in 0..rays.len() {
         let [c, row] = rays.pixels[r];
         let i = row as usize * w + c as usize;
@@ -42,6 +45,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 let e = t - g;
                 if e.abs() <= 0.03 {
                     ok += 1;
+                    close.push(e);
+                    if row as usize >= 2 * h / 3 {
+                        close_low.push(e);
+                    }
                     [40, 200, 40]
                 } else if e > 0.0 {
                     behind += 1;
@@ -64,6 +71,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         pct(ok),
         pct(behind),
         pct(front)
+    );
+    let median = |v: &mut Vec<f32>| {
+        v.sort_by(f32::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f32::NAN)
+    };
+    let (n_all, n_low) = (close.len(), close_low.len());
+    println!(
+        "median signed error of those within 0.03 (positive: behind the truth): {:+.4} ({n_all}); bottom third {:+.4} ({n_low})",
+        median(&mut close),
+        median(&mut close_low)
     );
     Ok(())
 }

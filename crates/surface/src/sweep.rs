@@ -47,6 +47,13 @@ pub struct SweepPointsConfig {
     /// less than half of them, and on the default room it loses the furniture's edges
     /// (objects F 0.506 → 0.433 at weight 1, BENCHMARKS.md).
     pub cross_check: f32,
+    /// A point is kept only when the cell of side `support_cell` (normalised units) it lies
+    /// in holds answers from at least this many frames (1: every answer kept, the
+    /// default). A true surface is answered from every frame that sees it; a wrong answer
+    /// lands in free space, where the other frames' wrong answers rarely fall in the same
+    /// cell.
+    pub min_frames: usize,
+    pub support_cell: f32,
     /// Where the prior calls a sample empty but a sweep point lies in the sample's cell of
     /// this size (normalised units; 0: off), L_σ leaves the sample unsupervised: the sweep
     /// has seen a surface there that the prior missed, and L_σ would hold it empty. On the
@@ -66,6 +73,8 @@ impl Default for SweepPointsConfig {
             min_ncc: 0.7,
             window: 0.1,
             cross_check: 0.0,
+            min_frames: 1,
+            support_cell: 0.02,
             override_cell: 0.03,
             from: 0.0,
         }
@@ -80,11 +89,13 @@ impl SweepPointsConfig {
             && self.margin >= 0.0
             && self.window > 0.0
             && self.cross_check >= 0.0
+            && self.min_frames >= 1
+            && self.support_cell > 0.0
             && self.override_cell >= 0.0
             && (0.0..=1.0).contains(&self.from);
         ok.then_some(()).ok_or_else(|| {
-            "sweep_points: weight, margin, cross_check and override_cell ≥ 0, pixels_per_frame and batch ≥ 1, window > 0, from a \
-             fraction of the run (0–1)"
+            "sweep_points: weight, margin, cross_check and override_cell ≥ 0, pixels_per_frame, batch and min_frames ≥ 1, \
+             window and support_cell > 0, from a fraction of the run (0–1)"
                 .into()
         })
     }
@@ -92,7 +103,8 @@ impl SweepPointsConfig {
 
 /// The points (normalised frame, n × 3) where the sweep answers, over a regular grid of
 /// about `pixels_per_frame` pixels of every training frame, inside `bbox`, and (with
-/// `cross_check` > 0) where the sweep from the frame's first source view agrees.
+/// `cross_check` > 0) where the sweep from the frame's first source view agrees, and
+/// (with `min_frames` > 1) where enough frames answer in the point's cell.
 pub fn sweep_points(
     scene: &Scene,
     sampler: &RaySampler,
@@ -144,7 +156,24 @@ fn sweep_hits(
             Ok(pts)
         })
         .collect();
-    Ok(per_frame.into_iter().collect::<Result<Vec<_>, _>>()?.concat())
+    let hits = per_frame.into_iter().collect::<Result<Vec<_>, _>>()?.concat();
+    Ok(supported(hits, cfg.support_cell, cfg.min_frames))
+}
+
+/// The hits whose cell of side `cell` holds hits from at least `min_frames` frames.
+fn supported(hits: Vec<Hit>, cell: f32, min_frames: usize) -> Vec<Hit> {
+    if min_frames <= 1 {
+        return hits;
+    }
+    let key = |p: &[f32; 3]| p.map(|v| (v / cell).floor() as i32);
+    let mut frames: std::collections::HashMap<[i32; 3], Vec<usize>> = Default::default();
+    for h in &hits {
+        let f = frames.entry(key(&h.point)).or_default();
+        if !f.contains(&h.frame) {
+            f.push(h.frame);
+        }
+    }
+    hits.into_iter().filter(|h| frames[&key(&h.point)].len() >= min_frames).collect()
 }
 
 /// The ray parameter and point the sweep finds along the ray `o + t·d` of pixel `px` of frame `f`.
@@ -238,8 +267,9 @@ mod tests {
     }
 
     /// On a small built-in room, against its metric depth: most answers lie within 0.03
-    /// of the truth, and the cross-check keeps a larger share of right ones (measured: 70 %
-    /// of 5,156 without, 90 % of 953 with).
+    /// of the truth, and the cross-check and the frames' support each keep a larger share
+    /// of right ones (measured: 70 % of 5,156 without, 90 % of 953 with the cross-check,
+    /// 86 % of 1,631 and 93 % of 391 in cells answered from ≥ 2 and ≥ 3 frames).
     #[test]
     fn sweep_points_lie_on_the_true_surfaces_and_the_cross_check_removes_wrong_ones() {
         let mut sc = synth::SynthConfig::room();
@@ -249,8 +279,8 @@ mod tests {
         let scene = synth::generate(&sc).to_scene();
         let sampler = RaySampler::new(&scene).unwrap();
         let bbox = render::Aabb32::from_aabb(&scene.normalization.box_to_normalized(&scene.bounds));
-        let share_right = |cross_check: f32| {
-            let cfg = SweepPointsConfig { pixels_per_frame: 1500, cross_check, ..Default::default() };
+        let share_right = |cross_check: f32, min_frames: usize| {
+            let cfg = SweepPointsConfig { pixels_per_frame: 1500, cross_check, min_frames, ..Default::default() };
             let hits = sweep_hits(&scene, &sampler, &cfg, &bbox).unwrap();
             let right = hits
                 .iter()
@@ -262,9 +292,14 @@ mod tests {
                 .count();
             (hits.len(), right as f64 / hits.len().max(1) as f64)
         };
-        let (n_all, right_all) = share_right(0.0);
-        let (n_checked, right_checked) = share_right(0.02);
+        let (n_all, right_all) = share_right(0.0, 1);
+        let (n_checked, right_checked) = share_right(0.02, 1);
         println!("no check: {n_all} points, {right_all:.3} right; checked: {n_checked}, {right_checked:.3}");
+        let (n_2, right_2) = share_right(0.0, 2);
+        let (n_3, right_3) = share_right(0.0, 3);
+        println!("cells answered from ≥ 2 frames: {n_2} points, {right_2:.3} right; ≥ 3: {n_3}, {right_3:.3}");
+        assert!(n_all > n_2 && n_2 > n_3 && n_3 > 200, "{n_all} {n_2} {n_3}");
+        assert!(right_2 > 0.8 && right_3 > right_2, "{right_2} {right_3}");
         assert!(n_all > 1000 && n_checked > 500 && n_checked < n_all);
         assert!(right_all > 0.6, "{right_all}");
         assert!(right_checked > 0.85, "{right_checked}");
@@ -289,6 +324,8 @@ mod tests {
             SweepPointsConfig { batch: 0, ..Default::default() },
             SweepPointsConfig { from: 1.5, ..Default::default() },
             SweepPointsConfig { window: 0.0, ..Default::default() },
+            SweepPointsConfig { min_frames: 0, ..Default::default() },
+            SweepPointsConfig { support_cell: 0.0, ..Default::default() },
         ] {
             assert!(bad.validate().is_err());
         }
