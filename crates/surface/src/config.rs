@@ -175,6 +175,13 @@ pub struct MultiviewConfig {
     pub delta: f32,
     pub samples: usize,
     pub t0: f32,
+    /// Weight of the photometric consistency at each visible crossing (0: off, the
+    /// paper's constraint alone): the grey level of the source image at p*'s projection
+    /// against the reference pixel's, both blurred by `photometric_blur` (pixels, the
+    /// Gaussian's σ), differentiated through p*'s position along the reference ray (see
+    /// [`crate::multiview::photometric`]).
+    pub photometric: f32,
+    pub photometric_blur: f32,
 }
 
 impl Default for MultiviewConfig {
@@ -188,6 +195,8 @@ impl Default for MultiviewConfig {
             delta: 0.1,
             samples: 64,
             t0: 0.02,
+            photometric: 0.0,
+            photometric_blur: 1.0,
         }
     }
 }
@@ -271,8 +280,18 @@ impl SurfaceConfig {
             return Err("warmup, coarse_to_fine_until and curvature_until are fractions of the run (0–1)".into());
         }
         let mv = &self.multiview;
-        if !(0.0..=1.0).contains(&mv.from) || mv.samples == 0 || !(mv.delta > 0.0) || !(mv.t0 > 0.0) {
-            return Err("multiview: from is a fraction of the run (0–1); samples, delta and t0 must be > 0".into());
+        if !(0.0..=1.0).contains(&mv.from)
+            || mv.samples == 0
+            || !(mv.delta > 0.0)
+            || !(mv.t0 > 0.0)
+            || !(mv.photometric >= 0.0)
+            || !(mv.photometric_blur >= 0.0)
+        {
+            return Err(
+                "multiview: from is a fraction of the run (0–1); samples, delta and t0 must be > 0, photometric and \
+                 photometric_blur ≥ 0"
+                    .into(),
+            );
         }
         let dc = &self.depth;
         if !(0.0..=1.0).contains(&dc.from) || dc.size < 2 || dc.stride == 0 || dc.patches == 0 || !(dc.weight >= 0.0) {

@@ -445,3 +445,148 @@ pub fn evaluate_visibility(
         rows,
     })
 }
+
+/// Photometric consistency at a visible crossing, our addition to the constraint (off by
+/// default, `multiview.photometric`). The paper renders the source rays through p* with
+/// their own pixels' colours, which a plain colour loss on more rays would also do; here
+/// the two views are compared directly. With p*(t) = o + t·d on the reference ray and
+/// g_s the source image's blurred grey level at p*'s projection, the term is
+/// ρ(g_s(p*(t)) − g_ref), ρ the Charbonnier penalty. The crossing t* moves with the SDF
+/// f: f(p*(t*); θ) = 0 gives ∂t*/∂θ = −(∂f/∂θ)/f′(t*), f′ = ∇f·d, so the term's
+/// derivative with respect to the SDF's value at p* is −ρ′·g_s′(t*)/f′(t*), and the
+/// backward of a point value (as for the sweep points) carries it into the field. On a
+/// textured surface this moves the zero level towards where the views agree, the signal
+/// multi-view stereo and Geo-NeuS's patch term use.
+pub mod photometric {
+    use glam::DVec2;
+
+    /// Charbonnier scale: below it the penalty is quadratic, above it linear (grey levels
+    /// in [0, 1]).
+    pub const ETA: f32 = 0.01;
+    /// Crossings whose ray meets the surface more obliquely than f′ = ∇f·d > −this are
+    /// left out (t* is ill-conditioned there).
+    pub const MIN_SLOPE: f32 = 0.1;
+
+    /// ρ(e) = √(e² + η²) − η and ρ′(e).
+    pub fn charbonnier(e: f32) -> (f32, f32) {
+        let r = (e * e + ETA * ETA).sqrt();
+        (r - ETA, e / r)
+    }
+
+    /// A grey-level image (mean of R, G, B, in [0, 1]), Gaussian-blurred.
+    #[derive(Debug, Clone)]
+    pub struct GreyImage {
+        pub width: u32,
+        pub height: u32,
+        pub data: Vec<f32>,
+    }
+
+    impl GreyImage {
+        /// The grey levels of `img` blurred with a Gaussian of σ = `sigma` pixels
+        /// (separable, truncated at 3σ, borders clamped; 0: no blur).
+        pub fn blurred(img: &data::image::Image8, sigma: f32) -> Self {
+            let (w, h) = (img.width as usize, img.height as usize);
+            let grey: Vec<f32> =
+                img.data.chunks_exact(3).map(|p| (p[0] as f32 + p[1] as f32 + p[2] as f32) / 765.0).collect();
+            let radius = (3.0 * sigma).ceil() as i64;
+            if radius == 0 || w == 0 || h == 0 {
+                return GreyImage { width: img.width, height: img.height, data: grey };
+            }
+            let kernel: Vec<f32> =
+                (-radius..=radius).map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp()).collect();
+            let norm: f32 = kernel.iter().sum();
+            let pass = |src: &[f32], horizontal: bool| -> Vec<f32> {
+                let mut out = vec![0.0f32; w * h];
+                for y in 0..h {
+                    for x in 0..w {
+                        let mut acc = 0.0;
+                        for (k, &kv) in kernel.iter().enumerate() {
+                            let o = k as i64 - radius;
+                            let (xx, yy) = if horizontal {
+                                ((x as i64 + o).clamp(0, w as i64 - 1) as usize, y)
+                            } else {
+                                (x, (y as i64 + o).clamp(0, h as i64 - 1) as usize)
+                            };
+                            acc += kv * src[yy * w + xx];
+                        }
+                        out[y * w + x] = acc / norm;
+                    }
+                }
+                out
+            };
+            let data = pass(&pass(&grey, true), false);
+            GreyImage { width: img.width, height: img.height, data }
+        }
+
+        /// Bilinear grey level at a continuous pixel position (pixel centres at +0.5);
+        /// `None` outside the square the pixel centres span.
+        pub fn sample(&self, p: DVec2) -> Option<f32> {
+            let (x, y) = (p.x - 0.5, p.y - 0.5);
+            if !(x >= 0.0 && y >= 0.0 && x <= (self.width - 1) as f64 && y <= (self.height - 1) as f64) {
+                return None;
+            }
+            let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+            let (x1, y1) = ((x0 + 1).min(self.width as usize - 1), (y0 + 1).min(self.height as usize - 1));
+            let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
+            let w = self.width as usize;
+            let v = |xx: usize, yy: usize| self.data[yy * w + xx];
+            let top = v(x0, y0) + fx * (v(x1, y0) - v(x0, y0));
+            let bottom = v(x0, y1) + fx * (v(x1, y1) - v(x0, y1));
+            Some(top + fy * (bottom - top))
+        }
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+
+        fn image(w: u32, h: u32, f: impl Fn(u32, u32) -> u8) -> data::image::Image8 {
+            let f = &f;
+            let data = (0..h).flat_map(|y| (0..w).flat_map(move |x| [f(x, y); 3])).collect();
+            data::image::Image8 { width: w, height: h, data }
+        }
+
+        #[test]
+        fn blur_keeps_flat_images_and_the_mean_and_sample_interpolates() {
+            let flat = GreyImage::blurred(&image(9, 7, |_, _| 51), 1.5);
+            assert!(flat.data.iter().all(|v| (v - 0.2).abs() < 1e-6));
+            // A single bright pixel spreads symmetrically and keeps (inside the border) its sum.
+            let dot = GreyImage::blurred(&image(15, 15, |x, y| if (x, y) == (7, 7) { 255 } else { 0 }), 1.0);
+            let sum: f32 = dot.data.iter().sum();
+            assert!((sum - 1.0).abs() < 1e-4, "{sum}");
+            let at = |x: usize, y: usize| dot.data[y * 15 + x];
+            assert!((at(6, 7) - at(8, 7)).abs() < 1e-6 && (at(7, 6) - at(6, 7)).abs() < 1e-6);
+            assert!(at(7, 7) > at(6, 7) && at(6, 7) > at(5, 7));
+            // Pixel centres at +0.5; between two of them the linear blend; outside, none.
+            let ramp = GreyImage::blurred(&image(4, 2, |x, _| (x * 60) as u8), 0.0);
+            let v = |x: f64, y: f64| ramp.sample(DVec2::new(x, y));
+            assert!((v(1.5, 0.5).unwrap() - 60.0 / 255.0).abs() < 1e-6);
+            assert!((v(2.0, 1.0).unwrap() - 90.0 / 255.0).abs() < 1e-6);
+            assert!(v(0.2, 0.5).is_none() && v(1.5, 1.7).is_none());
+        }
+
+        #[test]
+        fn charbonnier_matches_its_derivative() {
+            assert_eq!(charbonnier(0.0), (0.0, 0.0));
+            for e in [0.003f32, -0.02, 0.3, -0.5] {
+                let (l, d) = charbonnier(e);
+                assert!(l > 0.0 && l < e.abs());
+                let h = 1e-4;
+                let fd = (charbonnier(e + h).0 - charbonnier(e - h).0) / (2.0 * h);
+                assert!((fd - d).abs() < 2e-3, "e {e}: {d} vs {fd}");
+            }
+        }
+    }
+
+    /// A visible crossing of the step: the reference ray (normalised frame), the crossing's
+    /// ray parameter found at the step's start, the source frame and the reference pixel's
+    /// blurred grey level.
+    #[derive(Debug, Clone, Copy)]
+    pub struct Pair {
+        pub origin: [f32; 3],
+        pub dir: [f32; 3],
+        pub t: f32,
+        pub source: usize,
+        pub reference: f32,
+    }
+}

@@ -70,6 +70,10 @@ pub struct StepLog {
     /// projections that passed the visibility check).
     pub multiview_rays: usize,
     pub multiview_candidates: usize,
+    /// Mean photometric penalty at the visible crossings (`multiview.photometric`) and how
+    /// many crossings it was taken at.
+    pub multiview_photometric: f32,
+    pub multiview_photometric_pairs: usize,
     /// Depth-consistency loss (mean over the patches drawn, zero for those failing a
     /// confidence sign) and how many passed both signs.
     pub depth: f32,
@@ -122,6 +126,8 @@ pub struct Trainer<'a> {
     /// Their cells (`sweep_points.override_cell`), where L_σ does not hold the prior's
     /// empty space.
     sweep_cells: crate::sweep::Cells,
+    /// Blurred grey levels of the training frames (`multiview.photometric` > 0).
+    grey: Vec<Option<crate::multiview::photometric::GreyImage>>,
 }
 
 /// The `+mono` cues of a step's groups.
@@ -265,7 +271,20 @@ impl<'a> Trainer<'a> {
             Vec::new()
         };
         let sweep_cells = crate::sweep::Cells::new(&sweep_points, config.sweep_points.override_cell);
+        let mut grey = vec![None; scene.frames.len()];
+        if config.multiview.enabled && config.multiview.photometric > 0.0 {
+            use crate::multiview::photometric::GreyImage;
+            let train = sampler.train_frames().to_vec();
+            let blurred: Vec<(usize, GreyImage)> = train
+                .par_iter()
+                .map(|&f| (f, GreyImage::blurred(&scene.images[f], config.multiview.photometric_blur)))
+                .collect();
+            for (f, g) in blurred {
+                grey[f] = Some(g);
+            }
+        }
         Ok(Trainer {
+            grey,
             sweep_cells,
             sweep_points,
             mono_frames,
@@ -543,14 +562,18 @@ impl<'a> Trainer<'a> {
     /// views, the visibility check, and for each visible pair a ray from the source camera
     /// through p* with the source pixel's (bilinear) colour as target. Also returns how
     /// many projections were checked.
-    fn multiview_rays(&self, rays: &render::RayBatch) -> (render::RayBatch, usize) {
+    fn multiview_rays(
+        &self,
+        rays: &render::RayBatch,
+    ) -> (render::RayBatch, usize, Vec<crate::multiview::photometric::Pair>) {
         use crate::config::VisibilityMethod;
         use crate::multiview::{bilinear, by_opacity, color_difference, project, Check};
         let mv = &self.config.multiview;
         let n = mv.rays.min(rays.len());
         let mut out = render::RayBatch::with_capacity(n * mv.k);
+        let mut photo = Vec::new();
         if n == 0 {
-            return (out, 0);
+            return (out, 0, photo);
         }
         let (o, d) = (&rays.origins[..3 * n], &rays.directions[..3 * n]);
         let hits = self.crossings(o, d);
@@ -566,7 +589,7 @@ impl<'a> Trainer<'a> {
                 let fs = &scene.frames[s];
                 let Some((px, _)) = project(&fs.intrinsics, &fs.pose, pw) else { continue };
                 let on = norm.to_normalized(fs.pose.center()).as_vec3().to_array();
-                cand.push((r, s, px, on, p));
+                cand.push((r, s, px, on, p, t));
             }
         }
         let src: Vec<[f32; 3]> = cand.iter().map(|c| bilinear(&scene.images[c.1], c.2)).collect();
@@ -600,8 +623,85 @@ impl<'a> Trainer<'a> {
             let fwd = scene.frames[c.1].pose.forward().as_vec3();
             let pixel = [c.2.x as u32, c.2.y as u32];
             out.push(c.3, dir.to_array(), *sc, dir.dot(fwd), c.1 as u32, pixel);
+            let reference = self.grey[rays.frames[c.0] as usize].as_ref().and_then(|g| {
+                let [col, row] = rays.pixels[c.0];
+                g.sample(glam::DVec2::new(col as f64 + 0.5, row as f64 + 0.5))
+            });
+            if let Some(reference) = reference {
+                photo.push(crate::multiview::photometric::Pair {
+                    origin: rays.origin(c.0),
+                    dir: rays.direction(c.0),
+                    t: c.5,
+                    source: c.1,
+                    reference,
+                });
+            }
         }
-        (out, cand.len())
+        (out, cand.len(), photo)
+    }
+
+    /// The photometric consistency at the visible crossings `pairs`
+    /// ([`crate::multiview::photometric`]), with the SDF MLP's effective weights `w`: the
+    /// mean penalty, and the points p*, their feature gradients and the MLP's gradient
+    /// (already weighted by `multiview.photometric`). Each crossing is first refined by
+    /// two Newton steps at `w`, so the term is a function of the weights alone.
+    fn photometric_loss(
+        &self,
+        w: &[f32],
+        pairs: &[crate::multiview::photometric::Pair],
+    ) -> (f32, Vec<f32>, Vec<f32>, Vec<f32>, usize) {
+        use crate::multiview::photometric::{charbonnier, MIN_SLOPE};
+        const EPS: f32 = 1e-3;
+        let none = || (0.0, Vec::new(), Vec::new(), vec![0.0f32; self.field.sdf_mlp.grad_len()], 0);
+        if pairs.is_empty() {
+            return none();
+        }
+        let n = pairs.len();
+        let point = |p: &crate::multiview::photometric::Pair, t: f32| [0, 1, 2].map(|a| p.origin[a] + t * p.dir[a]);
+        let mut t: Vec<f32> = pairs.iter().map(|p| p.t).collect();
+        let mut slope = vec![0.0f32; n];
+        for _ in 0..2 {
+            let probes: Vec<f32> = (0..n)
+                .flat_map(|i| [t[i] - EPS, t[i], t[i] + EPS].into_iter().flat_map(move |ti| point(&pairs[i], ti)))
+                .collect();
+            let mut f = vec![0.0f32; 3 * n];
+            self.field.sdf_with_weights(w, &probes, &mut f);
+            for i in 0..n {
+                slope[i] = (f[3 * i + 2] - f[3 * i]) / (2.0 * EPS);
+                if slope[i] < -MIN_SLOPE {
+                    t[i] -= f[3 * i + 1] / slope[i];
+                }
+            }
+        }
+        let scene = self.scene();
+        let grey_at = |i: usize, ti: f32| -> Option<f32> {
+            let p = point(&pairs[i], ti);
+            let pw = scene.normalization.to_world(glam::DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+            let fs = &scene.frames[pairs[i].source];
+            let (px, _) = crate::multiview::project(&fs.intrinsics, &fs.pose, pw)?;
+            self.grey[pairs[i].source].as_ref()?.sample(px)
+        };
+        // (pair, penalty, ∂penalty/∂t)
+        let kept: Vec<(usize, f32, f32)> = (0..n)
+            .filter(|&i| slope[i] < -MIN_SLOPE)
+            .filter_map(|i| {
+                let (g, gm, gp) = (grey_at(i, t[i])?, grey_at(i, t[i] - EPS)?, grey_at(i, t[i] + EPS)?);
+                let (l, dl) = charbonnier(g - pairs[i].reference);
+                Some((i, l, dl * (gp - gm) / (2.0 * EPS)))
+            })
+            .collect();
+        if kept.is_empty() {
+            return none();
+        }
+        let m = kept.len() as f32;
+        let loss = kept.iter().map(|k| k.1 as f64).sum::<f64>() / m as f64;
+        let pts: Vec<f32> = kept.iter().flat_map(|k| point(&pairs[k.0], t[k.0])).collect();
+        let weight = self.config.multiview.photometric;
+        let (feat, g) = self.sdf_value_backward(w, &pts, |j| {
+            let (i, _, dl_dt) = kept[j];
+            -weight * dl_dt / slope[i] / m
+        });
+        (loss as f32, pts, feat, g, kept.len())
     }
 
     fn coarse_points(&self, origins: &[f32], dirs: &[f32], jitter: &[f32]) -> (Vec<u32>, Vec<f32>) {
@@ -669,11 +769,12 @@ impl<'a> Trainer<'a> {
         let cfg = self.config.clone();
         let mut rng = Rng::from_state(self.rng.state());
         let mut rays = self.sampler.sample(cfg.batch_rays, &mut rng);
-        let (mut mv_added, mut mv_cand) = (0, 0);
+        let (mut mv_added, mut mv_cand, mut photo_pairs) = (0, 0, Vec::new());
         if cfg.multiview.enabled && self.progress() >= cfg.multiview.from {
-            let (extra, cand) = self.multiview_rays(&rays);
+            let (extra, cand, pairs) = self.multiview_rays(&rays);
             mv_added = extra.len();
             mv_cand = cand;
+            photo_pairs = pairs;
             rays.append(&extra);
         }
         // Depth-consistency patches go last, each whole inside one chunk.
@@ -989,6 +1090,10 @@ impl<'a> Trainer<'a> {
         eik_probes.extend(sweep_pts);
         eik_feat.extend(sweep_feat);
         engine::parallel::add_assign(&mut eik_g, &sweep_g);
+        let (photo_loss, photo_pts, photo_feat, photo_g, n_photo) = self.photometric_loss(&w_sdf, &photo_pairs);
+        eik_probes.extend(photo_pts);
+        eik_feat.extend(photo_feat);
+        engine::parallel::add_assign(&mut eik_g, &photo_g);
         // `+mono` normals: the backward through the central differences, at the sections
         // that carried rendering weight.
         let mono_d_g: Vec<(usize, [f32; 3])> = parts.iter().flat_map(|p| p.mono_d_g.iter().copied()).collect();
@@ -1052,6 +1157,7 @@ impl<'a> Trainer<'a> {
             + cfg.sensor_depth.weight * sensor_depth
             + cfg.camera_free_space * cam_loss
             + sp.weight * sweep_loss
+            + cfg.multiview.photometric * photo_loss
             + mc.depth_weight * mono_depth
             + mc.normal_weight * mono_normal;
         let finite = loss.is_finite()
@@ -1072,6 +1178,8 @@ impl<'a> Trainer<'a> {
             rolled_back: false,
             multiview_rays: mv_added,
             multiview_candidates: mv_cand,
+            multiview_photometric: photo_loss,
+            multiview_photometric_pairs: n_photo,
             depth,
             depth_patches: n_active,
             sensor_depth,
@@ -1651,6 +1759,72 @@ mod tests {
         };
         let tol = engine::gradcheck::Tolerance { h: 1e-3, rtol: 5e-2, atol: 5e-3, max_params: 64 };
         let report = engine::gradcheck::check("sweep points", &params, &[], eval, analytic, tol).unwrap();
+        println!("{report:?}");
+        assert!(report.checked >= 40, "{report:?}");
+    }
+
+    /// The multi-view photometric term against finite differences in the hash-grid
+    /// parameters and the SDF MLP's weights. Its crossings are re-found at every
+    /// evaluation (Newton steps from the given ones), so this checks the implicit
+    /// derivative −ρ′·g′/f′ of the crossing's position as well as the point-value backward.
+    #[test]
+    fn photometric_backward_matches_finite_differences() {
+        // Views enough for each frame to have source views.
+        let mut sc = synth::SynthConfig::room();
+        sc.views = 8;
+        sc.width = 24;
+        sc.height = 18;
+        let scene = synth::generate(&sc).to_scene();
+        let mut cfg = SurfaceConfig::preset(crate::Preset::Indoor);
+        cfg.multiview.enabled = true;
+        cfg.multiview.photometric = 0.8;
+        cfg.multiview.photometric_blur = 1.5;
+        let mut t = Trainer::new(&scene, cfg, None, 5).unwrap();
+        let mut rng = Rng::new(13);
+        randomise_grid(&mut t, &mut rng);
+        let f0 = t.sampler.train_frames().iter().copied().find(|&f| !t.sources.of_frame[f].is_empty()).unwrap();
+        let k = scene.frames[f0].intrinsics;
+        let pixels: Vec<[u32; 2]> = (0..k.height).flat_map(|r| (0..k.width).map(move |c| [c, r])).collect();
+        let rays = t.sampler.rays_at(f0, &pixels).unwrap();
+        let hits = t.crossings(&rays.origins, &rays.directions);
+        let grey = t.grey[f0].as_ref().expect("the term is on: the frames' grey levels exist");
+        let pairs: Vec<crate::multiview::photometric::Pair> = hits
+            .iter()
+            .enumerate()
+            .flat_map(|(r, h)| t.sources.of_frame[f0].iter().map(move |&s| (r, h, s)))
+            .filter_map(|(r, h, source)| {
+                let [c, row] = rays.pixels[r];
+                Some(crate::multiview::photometric::Pair {
+                    origin: rays.origin(r),
+                    dir: rays.direction(r),
+                    t: (*h)?,
+                    source,
+                    reference: grey.sample(glam::DVec2::new(c as f64 + 0.5, row as f64 + 0.5))?,
+                })
+            })
+            .collect();
+        let (params, ng) = checked_params(&t);
+        let (loss, _, _, _, kept) = t.photometric_loss(&params[ng..], &pairs);
+        println!("{} pairs, {kept} kept, loss {loss}", pairs.len());
+        assert!(kept >= 10 && loss > 0.0, "{kept} pairs kept, loss {loss}");
+        let cell = std::cell::RefCell::new(t);
+        let eval = |p: &[f32], _: &[f32]| {
+            let mut t = cell.borrow_mut();
+            t.field.encoder.params_mut().copy_from_slice(&p[..ng]);
+            let (l, ..) = t.photometric_loss(&p[ng..], &pairs);
+            vec![t.config.multiview.photometric * l]
+        };
+        let analytic = |p: &[f32], _: &[f32], r: &[f32]| {
+            let mut t = cell.borrow_mut();
+            t.field.encoder.params_mut().copy_from_slice(&p[..ng]);
+            let (_, positions, d_feat, g_mlp, _) = t.photometric_loss(&p[ng..], &pairs);
+            (checked_gradient(&t, &positions, &d_feat, g_mlp, r[0]), Vec::new())
+        };
+        let tol = engine::gradcheck::Tolerance { h: 1e-3, rtol: 5e-2, atol: 5e-3, max_params: 64 };
+        let (g, _) = analytic(&params, &[], &[1.0]);
+        let largest = g.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        assert!(largest > 1e-3, "the term moves the field: largest gradient {largest}");
+        let report = engine::gradcheck::check("photometric", &params, &[], eval, analytic, tol).unwrap();
         println!("{report:?}");
         assert!(report.checked >= 40, "{report:?}");
     }
