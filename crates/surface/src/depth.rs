@@ -9,6 +9,12 @@
 //!   point from the plane through the camera centre orthogonal to n. It is the same for
 //!   every ray exactly when the points lie on one plane with normal n, whatever the plane's
 //!   tilt: zero on any plane, positive on a bump.
+//! * [`Variant::Median`]: the same q_i, compared with their median instead of their mean:
+//!   the L1 distance of the patch's points from the plane with normal n that fits them best
+//!   in L1. A bump is pulled back onto the plane the rest of the patch describes. About the
+//!   mean, each of the eight flat rays of a patch with one bump is pulled 1/9 of the way
+//!   towards the bump, as far in all as the bump is pulled back, so a wall with persistent
+//!   lumps creeps towards them.
 //! * [`Variant::Cosine`]: q_i = (D̂_i − D̄)·cos⟨n, d_i⟩, Eq. 7 as printed. Distances along
 //!   diverging rays differ across a patch even on a plane, the more so the more the plane
 //!   is tilted, so it is not zero there and pulls tilted planes towards fronto-parallel
@@ -25,6 +31,7 @@ use serde::{Deserialize, Serialize};
 #[serde(rename_all = "kebab-case")]
 pub enum Variant {
     Plane,
+    Median,
     Cosine,
 }
 
@@ -87,6 +94,13 @@ pub fn patch_loss(variant: Variant, depths: &[f32], cos: &[f32]) -> (f32, Vec<f3
             let mean = q.iter().sum::<f32>() / nf;
             q.iter().map(|x| x - mean).collect()
         }
+        Variant::Median => {
+            let q: Vec<f32> = depths.iter().zip(cos).map(|(d, c)| d * c).collect();
+            let mut sorted = q.clone();
+            sorted.sort_by(f32::total_cmp);
+            let median = if n % 2 == 1 { sorted[n / 2] } else { 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]) };
+            q.iter().map(|x| x - median).collect()
+        }
         Variant::Cosine => {
             let mean = depths.iter().sum::<f32>() / nf;
             depths.iter().zip(cos).map(|(d, c)| (d - mean) * c).collect()
@@ -99,6 +113,13 @@ pub fn patch_loss(variant: Variant, depths: &[f32], cos: &[f32]) -> (f32, Vec<f3
         Variant::Plane => {
             let m = sg.iter().sum::<f32>() / nf;
             sg.iter().zip(cos).map(|(s, c)| c / nf * (s - m)).collect()
+        }
+        // The median minimises Σ|q_i − m| over m, so its own movement changes the loss by
+        // nothing (as many q_i above as below): ∂/∂D_j = c_j/n · sgn e_j.
+        // Rays within 1e-6 of the median count as on the plane (the median ray itself, and
+        // rounding-level ties).
+        Variant::Median => {
+            e.iter().zip(cos).map(|(x, c)| if x.abs() <= 1e-6 { 0.0 } else { c / nf * x.signum() }).collect()
         }
         // ∂/∂D_j = 1/n · (sgn e_j · c_j − (1/n) Σ_i sgn e_i · c_i).
         Variant::Cosine => {
@@ -151,10 +172,19 @@ mod tests {
     fn zero_on_any_plane_positive_on_a_bump() {
         for n in [[0.0, 0.0, 1.0], [0.3, -0.2, 1.0], [0.8, 0.1, 0.6]] {
             let (d, c) = plane_depths(n, 2.0, 0.0);
-            let (l, _) = patch_loss(Variant::Plane, &d, &c);
-            assert!(l < 1e-6, "plane {n:?}: {l}");
+            for v in [Variant::Plane, Variant::Median] {
+                let (l, _) = patch_loss(v, &d, &c);
+                assert!(l < 1e-6, "{v:?}, plane {n:?}: {l}");
+            }
             let (d, c) = plane_depths(n, 2.0, 0.05);
             assert!(patch_loss(Variant::Plane, &d, &c).0 > 1e-3, "bump on {n:?}");
+            // About the median only the bump is pulled; about the mean the flat rays are
+            // pulled towards it too.
+            let (l, g) = patch_loss(Variant::Median, &d, &c);
+            assert!(l > 1e-3, "bump on {n:?}");
+            assert!(g[4] > 0.0 && g.iter().enumerate().all(|(i, v)| i == 4 || *v == 0.0), "{g:?}");
+            let (_, g) = patch_loss(Variant::Plane, &d, &c);
+            assert!(g[4] > 0.0 && g[0] < 0.0, "{g:?}");
             assert!(patch_loss(Variant::Cosine, &d, &c).0 > 1e-3);
         }
         // Eq. 7 as printed is not zero on a plane, and grows with the plane's tilt.
@@ -167,8 +197,12 @@ mod tests {
 
     #[test]
     fn gradients_match_central_differences() {
-        let (d, c) = plane_depths([0.3, -0.2, 1.0], 2.0, 0.07);
-        for v in [Variant::Plane, Variant::Cosine] {
+        let (mut d, c) = plane_depths([0.3, -0.2, 1.0], 2.0, 0.07);
+        // Off the plane by a little each, so that no two rays tie (|e| has a kink at a tie).
+        for (i, v) in d.iter_mut().enumerate() {
+            *v += 2e-3 * (1.7 * i as f32).sin();
+        }
+        for v in [Variant::Plane, Variant::Median, Variant::Cosine] {
             let eval = |_p: &[f32], x: &[f32]| vec![patch_loss(v, x, &c).0];
             let analytic =
                 |_p: &[f32], x: &[f32], r: &[f32]| (vec![], patch_loss(v, x, &c).1.iter().map(|g| g * r[0]).collect());
