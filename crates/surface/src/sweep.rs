@@ -54,6 +54,10 @@ pub struct SweepPointsConfig {
     /// cell.
     pub min_frames: usize,
     pub support_cell: f32,
+    /// Whether `override_cell` releases L_σ only around the points `min_frames` keeps
+    /// (true, the default) or around every answer (false: the filter then decides only
+    /// which points are held on the zero level).
+    pub support_override: bool,
     /// Where the prior calls a sample empty but a sweep point lies in the sample's cell of
     /// this size (normalised units; 0: off), L_σ leaves the sample unsupervised: the sweep
     /// has seen a surface there that the prior missed, and L_σ would hold it empty. On the
@@ -75,6 +79,7 @@ impl Default for SweepPointsConfig {
             cross_check: 0.0,
             min_frames: 1,
             support_cell: 0.02,
+            support_override: true,
             override_cell: 0.03,
             from: 0.0,
         }
@@ -105,13 +110,20 @@ impl SweepPointsConfig {
 /// about `pixels_per_frame` pixels of every training frame, inside `bbox`, and (with
 /// `cross_check` > 0) where the sweep from the frame's first source view agrees, and
 /// (with `min_frames` > 1) where enough frames answer in the point's cell.
+///
+/// Returns the points to hold and the points whose cells `override_cell` releases (the
+/// same unless `support_override` is false).
 pub fn sweep_points(
     scene: &Scene,
     sampler: &RaySampler,
     cfg: &SweepPointsConfig,
     bbox: &render::Aabb32,
-) -> Result<Vec<f32>, render::RenderError> {
-    Ok(sweep_hits(scene, sampler, cfg, bbox)?.into_iter().flat_map(|h| h.point).collect())
+) -> Result<(Vec<f32>, Vec<f32>), render::RenderError> {
+    let all = sweep_hits(scene, sampler, &SweepPointsConfig { min_frames: 1, ..cfg.clone() }, bbox)?;
+    let flat = |h: &[Hit]| h.iter().flat_map(|h| h.point).collect::<Vec<f32>>();
+    let held = supported(all.clone(), cfg.support_cell, cfg.min_frames);
+    let released = if cfg.support_override { flat(&held) } else { flat(&all) };
+    Ok((flat(&held), released))
 }
 
 /// One answer of the sweep: the frame and pixel swept, the ray parameter and the point
@@ -304,6 +316,25 @@ mod tests {
         assert!(right_all > 0.6, "{right_all}");
         assert!(right_checked > 0.85, "{right_checked}");
         assert!(right_checked > right_all, "{right_checked} vs {right_all}");
+    }
+
+    #[test]
+    fn support_keeps_cells_answered_from_enough_frames() {
+        let hit = |frame: usize, point: [f32; 3]| Hit { frame, pixel: [0, 0], t: 0.0, point };
+        // Cell (0, 0, 0) of side 0.1: frames 1, 1, 2; cell (5, 0, 0): frame 3 alone; cell
+        // (0, 5, 0): frame 4 twice.
+        let hits = vec![
+            hit(1, [0.01, 0.01, 0.01]),
+            hit(1, [0.05, 0.02, 0.03]),
+            hit(2, [0.09, 0.09, 0.09]),
+            hit(3, [0.51, 0.0, 0.0]),
+            hit(4, [0.0, 0.52, 0.0]),
+            hit(4, [0.0, 0.55, 0.0]),
+        ];
+        let frames = |h: Vec<Hit>| h.iter().map(|h| h.frame).collect::<Vec<_>>();
+        assert_eq!(frames(supported(hits.clone(), 0.1, 1)), [1, 1, 2, 3, 4, 4]);
+        assert_eq!(frames(supported(hits.clone(), 0.1, 2)), [1, 1, 2], "one frame twice is not support");
+        assert!(supported(hits, 0.1, 3).is_empty());
     }
 
     #[test]

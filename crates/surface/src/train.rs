@@ -265,12 +265,12 @@ impl<'a> Trainer<'a> {
                 "mono: no training frame has a depth map or normals (monocular cues, e.g. MonoSDF's *_depth.npy and *_normal.npy)".into(),
             ));
         }
-        let sweep_points = if config.sweep_points.weight > 0.0 {
+        let (sweep_points, released) = if config.sweep_points.weight > 0.0 {
             crate::sweep::sweep_points(scene, &sampler, &config.sweep_points, &bbox)?
         } else {
-            Vec::new()
+            Default::default()
         };
-        let sweep_cells = crate::sweep::Cells::new(&sweep_points, config.sweep_points.override_cell);
+        let sweep_cells = crate::sweep::Cells::new(&released, config.sweep_points.override_cell);
         let mut grey = vec![None; scene.frames.len()];
         if config.multiview.enabled && config.multiview.photometric > 0.0 {
             use crate::multiview::photometric::GreyImage;
