@@ -1744,23 +1744,39 @@ mod tests {
         let (params, ng) = checked_params(&t);
         let (loss, ..) = t.sweep_point_loss(&params[ng..], &pick);
         assert!(loss > 0.0, "random points lie off the zero level: {loss}");
+        let weight = t.config.sweep_points.weight;
+        check_point_term("sweep points", t, weight, |t, w| t.sweep_point_loss(w, &pick));
+    }
+
+    /// Checks a term on SDF values at points against central differences in the hash-grid
+    /// parameters and the SDF MLP's weights: `term(trainer, mlp_weights)` gives the
+    /// unweighted loss, the points, their feature gradients and the MLP's gradient (those
+    /// already multiplied by `weight`). Returns the largest analytic gradient.
+    fn check_point_term(
+        name: &str,
+        t: Trainer,
+        weight: f32,
+        term: impl Fn(&Trainer, &[f32]) -> (f32, Vec<f32>, Vec<f32>, Vec<f32>),
+    ) -> f32 {
+        let (params, ng) = checked_params(&t);
         let cell = std::cell::RefCell::new(t);
         let eval = |p: &[f32], _: &[f32]| {
             let mut t = cell.borrow_mut();
             t.field.encoder.params_mut().copy_from_slice(&p[..ng]);
-            let (l, ..) = t.sweep_point_loss(&p[ng..], &pick);
-            vec![t.config.sweep_points.weight * l]
+            vec![weight * term(&t, &p[ng..]).0]
         };
         let analytic = |p: &[f32], _: &[f32], r: &[f32]| {
             let mut t = cell.borrow_mut();
             t.field.encoder.params_mut().copy_from_slice(&p[..ng]);
-            let (_, positions, d_feat, g_mlp) = t.sweep_point_loss(&p[ng..], &pick);
+            let (_, positions, d_feat, g_mlp) = term(&t, &p[ng..]);
             (checked_gradient(&t, &positions, &d_feat, g_mlp, r[0]), Vec::new())
         };
+        let largest = analytic(&params, &[], &[1.0]).0.iter().fold(0.0f32, |m, v| m.max(v.abs()));
         let tol = engine::gradcheck::Tolerance { h: 1e-3, rtol: 5e-2, atol: 5e-3, max_params: 64 };
-        let report = engine::gradcheck::check("sweep points", &params, &[], eval, analytic, tol).unwrap();
+        let report = engine::gradcheck::check(name, &params, &[], eval, analytic, tol).unwrap();
         println!("{report:?}");
         assert!(report.checked >= 40, "{report:?}");
+        largest
     }
 
     /// The multi-view photometric term against finite differences in the hash-grid
@@ -1807,26 +1823,12 @@ mod tests {
         let (loss, _, _, _, kept) = t.photometric_loss(&params[ng..], &pairs);
         println!("{} pairs, {kept} kept, loss {loss}", pairs.len());
         assert!(kept >= 10 && loss > 0.0, "{kept} pairs kept, loss {loss}");
-        let cell = std::cell::RefCell::new(t);
-        let eval = |p: &[f32], _: &[f32]| {
-            let mut t = cell.borrow_mut();
-            t.field.encoder.params_mut().copy_from_slice(&p[..ng]);
-            let (l, ..) = t.photometric_loss(&p[ng..], &pairs);
-            vec![t.config.multiview.photometric * l]
-        };
-        let analytic = |p: &[f32], _: &[f32], r: &[f32]| {
-            let mut t = cell.borrow_mut();
-            t.field.encoder.params_mut().copy_from_slice(&p[..ng]);
-            let (_, positions, d_feat, g_mlp, _) = t.photometric_loss(&p[ng..], &pairs);
-            (checked_gradient(&t, &positions, &d_feat, g_mlp, r[0]), Vec::new())
-        };
-        let tol = engine::gradcheck::Tolerance { h: 1e-3, rtol: 5e-2, atol: 5e-3, max_params: 64 };
-        let (g, _) = analytic(&params, &[], &[1.0]);
-        let largest = g.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        let weight = t.config.multiview.photometric;
+        let largest = check_point_term("photometric", t, weight, |t, w| {
+            let (l, positions, d_feat, g_mlp, _) = t.photometric_loss(w, &pairs);
+            (l, positions, d_feat, g_mlp)
+        });
         assert!(largest > 1e-3, "the term moves the field: largest gradient {largest}");
-        let report = engine::gradcheck::check("photometric", &params, &[], eval, analytic, tol).unwrap();
-        println!("{report:?}");
-        assert!(report.checked >= 40, "{report:?}");
     }
 
     /// `fine_sampler = "prior"`: the fine points are an inverse-CDF sample of the prior's
