@@ -62,6 +62,34 @@ fn series(log: &[serde_json::Value], key: &str, name: &str) -> plot::Series {
     }
 }
 
+/// The surface's optional terms (log key, legend), charted only where the run used them.
+const OPTIONAL_SURFACE_TERMS: [(&str, &str); 8] = [
+    ("depth", "depth consistency"),
+    ("multiview_photometric", "multi-view photometric"),
+    ("sweep_points", "sweep points"),
+    ("sensor_depth", "sensor depth"),
+    ("camera_free_space", "camera free space"),
+    ("curvature", "curvature"),
+    ("mono_depth", "mono depth"),
+    ("mono_normal", "mono normals"),
+];
+
+/// The loss terms of the surface's chart: the four every run has, then each optional term
+/// with a positive value somewhere in the log.
+fn surface_term_series(log: &[serde_json::Value]) -> Vec<plot::Series> {
+    let always = [
+        ("loss", "total"),
+        ("rgb", "colour L1"),
+        ("sigma", "prior σ"),
+        ("color", "prior colour"),
+        ("eikonal", "eikonal"),
+    ];
+    let used = OPTIONAL_SURFACE_TERMS
+        .into_iter()
+        .filter(|(key, _)| log.iter().any(|r| r.get(*key).and_then(|v| v.as_f64()).is_some_and(|v| v > 0.0)));
+    always.into_iter().chain(used).map(|(key, name)| series(log, key, name)).collect()
+}
+
 /// Frame indices with a file `NNNN<suffix>` in `dir`.
 fn rendered_frames(dir: &Path, suffix: &str) -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(dir)
@@ -160,18 +188,7 @@ pub fn write(run: &Path, opts: &Options) -> Result<PathBuf> {
             &[series(&plog, "loss", "total"), series(&plog, "l1", "L1"), series(&plog, "tv", "TV")],
             true,
         ),
-        plot::chart(
-            "Surface: loss terms",
-            "loss",
-            &[
-                series(&slog, "loss", "total"),
-                series(&slog, "rgb", "colour L1"),
-                series(&slog, "sigma", "prior σ"),
-                series(&slog, "color", "prior colour"),
-                series(&slog, "eikonal", "eikonal"),
-            ],
-            true,
-        ),
+        plot::chart("Surface: loss terms", "loss", &surface_term_series(&slog), true),
         plot::chart("Surface: training PSNR", "dB", &[series(&slog, "psnr", "PSNR")], false),
         plot::chart("Surface: inverse deviation s", "s", &[series(&slog, "s", "s")], true),
     ];
@@ -210,4 +227,23 @@ pub fn write(run: &Path, opts: &Options) -> Result<PathBuf> {
     let out = run.join("report.html");
     geom::write_atomic(&out, page.finish().as_bytes()).with_context(|| format!("writing {}", out.display()))?;
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn surface_chart_shows_the_optional_terms_a_run_used() {
+        let log: Vec<serde_json::Value> = (1..=3)
+            .map(|step| {
+                serde_json::json!({
+                    "step": step, "loss": 0.5, "rgb": 0.1, "sigma": 0.01, "color": 0.02, "eikonal": 0.03,
+                    "depth": if step == 3 { 0.004 } else { 0.0 }, "sweep_points": 0.0, "mono_depth": 0.0,
+                })
+            })
+            .collect();
+        let names: Vec<String> = surface_term_series(&log).into_iter().map(|s| s.name).collect();
+        assert_eq!(names, ["total", "colour L1", "prior σ", "prior colour", "eikonal", "depth consistency"]);
+    }
 }
