@@ -15,6 +15,12 @@
 //!   mean, each of the eight flat rays of a patch with one bump is pulled 1/9 of the way
 //!   towards the bump, as far in all as the bump is pulled back, so a wall with persistent
 //!   lumps creeps towards them.
+//! * [`Variant::Crossing`]: as `Median`, with the first SDF crossing t*_i of each ray in
+//!   place of its rendered depth D̂_i = Σ w t, differentiated through the crossing
+//!   (∂t*/∂θ = −∂f/∂θ / f′, as the multi-view photometric term): only the zero level moves.
+//!   The rendered depth can also be lowered by density in front of the surface, and the
+//!   term on it pulls the walls towards the cameras, the more the stronger it is
+//!   (BENCHMARKS.md).
 //! * [`Variant::Cosine`]: q_i = (D̂_i − D̄)·cos⟨n, d_i⟩, Eq. 7 as printed. Distances along
 //!   diverging rays differ across a patch even on a plane, the more so the more the plane
 //!   is tilted, so it is not zero there and pulls tilted planes towards fronto-parallel
@@ -32,6 +38,7 @@ use serde::{Deserialize, Serialize};
 pub enum Variant {
     Plane,
     Median,
+    Crossing,
     Cosine,
 }
 
@@ -94,7 +101,7 @@ pub fn patch_loss(variant: Variant, depths: &[f32], cos: &[f32]) -> (f32, Vec<f3
             let mean = q.iter().sum::<f32>() / nf;
             q.iter().map(|x| x - mean).collect()
         }
-        Variant::Median => {
+        Variant::Median | Variant::Crossing => {
             let q: Vec<f32> = depths.iter().zip(cos).map(|(d, c)| d * c).collect();
             let mut sorted = q.clone();
             sorted.sort_by(f32::total_cmp);
@@ -118,7 +125,7 @@ pub fn patch_loss(variant: Variant, depths: &[f32], cos: &[f32]) -> (f32, Vec<f3
         // nothing (as many q_i above as below): ∂/∂D_j = c_j/n · sgn e_j.
         // Rays within 1e-6 of the median count as on the plane (the median ray itself, and
         // rounding-level ties).
-        Variant::Median => {
+        Variant::Median | Variant::Crossing => {
             e.iter().zip(cos).map(|(x, c)| if x.abs() <= 1e-6 { 0.0 } else { c / nf * x.signum() }).collect()
         }
         // ∂/∂D_j = 1/n · (sgn e_j · c_j − (1/n) Σ_i sgn e_i · c_i).

@@ -130,6 +130,18 @@ pub struct Trainer<'a> {
     grey: Vec<Option<crate::multiview::photometric::GreyImage>>,
 }
 
+/// Step of the central differences along a ray at a crossing (normalised units).
+const CROSSING_EPS: f32 = 1e-3;
+
+/// A depth-consistency patch of the `crossing` variant: its rays (normalised frame, n × 3
+/// each), their first crossings at the step's start, and |cos⟨n, d_i⟩| of each.
+struct CrossingPatch {
+    origins: Vec<f32>,
+    dirs: Vec<f32>,
+    t: Vec<f32>,
+    cos: Vec<f32>,
+}
+
 /// The `+mono` cues of a step's groups.
 #[derive(Default)]
 struct MonoTargets {
@@ -640,6 +652,103 @@ impl<'a> Trainer<'a> {
         (out, cand.len(), photo)
     }
 
+    /// Crossings `t` of the rays `origins + t·dirs` (n × 3 each), refined in place by two
+    /// Newton steps on the SDF with MLP weights `w`, and f′ = ∇f·d at each (central
+    /// differences of step [`CROSSING_EPS`]). A ray meeting the surface more obliquely than
+    /// f′ < −[`MIN_SLOPE`](crate::multiview::photometric::MIN_SLOPE) is left where it was.
+    fn refine_crossings(&self, w: &[f32], origins: &[f32], dirs: &[f32], t: &mut [f32]) -> Vec<f32> {
+        use crate::multiview::photometric::MIN_SLOPE;
+        const EPS: f32 = CROSSING_EPS;
+        let n = t.len();
+        let mut slope = vec![0.0f32; n];
+        for _ in 0..2 {
+            let probes: Vec<f32> = (0..n)
+                .flat_map(|i| {
+                    let ti = t[i];
+                    [ti - EPS, ti, ti + EPS]
+                        .into_iter()
+                        .flat_map(move |tt| (0..3).map(move |a| origins[3 * i + a] + tt * dirs[3 * i + a]))
+                })
+                .collect();
+            let mut f = vec![0.0f32; 3 * n];
+            self.field.sdf_with_weights(w, &probes, &mut f);
+            for i in 0..n {
+                slope[i] = (f[3 * i + 2] - f[3 * i]) / (2.0 * EPS);
+                if slope[i] < -MIN_SLOPE {
+                    t[i] -= f[3 * i + 1] / slope[i];
+                }
+            }
+        }
+        slope
+    }
+
+    /// The patches of the `crossing` depth variant: for each patch of `pb` that counts
+    /// (`cos` from [`Self::depth_patches`]), its rays and their first crossings; a patch
+    /// with a ray that crosses nothing is left out.
+    fn crossing_patches(&self, pb: &render::RayBatch, cos: &[Option<Vec<f32>>]) -> Vec<CrossingPatch> {
+        let p2 = (self.config.depth.size * self.config.depth.size) as usize;
+        let active: Vec<usize> = (0..cos.len()).filter(|&k| cos[k].is_some()).collect();
+        let rays: Vec<usize> = active.iter().flat_map(|&k| k * p2..(k + 1) * p2).collect();
+        let origins: Vec<f32> = rays.iter().flat_map(|&i| pb.origin(i)).collect();
+        let dirs: Vec<f32> = rays.iter().flat_map(|&i| pb.direction(i)).collect();
+        let hits = self.crossings(&origins, &dirs);
+        active
+            .iter()
+            .enumerate()
+            .filter_map(|(j, &k)| {
+                let t: Option<Vec<f32>> = hits[j * p2..(j + 1) * p2].iter().copied().collect();
+                let span = 3 * j * p2..3 * (j + 1) * p2;
+                Some(CrossingPatch {
+                    origins: origins[span.clone()].to_vec(),
+                    dirs: dirs[span].to_vec(),
+                    t: t?,
+                    cos: cos[k].clone().expect("active patches have their cosines"),
+                })
+            })
+            .collect()
+    }
+
+    /// The `crossing` depth variant's loss ([`crate::depth::Variant::Crossing`]): the sum
+    /// over `patches` of each patch's loss at its refined crossings, over the `drawn`
+    /// patches of the step (a patch failing a sign counts zero, as in Eq. 7). Returns it
+    /// with the crossing points, their feature gradients and the MLP's gradient (weighted
+    /// by `depth.weight`).
+    fn crossing_depth_loss(
+        &self,
+        w: &[f32],
+        patches: &[CrossingPatch],
+        drawn: usize,
+    ) -> (f32, Vec<f32>, Vec<f32>, Vec<f32>) {
+        use crate::multiview::photometric::MIN_SLOPE;
+        if patches.is_empty() || drawn == 0 {
+            return (0.0, Vec::new(), Vec::new(), vec![0.0f32; self.field.sdf_mlp.grad_len()]);
+        }
+        let origins: Vec<f32> = patches.iter().flat_map(|p| p.origins.iter().copied()).collect();
+        let dirs: Vec<f32> = patches.iter().flat_map(|p| p.dirs.iter().copied()).collect();
+        let mut t: Vec<f32> = patches.iter().flat_map(|p| p.t.iter().copied()).collect();
+        let slope = self.refine_crossings(w, &origins, &dirs, &mut t);
+        let lam = self.config.depth.weight / drawn as f32;
+        let (mut loss, mut pts, mut d_f) = (0.0f64, Vec::new(), Vec::new());
+        let mut start = 0;
+        for p in patches {
+            let rays = start..start + p.cos.len();
+            start = rays.end;
+            if slope[rays.clone()].iter().any(|&s| s >= -MIN_SLOPE) {
+                continue;
+            }
+            let (l, g) = crate::depth::patch_loss(crate::depth::Variant::Crossing, &t[rays.clone()], &p.cos);
+            loss += l as f64;
+            for (i, gi) in rays.zip(g) {
+                if gi != 0.0 {
+                    pts.extend((0..3).map(|a| origins[3 * i + a] + t[i] * dirs[3 * i + a]));
+                    d_f.push(-lam * gi / slope[i]);
+                }
+            }
+        }
+        let (feat, g) = self.sdf_value_backward(w, &pts, |j| d_f[j]);
+        ((loss / drawn as f64) as f32, pts, feat, g)
+    }
+
     /// The photometric consistency at the visible crossings `pairs`
     /// ([`crate::multiview::photometric`]), with the SDF MLP's effective weights `w`: the
     /// mean penalty, and the points p*, their feature gradients and the MLP's gradient
@@ -651,7 +760,7 @@ impl<'a> Trainer<'a> {
         pairs: &[crate::multiview::photometric::Pair],
     ) -> (f32, Vec<f32>, Vec<f32>, Vec<f32>, usize) {
         use crate::multiview::photometric::{charbonnier, MIN_SLOPE};
-        const EPS: f32 = 1e-3;
+        const EPS: f32 = CROSSING_EPS;
         let none = || (0.0, Vec::new(), Vec::new(), vec![0.0f32; self.field.sdf_mlp.grad_len()], 0);
         if pairs.is_empty() {
             return none();
@@ -659,20 +768,9 @@ impl<'a> Trainer<'a> {
         let n = pairs.len();
         let point = |p: &crate::multiview::photometric::Pair, t: f32| [0, 1, 2].map(|a| p.origin[a] + t * p.dir[a]);
         let mut t: Vec<f32> = pairs.iter().map(|p| p.t).collect();
-        let mut slope = vec![0.0f32; n];
-        for _ in 0..2 {
-            let probes: Vec<f32> = (0..n)
-                .flat_map(|i| [t[i] - EPS, t[i], t[i] + EPS].into_iter().flat_map(move |ti| point(&pairs[i], ti)))
-                .collect();
-            let mut f = vec![0.0f32; 3 * n];
-            self.field.sdf_with_weights(w, &probes, &mut f);
-            for i in 0..n {
-                slope[i] = (f[3 * i + 2] - f[3 * i]) / (2.0 * EPS);
-                if slope[i] < -MIN_SLOPE {
-                    t[i] -= f[3 * i + 1] / slope[i];
-                }
-            }
-        }
+        let origins: Vec<f32> = pairs.iter().flat_map(|p| p.origin).collect();
+        let dirs: Vec<f32> = pairs.iter().flat_map(|p| p.dir).collect();
+        let slope = self.refine_crossings(w, &origins, &dirs, &mut t);
         let scene = self.scene();
         let grey_at = |i: usize, ti: f32| -> Option<f32> {
             let p = point(&pairs[i], ti);
@@ -781,9 +879,14 @@ impl<'a> Trainer<'a> {
         let n_plain = rays.len();
         let p2 = (cfg.depth.size * cfg.depth.size) as usize;
         let mut patch_cos: Vec<Option<Vec<f32>>> = Vec::new();
+        let on_crossings = cfg.depth.variant == crate::depth::Variant::Crossing;
+        let mut crossing_patches = Vec::new();
         if cfg.depth.enabled && self.progress() >= cfg.depth.from {
             let pb = self.sampler.sample_patches(cfg.depth.patches, cfg.depth.size, cfg.depth.stride, &mut rng)?;
             patch_cos = self.depth_patches(&pb);
+            if on_crossings {
+                crossing_patches = self.crossing_patches(&pb, &patch_cos);
+            }
             rays.append(&pb);
         }
         let n_active = patch_cos.iter().filter(|c| c.is_some()).count();
@@ -948,7 +1051,7 @@ impl<'a> Trainer<'a> {
                 let dcol = ch.color_l1(&r_out.color, &rays.colors[ra * 3..rb * 3], inv);
                 // Depth consistency on the patches in this chunk.
                 let mut ddepth = vec![0.0f32; rb - ra];
-                if rb > n_plain && n_active > 0 {
+                if rb > n_plain && n_active > 0 && !on_crossings {
                     for start in (ra.max(n_plain)..rb).step_by(p2) {
                         let Some(cos) = &patch_cos[(start - n_plain) / p2] else { continue };
                         let local = start - ra..start - ra + p2;
@@ -1094,6 +1197,11 @@ impl<'a> Trainer<'a> {
         eik_probes.extend(photo_pts);
         eik_feat.extend(photo_feat);
         engine::parallel::add_assign(&mut eik_g, &photo_g);
+        let (crossing_loss, cross_pts, cross_feat, cross_g) =
+            self.crossing_depth_loss(&w_sdf, &crossing_patches, patch_cos.len());
+        eik_probes.extend(cross_pts);
+        eik_feat.extend(cross_feat);
+        engine::parallel::add_assign(&mut eik_g, &cross_g);
         // `+mono` normals: the backward through the central differences, at the sections
         // that carried rendering weight.
         let mono_d_g: Vec<(usize, [f32; 3])> = parts.iter().flat_map(|p| p.mono_d_g.iter().copied()).collect();
@@ -1144,7 +1252,7 @@ impl<'a> Trainer<'a> {
         let rgb = (l1 / (3 * n_rays.max(1)) as f64) as f32;
         let sigma = (sig / n_sup as f64) as f32;
         let color = (col / (3.0 * n_occ as f64)) as f32;
-        let depth = (dep / n_patches.max(1) as f64) as f32;
+        let depth = if on_crossings { crossing_loss } else { (dep / n_patches.max(1) as f64) as f32 };
         let sensor_depth = (sdep / n_sensor.max(1) as f64) as f32;
         let mono_depth = (mdep / mono.depth_groups.max(1) as f64) as f32;
         let mono_normal = (mnor / mono.normal_rays.max(1) as f64) as f32;
@@ -1828,6 +1936,54 @@ mod tests {
             let (l, positions, d_feat, g_mlp, _) = t.photometric_loss(w, &pairs);
             (l, positions, d_feat, g_mlp)
         });
+        assert!(largest > 1e-3, "the term moves the field: largest gradient {largest}");
+    }
+
+    /// The depth term's `crossing` variant against finite differences: the patches' rays
+    /// cross the initial sphere, their crossings are re-found at every evaluation, and
+    /// the loss is the patches' L1 about their median plane distance.
+    #[test]
+    fn crossing_depth_backward_matches_finite_differences() {
+        let mut sc = synth::SynthConfig::room();
+        sc.views = 8;
+        sc.width = 24;
+        sc.height = 18;
+        let scene = synth::generate(&sc).to_scene();
+        let mut cfg = SurfaceConfig::preset(crate::Preset::Indoor);
+        cfg.depth.enabled = true;
+        cfg.depth.variant = crate::depth::Variant::Crossing;
+        cfg.depth.weight = 0.7;
+        let mut t = Trainer::new(&scene, cfg, None, 5).unwrap();
+        let mut rng = Rng::new(17);
+        randomise_grid(&mut t, &mut rng);
+        // 3 × 3 blocks of pixels whose rays all cross the (randomised) initial sphere.
+        let mut patches = Vec::new();
+        let frames = t.sampler.train_frames().to_vec();
+        'search: for f in frames {
+            for (c0, r0) in (0..16u32).step_by(3).flat_map(|r| (0..22u32).step_by(3).map(move |c| (c, r))) {
+                let pixels: Vec<[u32; 2]> = (0..3).flat_map(|r| (0..3).map(move |c| [c0 + c, r0 + r])).collect();
+                let rays = t.sampler.rays_at(f, &pixels).unwrap();
+                let hits: Option<Vec<f32>> = t.crossings(&rays.origins, &rays.directions).into_iter().collect();
+                if let Some(hits) = hits {
+                    patches.push(CrossingPatch {
+                        origins: rays.origins.clone(),
+                        dirs: rays.directions.clone(),
+                        t: hits,
+                        cos: (0..9).map(|i| 0.6 + 0.04 * i as f32).collect(),
+                    });
+                    if patches.len() == 6 {
+                        break 'search;
+                    }
+                }
+            }
+        }
+        println!("{} patches whose rays all cross", patches.len());
+        assert!(patches.len() >= 2);
+        let (params, ng) = checked_params(&t);
+        let (loss, ..) = t.crossing_depth_loss(&params[ng..], &patches, patches.len());
+        assert!(loss > 0.0, "the random grid bends the sphere: {loss}");
+        let weight = t.config.depth.weight;
+        let largest = check_point_term("depth crossings", t, weight, |t, w| t.crossing_depth_loss(w, &patches, 6));
         assert!(largest > 1e-3, "the term moves the field: largest gradient {largest}");
     }
 
