@@ -5,7 +5,7 @@
 //! Two forms of the per-ray quantity q_i compared across the patch (n the surface normal
 //! at the patch centre's crossing, d_i the unit ray directions, D̂_i the rendered depths
 //! along the rays):
-//! * [`Variant::Plane`] (default): q_i = D̂_i·|d_i·n|, the distance of the ray's surface
+//! * [`Variant::Plane`]: q_i = D̂_i·|d_i·n|, the distance of the ray's surface
 //!   point from the plane through the camera centre orthogonal to n. It is the same for
 //!   every ray exactly when the points lie on one plane with normal n, whatever the plane's
 //!   tilt: zero on any plane, positive on a bump.
@@ -15,12 +15,13 @@
 //!   mean, each of the eight flat rays of a patch with one bump is pulled 1/9 of the way
 //!   towards the bump, as far in all as the bump is pulled back, so a wall with persistent
 //!   lumps creeps towards them.
-//! * [`Variant::Crossing`]: as `Median`, with the first SDF crossing t*_i of each ray in
+//! * [`Variant::Crossing`] (default): as `Median`, with the first SDF crossing t*_i of each ray in
 //!   place of its rendered depth D̂_i = Σ w t, differentiated through the crossing
 //!   (∂t*/∂θ = −∂f/∂θ / f′, as the multi-view photometric term): only the zero level moves.
 //!   The rendered depth can also be lowered by density in front of the surface, and the
-//!   term on it pulls the walls towards the cameras, the more the stronger it is
-//!   (BENCHMARKS.md).
+//!   term on it pulls the walls towards the cameras, the more the stronger it is. On the
+//!   small room (`full`, 1000 steps): F @ 5 cm 0.776 against 0.768 with `Plane`, walls
+//!   +0.69 against +1.44 cm in front; at λ4 = 2, 0.786 against 0.679 (BENCHMARKS.md).
 //! * [`Variant::Cosine`]: q_i = (D̂_i − D̄)·cos⟨n, d_i⟩, Eq. 7 as printed. Distances along
 //!   diverging rays differ across a patch even on a plane, the more so the more the plane
 //!   is tilted, so it is not zero there and pulls tilted planes towards fronto-parallel
@@ -78,7 +79,7 @@ impl Default for DepthConfig {
             t2: 0.1,
             probe_radius: 0.02,
             probes: 8,
-            variant: Variant::Plane,
+            variant: Variant::Crossing,
         }
     }
 }
