@@ -1859,13 +1859,14 @@ mod tests {
     /// Checks a term on SDF values at points against central differences in the hash-grid
     /// parameters and the SDF MLP's weights: `term(trainer, mlp_weights)` gives the
     /// unweighted loss, the points, their feature gradients and the MLP's gradient (those
-    /// already multiplied by `weight`). Returns the largest analytic gradient.
+    /// already multiplied by `weight`). The term must also move the field (some analytic
+    /// gradient above 1e-3), so that a zero backward cannot pass.
     fn check_point_term(
         name: &str,
         t: Trainer,
         weight: f32,
         term: impl Fn(&Trainer, &[f32]) -> (f32, Vec<f32>, Vec<f32>, Vec<f32>),
-    ) -> f32 {
+    ) {
         let (params, ng) = checked_params(&t);
         let cell = std::cell::RefCell::new(t);
         let eval = |p: &[f32], _: &[f32]| {
@@ -1880,11 +1881,11 @@ mod tests {
             (checked_gradient(&t, &positions, &d_feat, g_mlp, r[0]), Vec::new())
         };
         let largest = analytic(&params, &[], &[1.0]).0.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        assert!(largest > 1e-3, "{name}: the term moves the field, largest gradient {largest}");
         let tol = engine::gradcheck::Tolerance { h: 1e-3, rtol: 5e-2, atol: 5e-3, max_params: 64 };
         let report = engine::gradcheck::check(name, &params, &[], eval, analytic, tol).unwrap();
         println!("{report:?}");
         assert!(report.checked >= 40, "{report:?}");
-        largest
     }
 
     /// The multi-view photometric term against finite differences in the hash-grid
@@ -1893,12 +1894,7 @@ mod tests {
     /// derivative −ρ′·g′/f′ of the crossing's position as well as the point-value backward.
     #[test]
     fn photometric_backward_matches_finite_differences() {
-        // Views enough for each frame to have source views.
-        let mut sc = synth::SynthConfig::room();
-        sc.views = 8;
-        sc.width = 24;
-        sc.height = 18;
-        let scene = synth::generate(&sc).to_scene();
+        let scene = eight_view_room();
         let mut cfg = SurfaceConfig::preset(crate::Preset::Indoor);
         cfg.multiview.enabled = true;
         cfg.multiview.photometric = 0.8;
@@ -1932,11 +1928,20 @@ mod tests {
         println!("{} pairs, {kept} kept, loss {loss}", pairs.len());
         assert!(kept >= 10 && loss > 0.0, "{kept} pairs kept, loss {loss}");
         let weight = t.config.multiview.photometric;
-        let largest = check_point_term("photometric", t, weight, |t, w| {
+        check_point_term("photometric", t, weight, |t, w| {
             let (l, positions, d_feat, g_mlp, _) = t.photometric_loss(w, &pairs);
             (l, positions, d_feat, g_mlp)
         });
-        assert!(largest > 1e-3, "the term moves the field: largest gradient {largest}");
+    }
+
+    /// A room of eight 24 × 18 views: enough for each frame to have source views, and for
+    /// rays of every frame to cross the initial sphere.
+    fn eight_view_room() -> Scene {
+        let mut sc = synth::SynthConfig::room();
+        sc.views = 8;
+        sc.width = 24;
+        sc.height = 18;
+        synth::generate(&sc).to_scene()
     }
 
     /// The depth term's `crossing` variant against finite differences: the patches' rays
@@ -1944,11 +1949,7 @@ mod tests {
     /// the loss is the patches' L1 about their median plane distance.
     #[test]
     fn crossing_depth_backward_matches_finite_differences() {
-        let mut sc = synth::SynthConfig::room();
-        sc.views = 8;
-        sc.width = 24;
-        sc.height = 18;
-        let scene = synth::generate(&sc).to_scene();
+        let scene = eight_view_room();
         let mut cfg = SurfaceConfig::preset(crate::Preset::Indoor);
         cfg.depth.enabled = true;
         cfg.depth.variant = crate::depth::Variant::Crossing;
@@ -1983,8 +1984,7 @@ mod tests {
         let (loss, ..) = t.crossing_depth_loss(&params[ng..], &patches, patches.len());
         assert!(loss > 0.0, "the random grid bends the sphere: {loss}");
         let weight = t.config.depth.weight;
-        let largest = check_point_term("depth crossings", t, weight, |t, w| t.crossing_depth_loss(w, &patches, 6));
-        assert!(largest > 1e-3, "the term moves the field: largest gradient {largest}");
+        check_point_term("depth crossings", t, weight, |t, w| t.crossing_depth_loss(w, &patches, 6));
     }
 
     /// `fine_sampler = "prior"`: the fine points are an inverse-CDF sample of the prior's
