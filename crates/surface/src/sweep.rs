@@ -119,11 +119,11 @@ pub fn sweep_points(
     cfg: &SweepPointsConfig,
     bbox: &render::Aabb32,
 ) -> Result<(Vec<f32>, Vec<f32>), render::RenderError> {
-    let all = sweep_hits(scene, sampler, &SweepPointsConfig { min_frames: 1, ..cfg.clone() }, bbox)?;
+    let all = sweep_hits(scene, sampler, cfg, bbox)?;
     let flat = |h: &[Hit]| h.iter().flat_map(|h| h.point).collect::<Vec<f32>>();
-    let held = supported(all.clone(), cfg.support_cell, cfg.min_frames);
-    let released = if cfg.support_override { flat(&held) } else { flat(&all) };
-    Ok((flat(&held), released))
+    let held = flat(&supported(&all, cfg.support_cell, cfg.min_frames));
+    let released = if cfg.support_override { held.clone() } else { flat(&all) };
+    Ok((held, released))
 }
 
 /// One answer of the sweep: the frame and pixel swept, the ray parameter and the point
@@ -168,24 +168,23 @@ fn sweep_hits(
             Ok(pts)
         })
         .collect();
-    let hits = per_frame.into_iter().collect::<Result<Vec<_>, _>>()?.concat();
-    Ok(supported(hits, cfg.support_cell, cfg.min_frames))
+    Ok(per_frame.into_iter().collect::<Result<Vec<_>, _>>()?.concat())
 }
 
 /// The hits whose cell of side `cell` holds hits from at least `min_frames` frames.
-fn supported(hits: Vec<Hit>, cell: f32, min_frames: usize) -> Vec<Hit> {
+fn supported(hits: &[Hit], cell: f32, min_frames: usize) -> Vec<Hit> {
     if min_frames <= 1 {
-        return hits;
+        return hits.to_vec();
     }
     let key = |p: &[f32; 3]| p.map(|v| (v / cell).floor() as i32);
     let mut frames: std::collections::HashMap<[i32; 3], Vec<usize>> = Default::default();
-    for h in &hits {
+    for h in hits {
         let f = frames.entry(key(&h.point)).or_default();
         if !f.contains(&h.frame) {
             f.push(h.frame);
         }
     }
-    hits.into_iter().filter(|h| frames[&key(&h.point)].len() >= min_frames).collect()
+    hits.iter().filter(|h| frames[&key(&h.point)].len() >= min_frames).copied().collect()
 }
 
 /// The ray parameter and point the sweep finds along the ray `o + t·d` of pixel `px` of frame `f`.
@@ -291,9 +290,11 @@ mod tests {
         let scene = synth::generate(&sc).to_scene();
         let sampler = RaySampler::new(&scene).unwrap();
         let bbox = render::Aabb32::from_aabb(&scene.normalization.box_to_normalized(&scene.bounds));
-        let share_right = |cross_check: f32, min_frames: usize| {
-            let cfg = SweepPointsConfig { pixels_per_frame: 1500, cross_check, min_frames, ..Default::default() };
-            let hits = sweep_hits(&scene, &sampler, &cfg, &bbox).unwrap();
+        let sweep = |cross_check: f32| {
+            let cfg = SweepPointsConfig { pixels_per_frame: 1500, cross_check, ..Default::default() };
+            sweep_hits(&scene, &sampler, &cfg, &bbox).unwrap()
+        };
+        let share_right = |hits: &[Hit]| {
             let right = hits
                 .iter()
                 .filter(|h| {
@@ -304,11 +305,13 @@ mod tests {
                 .count();
             (hits.len(), right as f64 / hits.len().max(1) as f64)
         };
-        let (n_all, right_all) = share_right(0.0, 1);
-        let (n_checked, right_checked) = share_right(0.02, 1);
+        let (all, checked) = (sweep(0.0), sweep(0.02));
+        let support = SweepPointsConfig::default().support_cell;
+        let (n_all, right_all) = share_right(&all);
+        let (n_checked, right_checked) = share_right(&checked);
         println!("no check: {n_all} points, {right_all:.3} right; checked: {n_checked}, {right_checked:.3}");
-        let (n_2, right_2) = share_right(0.0, 2);
-        let (n_3, right_3) = share_right(0.0, 3);
+        let (n_2, right_2) = share_right(&supported(&all, support, 2));
+        let (n_3, right_3) = share_right(&supported(&all, support, 3));
         println!("cells answered from ≥ 2 frames: {n_2} points, {right_2:.3} right; ≥ 3: {n_3}, {right_3:.3}");
         assert!(n_all > n_2 && n_2 > n_3 && n_3 > 200, "{n_all} {n_2} {n_3}");
         assert!(right_2 > 0.8 && right_3 > right_2, "{right_2} {right_3}");
@@ -332,9 +335,9 @@ mod tests {
             hit(4, [0.0, 0.55, 0.0]),
         ];
         let frames = |h: Vec<Hit>| h.iter().map(|h| h.frame).collect::<Vec<_>>();
-        assert_eq!(frames(supported(hits.clone(), 0.1, 1)), [1, 1, 2, 3, 4, 4]);
-        assert_eq!(frames(supported(hits.clone(), 0.1, 2)), [1, 1, 2], "one frame twice is not support");
-        assert!(supported(hits, 0.1, 3).is_empty());
+        assert_eq!(frames(supported(&hits, 0.1, 1)), [1, 1, 2, 3, 4, 4]);
+        assert_eq!(frames(supported(&hits, 0.1, 2)), [1, 1, 2], "one frame twice is not support");
+        assert!(supported(&hits, 0.1, 3).is_empty());
     }
 
     #[test]
