@@ -27,6 +27,11 @@ impl Image8 {
         [self.data[i] as f32 / 255.0, self.data[i + 1] as f32 / 255.0, self.data[i + 2] as f32 / 255.0]
     }
 
+    /// Grey level of every pixel (mean of R, G, B, in [0, 1]), row-major.
+    pub fn grey_levels(&self) -> Vec<f32> {
+        self.data.chunks_exact(3).map(|p| (p[0] as f32 + p[1] as f32 + p[2] as f32) / 765.0).collect()
+    }
+
     /// Standard deviation of the grey level (mean of R, G, B, in [0, 1]) over the 5 × 5
     /// pixels around (col, row), clamped at the borders: how textured the neighbourhood is.
     pub fn texture_std(&self, col: u32, row: u32) -> f32 {

@@ -59,7 +59,7 @@ impl Stereo {
         let (mut grey, mut size) = (vec![Vec::new(); n], vec![(0, 0); n]);
         for &i in &train {
             let img = &scene.images[i];
-            grey[i] = img.data.chunks_exact(3).map(|p| (p[0] as f32 + p[1] as f32 + p[2] as f32) / 765.0).collect();
+            grey[i] = img.grey_levels();
             size[i] = (img.width as i64, img.height as i64);
         }
         let cameras = scene.frames.iter().map(|f| (f.intrinsics, f.pose)).collect();

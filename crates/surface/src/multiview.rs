@@ -486,8 +486,7 @@ pub mod photometric {
         /// (separable, truncated at 3σ, borders clamped; 0: no blur).
         pub fn blurred(img: &data::image::Image8, sigma: f32) -> Self {
             let (w, h) = (img.width as usize, img.height as usize);
-            let grey: Vec<f32> =
-                img.data.chunks_exact(3).map(|p| (p[0] as f32 + p[1] as f32 + p[2] as f32) / 765.0).collect();
+            let grey = img.grey_levels();
             let radius = (3.0 * sigma).ceil() as i64;
             if radius == 0 || w == 0 || h == 0 {
                 return GreyImage { width: img.width, height: img.height, data: grey };
