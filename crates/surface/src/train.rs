@@ -133,9 +133,12 @@ pub struct Trainer<'a> {
 /// Step of the central differences along a ray at a crossing (normalised units).
 const CROSSING_EPS: f32 = 1e-3;
 
-/// A depth-consistency patch of the `crossing` variant: its rays (normalised frame, n × 3
-/// each), their first crossings at the step's start, and |cos⟨n, d_i⟩| of each.
-struct CrossingPatch {
+/// The depth-consistency patches of the `crossing` variant, `size` rays each, one after
+/// the other: the rays (normalised frame, n × 3 each), their first crossings at the step's
+/// start, and |cos⟨n, d_i⟩| of each.
+#[derive(Default)]
+struct CrossingPatches {
+    size: usize,
     origins: Vec<f32>,
     dirs: Vec<f32>,
     t: Vec<f32>,
@@ -286,8 +289,8 @@ impl<'a> Trainer<'a> {
         let mut grey = vec![None; scene.frames.len()];
         if config.multiview.enabled && config.multiview.photometric > 0.0 {
             use crate::multiview::photometric::GreyImage;
-            let train = sampler.train_frames().to_vec();
-            let blurred: Vec<(usize, GreyImage)> = train
+            let blurred: Vec<(usize, GreyImage)> = sampler
+                .train_frames()
                 .par_iter()
                 .map(|&f| (f, GreyImage::blurred(&scene.images[f], config.multiview.photometric_blur)))
                 .collect();
@@ -685,27 +688,23 @@ impl<'a> Trainer<'a> {
     /// The patches of the `crossing` depth variant: for each patch of `pb` that counts
     /// (`cos` from [`Self::depth_patches`]), its rays and their first crossings; a patch
     /// with a ray that crosses nothing is left out.
-    fn crossing_patches(&self, pb: &render::RayBatch, cos: &[Option<Vec<f32>>]) -> Vec<CrossingPatch> {
+    fn crossing_patches(&self, pb: &render::RayBatch, cos: &[Option<Vec<f32>>]) -> CrossingPatches {
         let p2 = (self.config.depth.size * self.config.depth.size) as usize;
-        let active: Vec<usize> = (0..cos.len()).filter(|&k| cos[k].is_some()).collect();
-        let rays: Vec<usize> = active.iter().flat_map(|&k| k * p2..(k + 1) * p2).collect();
+        let active: Vec<(usize, &Vec<f32>)> =
+            cos.iter().enumerate().filter_map(|(k, c)| Some((k, c.as_ref()?))).collect();
+        let rays: Vec<usize> = active.iter().flat_map(|&(k, _)| k * p2..(k + 1) * p2).collect();
         let origins: Vec<f32> = rays.iter().flat_map(|&i| pb.origin(i)).collect();
         let dirs: Vec<f32> = rays.iter().flat_map(|&i| pb.direction(i)).collect();
         let hits = self.crossings(&origins, &dirs);
-        active
-            .iter()
-            .enumerate()
-            .filter_map(|(j, &k)| {
-                let t: Option<Vec<f32>> = hits[j * p2..(j + 1) * p2].iter().copied().collect();
-                let span = 3 * j * p2..3 * (j + 1) * p2;
-                Some(CrossingPatch {
-                    origins: origins[span.clone()].to_vec(),
-                    dirs: dirs[span].to_vec(),
-                    t: t?,
-                    cos: cos[k].clone().expect("active patches have their cosines"),
-                })
-            })
-            .collect()
+        let mut out = CrossingPatches { size: p2, ..Default::default() };
+        for (j, &(_, c)) in active.iter().enumerate() {
+            let Some(t) = hits[j * p2..(j + 1) * p2].iter().copied().collect::<Option<Vec<f32>>>() else { continue };
+            out.origins.extend_from_slice(&origins[3 * j * p2..3 * (j + 1) * p2]);
+            out.dirs.extend_from_slice(&dirs[3 * j * p2..3 * (j + 1) * p2]);
+            out.t.extend(t);
+            out.cos.extend_from_slice(c);
+        }
+        out
     }
 
     /// The `crossing` depth variant's loss ([`crate::depth::Variant::Crossing`]): the sum
@@ -716,27 +715,25 @@ impl<'a> Trainer<'a> {
     fn crossing_depth_loss(
         &self,
         w: &[f32],
-        patches: &[CrossingPatch],
+        patches: &CrossingPatches,
         drawn: usize,
     ) -> (f32, Vec<f32>, Vec<f32>, Vec<f32>) {
         use crate::multiview::photometric::MIN_SLOPE;
-        if patches.is_empty() || drawn == 0 {
+        if patches.t.is_empty() || drawn == 0 {
             return (0.0, Vec::new(), Vec::new(), vec![0.0f32; self.field.sdf_mlp.grad_len()]);
         }
-        let origins: Vec<f32> = patches.iter().flat_map(|p| p.origins.iter().copied()).collect();
-        let dirs: Vec<f32> = patches.iter().flat_map(|p| p.dirs.iter().copied()).collect();
-        let mut t: Vec<f32> = patches.iter().flat_map(|p| p.t.iter().copied()).collect();
-        let slope = self.refine_crossings(w, &origins, &dirs, &mut t);
+        let (origins, dirs) = (&patches.origins, &patches.dirs);
+        let mut t = patches.t.clone();
+        let slope = self.refine_crossings(w, origins, dirs, &mut t);
         let lam = self.config.depth.weight / drawn as f32;
         let (mut loss, mut pts, mut d_f) = (0.0f64, Vec::new(), Vec::new());
-        let mut start = 0;
-        for p in patches {
-            let rays = start..start + p.cos.len();
-            start = rays.end;
+        for start in (0..t.len()).step_by(patches.size) {
+            let rays = start..start + patches.size;
             if slope[rays.clone()].iter().any(|&s| s >= -MIN_SLOPE) {
                 continue;
             }
-            let (l, g) = crate::depth::patch_loss(crate::depth::Variant::Crossing, &t[rays.clone()], &p.cos);
+            let (l, g) =
+                crate::depth::patch_loss(crate::depth::Variant::Crossing, &t[rays.clone()], &patches.cos[rays.clone()]);
             loss += l as f64;
             for (i, gi) in rays.zip(g) {
                 if gi != 0.0 {
@@ -880,7 +877,7 @@ impl<'a> Trainer<'a> {
         let p2 = (cfg.depth.size * cfg.depth.size) as usize;
         let mut patch_cos: Vec<Option<Vec<f32>>> = Vec::new();
         let on_crossings = cfg.depth.variant == crate::depth::Variant::Crossing;
-        let mut crossing_patches = Vec::new();
+        let mut crossing_patches = CrossingPatches::default();
         if cfg.depth.enabled && self.progress() >= cfg.depth.from {
             let pb = self.sampler.sample_patches(cfg.depth.patches, cfg.depth.size, cfg.depth.stride, &mut rng)?;
             patch_cos = self.depth_patches(&pb);
@@ -1958,7 +1955,8 @@ mod tests {
         let mut rng = Rng::new(17);
         randomise_grid(&mut t, &mut rng);
         // 3 × 3 blocks of pixels whose rays all cross the (randomised) initial sphere.
-        let mut patches = Vec::new();
+        let mut patches = CrossingPatches { size: 9, ..Default::default() };
+        let mut count = 0;
         let frames = t.sampler.train_frames().to_vec();
         'search: for f in frames {
             for (c0, r0) in (0..16u32).step_by(3).flat_map(|r| (0..22u32).step_by(3).map(move |c| (c, r))) {
@@ -1966,25 +1964,24 @@ mod tests {
                 let rays = t.sampler.rays_at(f, &pixels).unwrap();
                 let hits: Option<Vec<f32>> = t.crossings(&rays.origins, &rays.directions).into_iter().collect();
                 if let Some(hits) = hits {
-                    patches.push(CrossingPatch {
-                        origins: rays.origins.clone(),
-                        dirs: rays.directions.clone(),
-                        t: hits,
-                        cos: (0..9).map(|i| 0.6 + 0.04 * i as f32).collect(),
-                    });
-                    if patches.len() == 6 {
+                    patches.origins.extend_from_slice(&rays.origins);
+                    patches.dirs.extend_from_slice(&rays.directions);
+                    patches.t.extend(hits);
+                    patches.cos.extend((0..9).map(|i| 0.6 + 0.04 * i as f32));
+                    count += 1;
+                    if count == 6 {
                         break 'search;
                     }
                 }
             }
         }
-        println!("{} patches whose rays all cross", patches.len());
-        assert!(patches.len() >= 2);
+        println!("{count} patches whose rays all cross");
+        assert!(count >= 2);
         let (params, ng) = checked_params(&t);
-        let (loss, ..) = t.crossing_depth_loss(&params[ng..], &patches, patches.len());
+        let (loss, ..) = t.crossing_depth_loss(&params[ng..], &patches, count);
         assert!(loss > 0.0, "the random grid bends the sphere: {loss}");
         let weight = t.config.depth.weight;
-        check_point_term("depth crossings", t, weight, |t, w| t.crossing_depth_loss(w, &patches, 6));
+        check_point_term("depth crossings", t, weight, |t, w| t.crossing_depth_loss(w, &patches, count));
     }
 
     /// `fine_sampler = "prior"`: the fine points are an inverse-CDF sample of the prior's
