@@ -1745,14 +1745,19 @@ mod tests {
     use super::*;
     use crate::config::FineSampler;
 
+    /// The built-in room seen from `views` cameras of `width` × `height` pixels.
+    fn room(views: usize, width: u32, height: u32) -> Scene {
+        let mut sc = synth::SynthConfig::room();
+        sc.views = views;
+        sc.width = width;
+        sc.height = height;
+        synth::generate(&sc).to_scene()
+    }
+
     /// A two-view 8 × 6 room: enough for a trainer whose terms are checked at points of
     /// the test's own.
     fn tiny_room() -> Scene {
-        let mut sc = synth::SynthConfig::room();
-        sc.views = 2;
-        sc.width = 8;
-        sc.height = 6;
-        synth::generate(&sc).to_scene()
+        room(2, 8, 6)
     }
 
     /// Random hash-grid parameters, so that every level of the field has structure.
@@ -1934,11 +1939,7 @@ mod tests {
     /// A room of eight 24 × 18 views: enough for each frame to have source views, and for
     /// rays of every frame to cross the initial sphere.
     fn eight_view_room() -> Scene {
-        let mut sc = synth::SynthConfig::room();
-        sc.views = 8;
-        sc.width = 24;
-        sc.height = 18;
-        synth::generate(&sc).to_scene()
+        room(8, 24, 18)
     }
 
     /// The depth term's `crossing` variant against finite differences: the patches' rays
@@ -1989,11 +1990,7 @@ mod tests {
     /// them to within one point.
     #[test]
     fn prior_guided_fine_points_follow_the_prior_weights() {
-        let mut sc = synth::SynthConfig::room();
-        sc.views = 6;
-        sc.width = 32;
-        sc.height = 24;
-        let scene = synth::generate(&sc).to_scene();
+        let scene = room(6, 32, 24);
         let mut pc = prior::config::PriorConfig::preset(prior::config::Preset::Indoor);
         pc.iterations = 150;
         pc.batch_rays = 512;
