@@ -45,6 +45,30 @@ fn label(v: f64) -> String {
     }
 }
 
+/// Width of one character of the 10 px tick font, for laying out the legend (an upper
+/// bound for the sans-serif fonts a browser picks).
+const CHAR_W: f64 = 6.0;
+
+/// Where each series' legend key goes: in rows below the x axis, left to right and
+/// wrapped at the plot's width, so that no key covers a curve however many are drawn.
+/// Returns each key's (x, y) of its line's left end.
+fn legend_layout(series: &[Series]) -> Vec<(f64, f64)> {
+    let (mut x, mut y) = (LEFT, H + 6.0);
+    series
+        .iter()
+        .map(|ser| {
+            let w = 22.0 + CHAR_W * ser.name.chars().count() as f64 + 14.0;
+            if x > LEFT && x + w > W - RIGHT {
+                x = LEFT;
+                y += 14.0;
+            }
+            let at = (x, y);
+            x += w;
+            at
+        })
+        .collect()
+}
+
 /// An SVG chart of `series` (x: training step); `log_y` plots log10(y) and leaves out
 /// non-positive values. Returns "" when no series has a plottable point.
 pub fn chart(title: &str, y_label: &str, series: &[Series], log_y: bool) -> String {
@@ -83,10 +107,12 @@ pub fn chart(title: &str, y_label: &str, series: &[Series], log_y: bool) -> Stri
     }
     let px = |x: f64| LEFT + (x - x0) / (x1 - x0) * (W - LEFT - RIGHT);
     let py = |y: f64| TOP + (y1 - y) / (y1 - y0) * (H - TOP - BOTTOM);
+    let keys = legend_layout(series);
+    let height = H + keys.last().map_or(0.0, |k| k.1 - H + 10.0);
     let mut s = String::new();
     let _ = write!(
         s,
-        r#"<svg class="chart" viewBox="0 0 {W} {H}" role="img" aria-label="{t}"><title>{t}</title>"#,
+        r#"<svg class="chart" viewBox="0 0 {W} {height}" role="img" aria-label="{t}"><title>{t}</title>"#,
         t = crate::html::escape(title)
     );
     let _ = write!(s, r#"<text x="{}" y="18" class="ct">{}</text>"#, LEFT, crate::html::escape(title));
@@ -131,13 +157,12 @@ pub fn chart(title: &str, y_label: &str, series: &[Series], log_y: bool) -> Stri
         }
         let path: Vec<String> = p.iter().map(|&(x, y)| format!("{:.1},{:.1}", px(x), py(y))).collect();
         let _ = write!(s, r#"<polyline fill="none" stroke="{c}" stroke-width="1.5" points="{}"/>"#, path.join(" "));
-        let ly = TOP + 14.0 + 14.0 * i as f64;
+        let (lx, ly) = keys[i];
         let _ = write!(
             s,
-            r#"<line x1="{}" x2="{}" y1="{ly}" y2="{ly}" stroke="{c}" stroke-width="2"/><text x="{}" y="{}" class="tk">{}</text>"#,
-            W - RIGHT - 110.0,
-            W - RIGHT - 92.0,
-            W - RIGHT - 88.0,
+            r#"<line x1="{lx}" x2="{}" y1="{ly}" y2="{ly}" stroke="{c}" stroke-width="2"/><text x="{}" y="{}" class="tk">{}</text>"#,
+            lx + 18.0,
+            lx + 22.0,
             ly + 4.0,
             crate::html::escape(&ser.name)
         );
@@ -168,5 +193,28 @@ mod tests {
         let pts = first.split("points=\"").nth(1).unwrap().split('"').next().unwrap();
         assert_eq!(pts.split(' ').count(), 2);
         assert!(chart("empty", "y", &[Series { name: "x".into(), points: vec![] }], false).is_empty());
+    }
+
+    #[test]
+    fn legend_keys_sit_below_the_plot_in_rows_that_fit_its_width() {
+        let names =
+            ["rgb", "σ", "colour", "eikonal", "depth", "multiview photometric", "sweep points", "camera free space"];
+        let series: Vec<Series> =
+            names.iter().map(|n| Series { name: (*n).into(), points: vec![(0.0, 1.0)] }).collect();
+        let keys = legend_layout(&series);
+        for ((x, y), ser) in keys.iter().zip(&series) {
+            assert!(*y > H - BOTTOM + 14.0, "{} at y {y} is inside the plot", ser.name);
+            assert!(
+                *x >= LEFT && x + 22.0 + CHAR_W * ser.name.chars().count() as f64 <= W - RIGHT,
+                "{} overflows",
+                ser.name
+            );
+        }
+        let rows = keys.iter().map(|k| k.1 as i64).collect::<std::collections::BTreeSet<_>>().len();
+        assert!(rows >= 2, "eight names wrap onto more than one row");
+        // The SVG is made taller to hold them.
+        let svg = chart("Surface losses", "loss", &series, false);
+        let last = keys.last().unwrap().1;
+        assert!(svg.contains(&format!("viewBox=\"0 0 {W} {}\"", last + 10.0)), "{}", &svg[..120]);
     }
 }
