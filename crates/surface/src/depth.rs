@@ -64,15 +64,6 @@ pub struct DepthConfig {
     pub probe_radius: f32,
     pub probes: usize,
     pub variant: Variant,
-    /// L_σ's weight on the sections of a counting patch's rays (both signs 1) is
-    /// multiplied by this: on a plain plane the prior's density is least reliable, and
-    /// the depth term is what should shape the surface there (1: unchanged).
-    pub sigma_yield: f32,
-    /// Above 0: the yield applies instead to every section, of any ray, inside a cell of this
-    /// side (normalised units) that a counting patch's centre crossing has fallen in since
-    /// the term started (the cells are kept in the checkpoint); 0: to the counting
-    /// patches' own rays only.
-    pub sigma_yield_cell: f32,
 }
 
 impl Default for DepthConfig {
@@ -89,8 +80,6 @@ impl Default for DepthConfig {
             probe_radius: 0.02,
             probes: 8,
             variant: Variant::Crossing,
-            sigma_yield: 1.0,
-            sigma_yield_cell: 0.0,
         }
     }
 }

@@ -248,34 +248,6 @@ impl Cells {
     pub fn contains(&self, p: &[f32]) -> bool {
         self.cell > 0.0 && self.occupied.contains(&self.key(p))
     }
-
-    /// Adds point `p`'s cell (nothing when the cell size is 0).
-    pub fn insert(&mut self, p: &[f32]) {
-        if self.cell > 0.0 {
-            let k = self.key(p);
-            self.occupied.insert(k);
-        }
-    }
-
-    pub fn len(&self) -> usize {
-        self.occupied.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.occupied.is_empty()
-    }
-
-    /// The occupied cells' integer coordinates, sorted (for a checkpoint).
-    pub fn keys(&self) -> Vec<[i32; 3]> {
-        let mut k: Vec<[i32; 3]> = self.occupied.iter().copied().collect();
-        k.sort_unstable();
-        k
-    }
-
-    /// Cells of side `cell` from the coordinates [`Cells::keys`] returned.
-    pub fn from_keys(keys: &[[i32; 3]], cell: f32) -> Self {
-        Cells { cell, occupied: keys.iter().copied().collect() }
-    }
 }
 
 /// The loss `max(0, |f| − margin)` of each SDF value and its derivative ∂/∂f.

@@ -126,9 +126,6 @@ pub struct Trainer<'a> {
     /// Their cells (`sweep_points.override_cell`), where L_σ does not hold the prior's
     /// empty space.
     sweep_cells: crate::sweep::Cells,
-    /// The cells where L_σ yields to the depth term (`depth.sigma_yield_cell` > 0): those
-    /// a counting depth patch's centre crossing has fallen in.
-    plain_cells: crate::sweep::Cells,
     /// Blurred grey levels of the training frames (`multiview.photometric` > 0).
     grey: Vec<Option<crate::multiview::photometric::GreyImage>>,
 }
@@ -198,26 +195,6 @@ impl Chunk {
                 inv * e.signum()
             })
             .collect()
-    }
-}
-
-/// [`crate::depth::DepthConfig::sigma_yield`]: scales the L_σ weights `w` of the sections
-/// of every depth patch that counts (`cos[k]` is some). The patches' rays start at ray
-/// `first` and take `size` rays each; `sec_off[r]..sec_off[r + 1]` are ray r's sections.
-fn yield_on_counting_patches(
-    w: &mut [f32],
-    sec_off: &[usize],
-    first: usize,
-    size: usize,
-    cos: &[Option<Vec<f32>>],
-    factor: f32,
-) {
-    if factor == 1.0 {
-        return;
-    }
-    for (k, _) in cos.iter().enumerate().filter(|(_, c)| c.is_some()) {
-        let secs = sec_off[first + k * size]..sec_off[first + (k + 1) * size];
-        w[secs].iter_mut().for_each(|v| *v *= factor);
     }
 }
 
@@ -321,10 +298,8 @@ impl<'a> Trainer<'a> {
                 grey[f] = Some(g);
             }
         }
-        let plain_cells = crate::sweep::Cells::new(&[], config.depth.sigma_yield_cell);
         Ok(Trainer {
             grey,
-            plain_cells,
             sweep_cells,
             sweep_points,
             mono_frames,
@@ -354,11 +329,6 @@ impl<'a> Trainer<'a> {
     /// How many points the plane sweep found (`sweep_points`; 0 when the term is off).
     pub fn sweep_point_count(&self) -> usize {
         self.sweep_points.len() / 3
-    }
-
-    /// How many cells L_σ yields in (`depth.sigma_yield_cell`).
-    pub fn plain_cell_count(&self) -> usize {
-        self.plain_cells.len()
     }
 
     fn progress(&self) -> f64 {
@@ -555,9 +525,8 @@ impl<'a> Trainer<'a> {
     /// ray when the patch counts: its centre ray crosses the surface, the patch's colours
     /// are flat (sgn_c) and the prior's density around the crossing on the tangent plane
     /// varies little (sgn_σ; always 1 without a prior). The normal n is the SDF's
-    /// central-difference gradient at the centre's crossing. Also returns the centres'
-    /// crossings (n × 3; a ray that crosses nothing at its origin).
-    fn depth_patches(&self, pb: &render::RayBatch) -> (Vec<Option<Vec<f32>>>, Vec<f32>) {
+    /// central-difference gradient at the centre's crossing.
+    fn depth_patches(&self, pb: &render::RayBatch) -> Vec<Option<Vec<f32>>> {
         let dc = &self.config.depth;
         let p2 = (dc.size * dc.size) as usize;
         let np = pb.len() / p2;
@@ -589,7 +558,7 @@ impl<'a> Trainer<'a> {
             }
             None => vec![true; np],
         };
-        let cos = (0..np)
+        (0..np)
             .map(|k| {
                 let n = glam::Vec3::from_slice(&normals[3 * k..3 * k + 3]);
                 let rays = k * p2..(k + 1) * p2;
@@ -599,8 +568,7 @@ impl<'a> Trainer<'a> {
                     && crate::depth::flat_color(&pb.colors[rays.start * 3..rays.end * 3], dc.t1);
                 ok.then(|| rays.map(|i| glam::Vec3::from_array(pb.direction(i)).dot(n).abs()).collect())
             })
-            .collect();
-        (cos, pts)
+            .collect()
     }
 
     /// The multi-view constraint's extra rays for this batch (paper §3.2): for the first
@@ -912,13 +880,7 @@ impl<'a> Trainer<'a> {
         let mut crossing_patches = CrossingPatches::default();
         if cfg.depth.enabled && self.progress() >= cfg.depth.from {
             let pb = self.sampler.sample_patches(cfg.depth.patches, cfg.depth.size, cfg.depth.stride, &mut rng)?;
-            let centres;
-            (patch_cos, centres) = self.depth_patches(&pb);
-            if cfg.depth.sigma_yield != 1.0 {
-                for (k, _) in patch_cos.iter().enumerate().filter(|(_, c)| c.is_some()) {
-                    self.plain_cells.insert(&centres[3 * k..3 * k + 3]);
-                }
-            }
+            patch_cos = self.depth_patches(&pb);
             if on_crossings {
                 crossing_patches = self.crossing_patches(&pb, &patch_cos);
             }
@@ -982,8 +944,9 @@ impl<'a> Trainer<'a> {
                 sec_first.push(e);
             }
         }
-        let (prior_alpha, mut prior_w, prior_rgb) =
+        let (prior_alpha, prior_w, prior_rgb) =
             self.prior_targets(&pos, &ts, &sec_first, &ray_of_end, &rays.directions, lam_s, lam_c);
+        let n_sup: f32 = prior_w.iter().filter(|w| **w > 0.0).count().max(1) as f32;
         let n_occ = prior_rgb.iter().filter(|c| c.is_some()).count().max(1) as f32;
         let w_sdf = self.field.sdf_mlp.effective_weights();
         let w_col = self.field.color_mlp.effective_weights();
@@ -998,10 +961,6 @@ impl<'a> Trainer<'a> {
         for r in 0..n_rays {
             sec_off.push(sec_off[r] + ((ends[r + 1] - ends[r]) as usize).saturating_sub(1));
         }
-        if cfg.depth.sigma_yield_cell <= 0.0 {
-            yield_on_counting_patches(&mut prior_w, &sec_off, n_plain, p2, &patch_cos, cfg.depth.sigma_yield);
-        }
-        let n_sup: f32 = prior_w.iter().filter(|w| **w > 0.0).count().max(1) as f32;
         // `+mono` normals: the central-difference SDF gradient at every section of the
         // groups' rays (forward only; the backward follows the rendering).
         let mono_sec0 = sec_off[n_mono0];
@@ -1410,13 +1369,11 @@ impl<'a> Trainer<'a> {
             let delta = ts[e + 1] - ts[e];
             alpha.push(1.0 - (-sigma[j] * ds * delta).exp());
             let a_ref = 1.0 - (-sigma[j] * ds * prior.step).exp();
-            let mid = &mids[j * 3..j * 3 + 3];
-            let yielded = if self.plain_cells.contains(mid) { self.config.depth.sigma_yield } else { 1.0 };
             w.push(if a_ref > self.config.sigma_occupied_alpha {
                 occupied.push(j);
-                yielded
-            } else if a_ref < self.config.sigma_empty_alpha && !self.sweep_cells.contains(mid) {
-                0.5 * yielded
+                1.0
+            } else if a_ref < self.config.sigma_empty_alpha && !self.sweep_cells.contains(&mids[j * 3..j * 3 + 3]) {
+                0.5
             } else {
                 0.0
             });
@@ -1732,10 +1689,6 @@ impl<'a> Trainer<'a> {
         t.metadata.insert("scene".into(), self.scene().fingerprint());
         t.metadata.insert("with_prior".into(), self.prior.is_some().to_string());
         t.metadata.insert("last_step".into(), serde_json::to_string(&self.last).unwrap_or_default());
-        if !self.plain_cells.is_empty() {
-            t.metadata
-                .insert("plain_cells".into(), serde_json::to_string(&self.plain_cells.keys()).unwrap_or_default());
-        }
         self.ledger.write(&mut t);
         t.save(path)?;
         Ok(())
@@ -1779,16 +1732,6 @@ impl<'a> Trainer<'a> {
         self.opt = adams(&self.field, &self.config, self.step, self.lr_scale);
         t.read_adam_moments(&mut self.opt, path)?;
         self.ledger = engine::checkpoint::RunLedger::read(&t, path)?;
-        let keys: Vec<[i32; 3]> = match t.metadata.get("plain_cells") {
-            Some(text) => serde_json::from_str(text).map_err(|_| {
-                TrainError::Invalid(format!(
-                    "{}: checkpoint field 'plain_cells' is not a list of cells",
-                    path.display()
-                ))
-            })?,
-            None => Vec::new(),
-        };
-        self.plain_cells = crate::sweep::Cells::from_keys(&keys, self.config.depth.sigma_yield_cell);
         // Only reported, never trained on: an unreadable record reads as empty.
         self.last = t.metadata.get("last_step").and_then(|text| serde_json::from_str(text).ok()).unwrap_or_default();
         self.set_active_levels();
@@ -1845,21 +1788,6 @@ mod tests {
     /// The eikonal and curvature terms (central differences of the SDF, then a loss on
     /// them) against finite differences in the hash-grid parameters and the SDF MLP's
     /// weights; and the Laplacian of the central differences is exact on a quadratic.
-    #[test]
-    fn sigma_yield_scales_only_the_counting_patches_sections() {
-        // Two plain rays (3 sections each), then two patches of two rays (2 sections each);
-        // the second patch counts.
-        let sec_off = [0, 3, 6, 8, 10, 12, 14];
-        let cos = [None, Some(vec![1.0, 1.0])];
-        let mut w = vec![1.0, 0.5, 0.0, 1.0, 1.0, 0.5, 1.0, 1.0, 0.5, 0.5, 1.0, 0.5, 1.0, 1.0];
-        let before = w.clone();
-        yield_on_counting_patches(&mut w, &sec_off, 2, 2, &cos, 1.0);
-        assert_eq!(w, before, "1 leaves every weight");
-        yield_on_counting_patches(&mut w, &sec_off, 2, 2, &cos, 0.25);
-        assert_eq!(w[..10], before[..10], "plain rays and the failing patch keep theirs");
-        assert_eq!(w[10..], [0.25, 0.125, 0.25, 0.25]);
-    }
-
     #[test]
     fn eikonal_and_curvature_backward_match_finite_differences() {
         let scene = tiny_room();

@@ -132,46 +132,6 @@ fn resume_continues_exactly() {
     assert_eq!((c.last.step, c.last.loss), (a.last.step, a.last.loss));
 }
 
-/// The cells where L_σ yields to the depth term grow during training and travel with the
-/// checkpoint: a resumed run yields in the same places and continues exactly.
-#[test]
-fn resume_keeps_the_cells_where_l_sigma_yields() {
-    let scene = tiny_room();
-    let prior = tiny_prior(&scene);
-    let mut cfg = tiny_config(20);
-    cfg.depth.enabled = true;
-    cfg.depth.from = 0.0;
-    cfg.depth.patches = 16;
-    // This faint prior's density varies a lot: relax sgn_σ so that patches count.
-    cfg.depth.t2 = 1e3;
-    cfg.depth.sigma_yield = 0.0;
-    cfg.depth.sigma_yield_cell = 0.05;
-    let dir = tempfile::tempdir().unwrap();
-    let ckpt = dir.path().join("checkpoint.safetensors");
-    let mut a = Trainer::new(&scene, cfg.clone(), Some(&prior), 3).unwrap();
-    for _ in 0..10 {
-        a.train_step().unwrap();
-    }
-    let cells = a.plain_cell_count();
-    assert!(cells > 0, "plain patches on the walls count in 10 steps");
-    a.save_checkpoint(&ckpt).unwrap();
-    let sigma_a: Vec<f32> = (0..10).map(|_| a.train_step().unwrap().sigma).collect();
-    assert!(a.plain_cell_count() > cells, "the cells grow");
-    let mut b = Trainer::new(&scene, cfg.clone(), Some(&prior), 3).unwrap();
-    b.load_checkpoint(&ckpt).unwrap();
-    assert_eq!(b.plain_cell_count(), cells);
-    let sigma_b: Vec<f32> = (0..10).map(|_| b.train_step().unwrap().sigma).collect();
-    assert_eq!(sigma_a, sigma_b);
-    assert_eq!(a.field.sdf_mlp.params, b.field.sdf_mlp.params);
-    // The yield changes what L_σ sees: the same run with it off has another σ term.
-    let mut held = cfg;
-    held.depth.sigma_yield = 1.0;
-    let mut c = Trainer::new(&scene, held, Some(&prior), 3).unwrap();
-    let sigma_c: Vec<f32> = (0..20).map(|_| c.train_step().unwrap().sigma).collect();
-    assert_eq!(c.plain_cell_count(), 0, "no cells are kept while nothing yields");
-    assert_ne!(sigma_c[10..], sigma_a[..]);
-}
-
 #[test]
 fn a_non_finite_step_is_rolled_back() {
     let scene = tiny_room();
