@@ -74,8 +74,8 @@ const OPTIONAL_SURFACE_TERMS: [(&str, &str); 8] = [
     ("mono_normal", "mono normals"),
 ];
 
-/// The loss terms of the surface's chart: the four every run has, then each optional term
-/// with a positive value somewhere in the log.
+/// The loss terms of the surface's chart: the total and the four terms every run has,
+/// then each optional term with a positive value somewhere in the log.
 fn surface_term_series(log: &[serde_json::Value]) -> Vec<plot::Series> {
     let always = [
         ("loss", "total"),

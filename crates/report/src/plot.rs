@@ -108,7 +108,7 @@ pub fn chart(title: &str, y_label: &str, series: &[Series], log_y: bool) -> Stri
     let px = |x: f64| LEFT + (x - x0) / (x1 - x0) * (W - LEFT - RIGHT);
     let py = |y: f64| TOP + (y1 - y) / (y1 - y0) * (H - TOP - BOTTOM);
     let keys = legend_layout(series);
-    let height = H + keys.last().map_or(0.0, |k| k.1 - H + 10.0);
+    let height = keys.last().map_or(H, |k| k.1 + 10.0);
     let mut s = String::new();
     let _ = write!(
         s,

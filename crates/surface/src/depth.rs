@@ -2,7 +2,7 @@
 //! a textureless, confidently flat part of the scene, the rendered depths must describe
 //! one plane.
 //!
-//! Two forms of the per-ray quantity q_i compared across the patch (n the surface normal
+//! Four forms of the per-ray quantity q_i compared across the patch (n the surface normal
 //! at the patch centre's crossing, d_i the unit ray directions, D̂_i the rendered depths
 //! along the rays):
 //! * [`Variant::Plane`]: q_i = D̂_i·|d_i·n|, the distance of the ray's surface
