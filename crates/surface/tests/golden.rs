@@ -1,0 +1,166 @@
+//! Golden test: a fixed seed gives the same trained state, so a change that is meant to
+//! preserve behaviour (a refactor, a crate swap) can be checked to do so.
+//!
+//! A tiny built-in room trains a prior for a few steps with its preset's terms (free space
+//! by the plane sweep, depth supervision), then a surface for a few steps with every
+//! optional term switched on from the first step (multi-view rays and the photometric
+//! term, depth consistency, sensor depth, `+mono`, the sweep points, curvature, camera
+//! free space, prior-guided fine points). Each checkpoint tensor is reduced to its sum,
+//! sum of squares and a few samples, compared with the recorded values at a relative
+//! tolerance of 1e-4 (the same machine reproduces them bit for bit; another CPU's vector
+//! width may change the rounding of the reductions). `GOLDEN_PRINT=1` prints the current
+//! values in the test's own syntax, to record them after an intended change.
+
+use engine::checkpoint::Tensors;
+use std::collections::BTreeMap;
+
+fn tiny_room() -> data::Scene {
+    let mut cfg = synth::SynthConfig::room();
+    cfg.views = 16;
+    cfg.width = 40;
+    cfg.height = 30;
+    let mut scene = synth::generate(&cfg).to_scene();
+    scene.heldout = vec![0];
+    scene
+}
+
+/// (sum, sum of squares, the values at eight fixed positions) of each tensor.
+fn fingerprint(t: &Tensors) -> BTreeMap<String, (f64, f64, Vec<f32>)> {
+    t.tensors
+        .iter()
+        .map(|(name, v)| {
+            let sum: f64 = v.data.iter().map(|&x| x as f64).sum();
+            let sq: f64 = v.data.iter().map(|&x| (x as f64) * (x as f64)).sum();
+            let n = v.data.len();
+            let picks = (0..8).map(|k| if n == 0 { 0.0 } else { v.data[(k * 7919 + 13) % n] }).collect();
+            (name.clone(), (sum, sq, picks))
+        })
+        .collect()
+}
+
+fn check(what: &str, got: &BTreeMap<String, (f64, f64, Vec<f32>)>, want: &[(&str, f64, f64, [f32; 8])]) {
+    if std::env::var_os("GOLDEN_PRINT").is_some() {
+        println!("const {}: &[(&str, f64, f64, [f32; 8])] = &[", what.to_uppercase());
+        for (name, (s, q, p)) in got {
+            let p: Vec<String> = p.iter().map(|v| format!("{v:e}")).collect();
+            println!("    (\"{name}\", {s:e}, {q:e}, [{}]),", p.join(", "));
+        }
+        println!("];");
+        return;
+    }
+    let names: Vec<&str> = got.keys().map(|k| k.as_str()).collect();
+    let expected: Vec<&str> = want.iter().map(|w| w.0).collect();
+    assert_eq!(names, expected, "{what}: the checkpoint's tensors");
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-4 * a.abs().max(b.abs()) + 1e-9;
+    let mut exact = true;
+    for (name, s, q, p) in want {
+        let (gs, gq, gp) = &got[*name];
+        assert!(close(*gs, *s) && close(*gq, *q), "{what} {name}: sum {gs:e} / {s:e}, squares {gq:e} / {q:e}");
+        for (a, b) in gp.iter().zip(p) {
+            assert!(close(*a as f64, *b as f64), "{what} {name}: sample {a:e} / {b:e}");
+        }
+        exact &= gs == s && gq == q && gp.iter().zip(p).all(|(a, b)| a == b);
+    }
+    println!("{what}: {}", if exact { "bit-exact" } else { "within 1e-4" });
+}
+
+#[test]
+fn a_fixed_seed_trains_the_recorded_prior_and_surface() {
+    let scene = tiny_room();
+    let dir = tempfile::tempdir().unwrap();
+
+    let mut pc = prior::config::PriorConfig::preset(prior::config::Preset::Indoor);
+    pc.iterations = 120;
+    pc.batch_rays = 256;
+    pc.density_components = 4;
+    pc.appearance_components = 8;
+    pc.max_samples_per_ray = 96;
+    pc.depth_weight = 0.1;
+    pc.free_space_from = 0.0;
+    let mut pt = prior::train::Trainer::new(&scene, pc, 3).unwrap();
+    while pt.step < 100 {
+        pt.train_step().unwrap();
+    }
+    let prior_ckpt = dir.path().join("prior.safetensors");
+    pt.save_checkpoint(&prior_ckpt).unwrap();
+    check("prior", &fingerprint(&Tensors::load(&prior_ckpt).unwrap()), PRIOR);
+    let frozen = pt.prior();
+
+    let mut sc = surface::SurfaceConfig::preset(surface::Preset::Indoor);
+    sc.iterations = 40;
+    sc.batch_rays = 128;
+    sc.sections = 24;
+    sc.fine_samples = 8;
+    sc.fine_sampler = surface::config::FineSampler::Prior;
+    sc.curvature_until = 0.0;
+    sc.multiview.enabled = true;
+    sc.multiview.from = 0.0;
+    sc.multiview.rays = 32;
+    // The early sphere's crossings are far from the room's surfaces: a loose colour
+    // threshold lets some source rays through the prior's check.
+    sc.multiview.t0 = 0.3;
+    sc.multiview.photometric = 0.05;
+    sc.depth.enabled = true;
+    sc.depth.from = 0.0;
+    sc.depth.patches = 8;
+    sc.sensor_depth.enabled = true;
+    sc.mono.enabled = true;
+    sc.mono.groups = 2;
+    sc.mono.rays_per_group = 16;
+    sc.sweep_points.weight = 1.0;
+    sc.sweep_points.from = 0.0;
+    let mut st = surface::Trainer::new(&scene, sc, Some(&frozen), 5).unwrap();
+    let mut terms = surface::StepLog::default();
+    for _ in 0..12 {
+        let log = st.train_step().unwrap();
+        assert!(!log.rolled_back, "step {}: rolled back", log.step);
+        terms.multiview_rays += log.multiview_rays;
+        terms.multiview_candidates += log.multiview_candidates;
+        terms.multiview_photometric_pairs += log.multiview_photometric_pairs;
+        terms.depth_patches += log.depth_patches;
+        terms.sensor_depth_rays += log.sensor_depth_rays;
+        terms.mono_rays += log.mono_rays;
+        terms.sweep_points_total = log.sweep_points_total;
+    }
+    println!("{terms:?}");
+    // Every term the test pins took part.
+    assert!(terms.multiview_rays > 0 && terms.sensor_depth_rays > 0 && terms.mono_rays > 0, "{terms:?}");
+    assert!(terms.sweep_points_total > 0 && terms.depth_patches > 0 && terms.multiview_photometric_pairs > 0, "{terms:?}");
+    let surf_ckpt = dir.path().join("surface.safetensors");
+    st.save_checkpoint(&surf_ckpt).unwrap();
+    check("surface", &fingerprint(&Tensors::load(&surf_ckpt).unwrap()), SURFACE);
+}
+
+const PRIOR: &[(&str, f64, f64, [f32; 8])] = &[
+    ("adam0.m", 3.1439248293862326e-4, 1.1866291292760772e-5, [1.4803332e-9, -8.040324e-7, 1.2152947e-6, 3.1610477e-7, -2.009048e-5, -4.695856e-7, 4.817232e-6, 2.1081111e-7]),
+    ("adam0.v", 2.2192007304976872e-5, 2.792955159195385e-12, [5.3485943e-19, 3.713631e-12, 1.5398668e-12, 1.7412821e-13, 1.0493234e-10, 1.9992763e-13, 5.9173805e-11, 7.62163e-12]),
+    ("adam1.m", -5.806122113606101e-6, 1.7306342562811677e-11, [0e0, -4.8445165e-10, 9.781537e-10, -1.3267484e-10, 1.29301795e-11, 0e0, -7.3655596e-11, 1.1563547e-9]),
+    ("adam1.v", 1.1394299800396721e-11, 7.748639174157222e-25, [0e0, 1.5408471e-19, 2.890379e-19, 3.651748e-18, 9.968285e-21, 0e0, 4.445412e-21, 2.4576638e-18]),
+    ("adam2.m", -2.8567786173994136e-5, 1.3322949223635434e-9, [-1.1609933e-6, -8.0193956e-7, -4.7215806e-7, -2.283756e-6, -1.1535235e-6, 1.2174385e-6, -1.0408726e-6, 1.6294526e-6]),
+    ("adam2.v", 6.764858585856144e-10, 1.2010505630436585e-21, [7.033097e-13, 3.668064e-13, 2.9772796e-13, 2.6365119e-12, 5.2229466e-13, 7.551056e-13, 4.82074e-13, 1.3904408e-12]),
+    ("adam3.m", 1.9856091113460067e-2, 1.266457920685892e-6, [8.627267e-8, 0e0, 0e0, 4.6408422e-7, 0e0, -9.192678e-7, -4.1020312e-13, 0e0]),
+    ("adam3.v", 4.913679085590254e-7, 2.426189916303635e-15, [3.4420626e-15, 0e0, 0e0, 4.597597e-14, 0e0, 3.7912257e-13, 3.7548978e-25, 0e0]),
+    ("adam4.m", -0e0, -0e0, [0e0, 0e0, 0e0, 0e0, 0e0, 0e0, 0e0, 0e0]),
+    ("adam4.v", -0e0, -0e0, [0e0, 0e0, 0e0, 0e0, 0e0, 0e0, 0e0, 0e0]),
+    ("appearance", 1.8462754561520742e3, 7.782283132601418e3, [-2.098516e-1, 3.2141742e-1, 1.6134101e-1, -3.4069303e-1, 1.9551058e-1, 1.0467777e-1, 3.7707582e-1, -4.1903165e-1]),
+    ("basis", -9.73760232955101e-1, 9.557210418224932e0, [1.4829817e-1, 4.4739623e-2, 5.451579e-2, -4.021392e-2, -5.542585e-2, 1.4801174e-1, 1.3696146e-1, -4.495795e-2]),
+    ("density", -1.1029037545319443e2, 2.1497729657830027e4, [3.0804822e-1, 7.636196e-1, -6.166961e-1, -5.7823455e-1, 8.1965035e-1, 6.7601216e-1, 6.0462564e-1, -6.954522e-1]),
+    ("mlp", 8.180436086876216e1, 9.236710809314063e1, [-6.0837388e-2, -7.801071e-3, 3.7890255e-2, -1.7920697e-2, 7.622554e-2, 2.3752552e-2, 4.9795806e-2, -8.125436e-2]),
+];
+const SURFACE: &[(&str, f64, f64, [f32; 8])] = &[
+    ("adam0.m", 1.4790932862534845e-2, 4.810495704873944e-4, [2.5484746e-6, 9.76298e-7, -2.2509766e-6, -5.012177e-7, -3.1589945e-8, -9.029004e-8, -6.0189673e-6, -8.9437344e-7]),
+    ("adam0.v", 2.4474402061114444e-4, 3.952982543318341e-10, [2.0101521e-11, 7.347518e-12, 2.4888197e-10, 6.2970484e-13, 1.22331e-15, 2.511075e-14, 4.5068952e-11, 3.4879445e-12]),
+    ("adam1.m", -4.480026518447346e0, 1.6013548909536504e0, [-1.9498275e-3, 4.0056018e-4, 1.19261185e-5, 5.656482e-4, 1.9004734e-4, 4.1181984e-6, -4.08626e-4, -6.28068e-4]),
+    ("adam1.v", 6.691915216820612e-1, 5.26462772780352e-2, [1.6597303e-6, 9.061783e-8, 5.213018e-11, 3.8344817e-7, 3.2938743e-8, 3.108839e-11, 2.2544756e-7, 2.443454e-7]),
+    ("adam2.m", 8.37343294976158e-2, 7.612667809037717e-4, [-1.0353559e-5, 1.070548e-4, 1.0334049e-8, 6.5250024e-5, 1.4759068e-5, 3.2734162e-5, 1.2196841e-6, 4.249274e-10]),
+    ("adam2.v", 3.7663494842698575e-4, 2.5235929313887126e-8, [4.5259824e-11, 2.905931e-9, 7.782705e-17, 2.0232378e-9, 1.0167631e-10, 6.9004025e-10, 5.515076e-11, 4.2567149e-19]),
+    ("adam3.m", 2.0157749531790614e-4, 4.063348661864047e-8, [2.015775e-4, 2.015775e-4, 2.015775e-4, 2.015775e-4, 2.015775e-4, 2.015775e-4, 2.015775e-4, 2.015775e-4]),
+    ("adam3.v", 7.514086064475123e-6, 5.646148938433924e-11, [7.514086e-6, 7.514086e-6, 7.514086e-6, 7.514086e-6, 7.514086e-6, 7.514086e-6, 7.514086e-6, 7.514086e-6]),
+    ("adam4.m", -0e0, -0e0, [0e0, 0e0, 0e0, 0e0, 0e0, 0e0, 0e0, 0e0]),
+    ("adam4.v", -0e0, -0e0, [0e0, 0e0, 0e0, 0e0, 0e0, 0e0, 0e0, 0e0]),
+    ("box", 0e0, 3.1576861048138856e0, [-7.2727275e-1, -9.0909094e-1, 4.7272727e-1, 7.2727275e-1, 9.0909094e-1, -4.7272727e-1, -7.2727275e-1, -9.0909094e-1]),
+    ("color_mlp", 4.201244275434874e0, 4.456014786962886e1, [-1.8286468e-1, -6.715935e-2, -5.991222e-2, 9.576851e-2, -4.2686775e-2, -3.255236e-2, 7.742995e-2, -4.3030694e-2]),
+    ("grid", -1.1178651989802024e3, 3.7047880304176584e2, [4.942987e-2, 1.8446628e-2, 1.7952908e-2, 4.6948623e-2, 3.304753e-2, -8.966076e-3, 4.358409e-3, 3.7790302e-2]),
+    ("log_s", 4.01017427444458e0, 1.6081497711417114e1, [4.0101743e0, 4.0101743e0, 4.0101743e0, 4.0101743e0, 4.0101743e0, 4.0101743e0, 4.0101743e0, 4.0101743e0]),
+    ("sdf_mlp", -2.18254325929709e2, 7.096370134983512e1, [6.2553695e-4, -1.8712285e-4, -2.3006721e-1, 1.56096e-3, -7.2024716e-4, -2.3073159e-1, 6.784008e-3, -7.965941e-4]),
+];
