@@ -9,9 +9,8 @@
 //! and `metrics.json`.
 
 pub mod config;
-pub mod depth;
 pub mod field;
-pub mod mono;
+pub mod losses;
 pub mod multiview;
 pub mod neus;
 pub mod sweep;
@@ -19,6 +18,10 @@ pub mod train;
 
 pub use config::{Preset, SurfaceConfig};
 pub use field::{FieldConfig, FieldKind, SdfField};
+/// The depth-consistency term and its configuration ([`losses::depth_consistency`]).
+pub use losses::depth_consistency as depth;
+/// `+mono` and its configuration ([`losses::mono`]).
+pub use losses::mono;
 pub use train::{StepLog, TrainError, Trainer};
 
 use data::Scene;

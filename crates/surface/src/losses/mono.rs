@@ -13,6 +13,7 @@
 //!   central differences), normalised and rotated into the camera frame, is compared with
 //!   the cue by |n̂ − n|₁ + (1 − n̂·n), MonoSDF's L1 and angular terms.
 
+use super::{RayTerm, RenderedRays};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -136,6 +137,135 @@ pub fn ray_normal_loss(weights: &[f32], grads: &[f32], c2w: glam::Mat3, cue: [f3
         d_g.extend_from_slice(&(w * (dn - u.dot(dn) * u) / len).to_array());
     }
     (loss, d_w, d_g)
+}
+
+/// The `+mono` cues of a step's groups.
+#[derive(Default)]
+pub struct MonoTargets {
+    pub depth: Vec<Option<f32>>,
+    pub normal: Vec<Option<[f32; 3]>>,
+    /// Groups with at least three depths (the fit's minimum), rays with a normal.
+    pub depth_groups: usize,
+    pub normal_rays: usize,
+}
+
+/// The scale-and-shift invariant depth loss as a term on rendered rays: the batch's rays
+/// from `first` on come in groups (one chunk each) with `cues` (one per ray from `first`);
+/// rendered depths are turned into z-depths by `z_scales`; `weight` is the loss weight
+/// over the groups with a fit.
+pub struct MonoDepth<'a> {
+    pub first: usize,
+    pub cues: &'a [Option<f32>],
+    pub z_scales: &'a [f32],
+    pub weight: f32,
+}
+
+impl RayTerm for MonoDepth<'_> {
+    fn apply(&self, rays: &RenderedRays, d_depth: &mut [f32]) -> f64 {
+        let (ra, rb) = (rays.start, rays.start + rays.depth.len());
+        if ra < self.first {
+            return 0.0;
+        }
+        let z: Vec<f32> = (ra..rb).map(|k| rays.depth[k - ra] * self.z_scales[k]).collect();
+        let with_depth: Vec<usize> = (0..rb - ra).filter(|&i| self.cues[ra + i - self.first].is_some()).collect();
+        if with_depth.len() < 3 {
+            return 0.0;
+        }
+        let pred: Vec<f32> = with_depth.iter().map(|&i| z[i]).collect();
+        let cue: Vec<f32> = with_depth.iter().filter_map(|&i| self.cues[ra + i - self.first]).collect();
+        let (l, g) = ssi_depth_loss(&pred, &cue);
+        for (&i, gi) in with_depth.iter().zip(g) {
+            d_depth[i] += self.weight * gi * self.z_scales[ra + i];
+        }
+        l as f64
+    }
+}
+
+/// The normal loss on one chunk of the `+mono` rays.
+pub struct ChunkNormals<'a> {
+    /// The batch's first `+mono` ray.
+    pub first: usize,
+    pub cues: &'a [Option<[f32; 3]>],
+    /// Each ray's first section in the step, and the first `+mono` section.
+    pub sec_off: &'a [usize],
+    pub first_section: usize,
+    /// Central-difference SDF gradients at every `+mono` section (3 each).
+    pub gradients: &'a [f32],
+    /// The camera-to-world rotation of each ray's frame.
+    pub rotation: &'a (dyn Fn(usize) -> glam::Mat3 + Sync),
+    pub weight: f32,
+}
+
+impl ChunkNormals<'_> {
+    /// Given the rendering weights (one per section) of the chunk of `+mono` rays `rays`,
+    /// returns the loss sum, ∂L/∂weights and, for each section that carried weight, ∂L/∂g
+    /// (its index among the `+mono` sections, then the three values).
+    pub fn apply(&self, rays: std::ops::Range<usize>, weights: &[f32]) -> (f64, Vec<f32>, Vec<(usize, [f32; 3])>) {
+        let (ra, rb) = (rays.start, rays.end);
+        let sa = self.sec_off[ra];
+        let mut d_w = vec![0.0f32; self.sec_off[rb] - sa];
+        let mut d_g = Vec::new();
+        let mut sum = 0.0f64;
+        for k in ra..rb {
+            let Some(cue) = self.cues[k - self.first] else { continue };
+            let secs = self.sec_off[k] - sa..self.sec_off[k + 1] - sa;
+            let g0 = sa + secs.start - self.first_section;
+            let (l, dw, dg) = ray_normal_loss(
+                &weights[secs.clone()],
+                &self.gradients[g0 * 3..(g0 + secs.len()) * 3],
+                (self.rotation)(k),
+                cue,
+            );
+            sum += l as f64;
+            for (j, (w, g)) in secs.zip(dw.iter().zip(dg.chunks(3))) {
+                d_w[j] = self.weight * w;
+                if weights[j] > 0.0 {
+                    d_g.push((sa + j - self.first_section, [g[0], g[1], g[2]].map(|v| self.weight * v)));
+                }
+            }
+        }
+        (sum, d_w, d_g)
+    }
+}
+
+impl crate::train::Trainer<'_> {
+    /// `+mono`: `groups` images drawn from the frames with cues, `rays_per_group` random
+    /// pixels of each, one group after the other.
+    pub(crate) fn mono_rays(&self, rng: &mut render::Rng) -> Result<render::RayBatch, crate::TrainError> {
+        let mc = &self.config.mono;
+        let mut batch = render::RayBatch::with_capacity(mc.groups * mc.rays_per_group);
+        for _ in 0..mc.groups {
+            let f = self.mono_frames[(rng.next_u64() % self.mono_frames.len() as u64) as usize];
+            let k = &self.scene().frames[f].intrinsics;
+            let pixels: Vec<[u32; 2]> = (0..mc.rays_per_group)
+                .map(|_| {
+                    let c = ((rng.uniform() * k.width as f32) as u32).min(k.width - 1);
+                    let r = ((rng.uniform() * k.height as f32) as u32).min(k.height - 1);
+                    [c, r]
+                })
+                .collect();
+            batch.append(&self.sampler.rays_at(f, &pixels)?);
+        }
+        Ok(batch)
+    }
+
+    /// The cues of rays `n0..` (the `+mono` groups): depth (any kind; only its affine
+    /// relation to the rendered depth is used) and camera-space unit normals.
+    pub(crate) fn mono_targets(&self, rays: &render::RayBatch, n0: usize) -> MonoTargets {
+        let scene = self.scene();
+        let gs = self.config.mono.rays_per_group.max(1);
+        let mut t = MonoTargets::default();
+        for k in n0..rays.len() {
+            let f = rays.frames[k] as usize;
+            let [col, row] = rays.pixels[k];
+            t.depth.push(scene.depths.get(f).and_then(|d| d.as_ref()).and_then(|d| d.get(col, row)).map(|v| v as f32));
+            let n = scene.normals.get(f).and_then(|n| n.as_ref()).map(|n| glam::Vec3::from(n.get(col, row)));
+            t.normal.push(n.and_then(|n| n.try_normalize()).map(|n| n.into()));
+        }
+        t.normal_rays = t.normal.iter().filter(|n| n.is_some()).count();
+        t.depth_groups = t.depth.chunks(gs).filter(|g| g.iter().filter(|d| d.is_some()).count() >= 3).count();
+        t
+    }
 }
 
 #[cfg(test)]

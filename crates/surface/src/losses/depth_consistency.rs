@@ -32,6 +32,7 @@
 //! in the image below t1 (sgn_c) and the variance of the prior's density around the
 //! crossing on its tangent plane below t2 (sgn_σ).
 
+use super::{PointGrads, PointTerm, RayTerm, RenderedRays, SdfAt};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -154,6 +155,164 @@ pub fn flat_color(colors: &[f32], t1: f32) -> bool {
     sd / 3.0 < t1
 }
 
+/// The patches of the [`Variant::Crossing`] form, `size` rays each, one after the other:
+/// the rays (normalised frame, n × 3 each), their first crossings at the step's start, and
+/// |cos⟨n, d_i⟩| of each.
+#[derive(Default)]
+pub struct CrossingPatches {
+    pub size: usize,
+    pub origins: Vec<f32>,
+    pub dirs: Vec<f32>,
+    pub t: Vec<f32>,
+    pub cos: Vec<f32>,
+}
+
+/// The [`Variant::Crossing`] form as a term on SDF values: the sum over `patches` of each
+/// patch's loss at its refined crossings, over the `drawn` patches of the step (a patch
+/// failing a sign counts zero, as in Eq. 7), differentiated through the crossings.
+pub struct CrossingDepth<'a> {
+    pub patches: &'a CrossingPatches,
+    pub drawn: usize,
+    pub weight: f32,
+}
+
+impl PointTerm for CrossingDepth<'_> {
+    fn evaluate(&self, sdf: &SdfAt) -> PointGrads {
+        use crate::multiview::photometric::MIN_SLOPE;
+        let (patches, drawn) = (self.patches, self.drawn);
+        if patches.t.is_empty() || drawn == 0 {
+            return PointGrads::none(sdf);
+        }
+        let (origins, dirs) = (&patches.origins, &patches.dirs);
+        let mut t = patches.t.clone();
+        let slope = sdf.refine_crossings(origins, dirs, &mut t);
+        let lam = self.weight / drawn as f32;
+        let (mut loss, mut pts, mut d_f) = (0.0f64, Vec::new(), Vec::new());
+        for start in (0..t.len()).step_by(patches.size) {
+            let rays = start..start + patches.size;
+            if slope[rays.clone()].iter().any(|&s| s >= -MIN_SLOPE) {
+                continue;
+            }
+            let (l, g) = patch_loss(Variant::Crossing, &t[rays.clone()], &patches.cos[rays.clone()]);
+            loss += l as f64;
+            for (i, gi) in rays.zip(g) {
+                if gi != 0.0 {
+                    pts.extend((0..3).map(|a| origins[3 * i + a] + t[i] * dirs[3 * i + a]));
+                    d_f.push(-lam * gi / slope[i]);
+                }
+            }
+        }
+        let (d_feat, g_mlp) = sdf.value_backward(&pts, |j| d_f[j]);
+        let count = d_f.len();
+        PointGrads { loss: (loss / drawn as f64) as f32, positions: pts, d_feat, g_mlp, count }
+    }
+}
+
+/// The rendered forms ([`Variant::Plane`], [`Variant::Median`], [`Variant::Cosine`]) as a
+/// term on rendered rays: the patches are the batch's rays from `first` on, `size` each,
+/// `cos[k]` the |cos⟨n, d_i⟩| of patch k when it counts; `weight` is λ4 over the patches
+/// drawn.
+pub struct RenderedPatches<'a> {
+    pub first: usize,
+    pub size: usize,
+    pub cos: &'a [Option<Vec<f32>>],
+    pub variant: Variant,
+    pub weight: f32,
+}
+
+impl RayTerm for RenderedPatches<'_> {
+    fn apply(&self, rays: &RenderedRays, d_depth: &mut [f32]) -> f64 {
+        let (ra, rb) = (rays.start, rays.start + rays.depth.len());
+        let mut sum = 0.0f64;
+        if rb <= self.first {
+            return sum;
+        }
+        for start in (ra.max(self.first)..rb).step_by(self.size) {
+            let Some(cos) = &self.cos[(start - self.first) / self.size] else { continue };
+            let local = start - ra..start - ra + self.size;
+            let (l, g) = patch_loss(self.variant, &rays.depth[local.clone()], cos);
+            sum += l as f64;
+            for (d, gi) in d_depth[local].iter_mut().zip(g) {
+                *d = self.weight * gi;
+            }
+        }
+        sum
+    }
+}
+
+impl crate::train::Trainer<'_> {
+    /// Per depth-consistency patch (rays `k·n..(k+1)·n` of `pb`), |cos⟨n, d_i⟩| of each
+    /// ray when the patch counts: its centre ray crosses the surface, the patch's colours
+    /// are flat (sgn_c) and the prior's density around the crossing on the tangent plane
+    /// varies little (sgn_σ; always 1 without a prior). The normal n is the SDF's
+    /// central-difference gradient at the centre's crossing.
+    pub(crate) fn depth_patches(&self, pb: &render::RayBatch) -> Vec<Option<Vec<f32>>> {
+        let dc = &self.config.depth;
+        let p2 = (dc.size * dc.size) as usize;
+        let np = pb.len() / p2;
+        let centre = p2 / 2;
+        let (co, cd): (Vec<f32>, Vec<f32>) = (
+            (0..np).flat_map(|k| pb.origin(k * p2 + centre)).collect(),
+            (0..np).flat_map(|k| pb.direction(k * p2 + centre)).collect(),
+        );
+        let hits = self.crossings(&co, &cd);
+        let mut pts = Vec::with_capacity(np * 3);
+        for k in 0..np {
+            let t = hits[k].unwrap_or(0.0);
+            pts.extend((0..3).map(|a| co[3 * k + a] + t * cd[3 * k + a]));
+        }
+        let probes = crate::field::central_difference_probes(&pts, self.fd_step());
+        let mut f = vec![0.0f32; probes.len() / 3];
+        self.field.sdf(&probes, &mut f);
+        let normals: Vec<f32> = (0..np)
+            .flat_map(|k| {
+                let g =
+                    glam::Vec3::new(f[6 * k] - f[6 * k + 1], f[6 * k + 2] - f[6 * k + 3], f[6 * k + 4] - f[6 * k + 5]);
+                g.normalize_or_zero().to_array()
+            })
+            .collect();
+        let flat_density: Vec<bool> = match self.prior {
+            Some(prior) => {
+                prior.density_variance(&pts, &normals, dc.probe_radius, dc.probes).iter().map(|v| *v < dc.t2).collect()
+            }
+            None => vec![true; np],
+        };
+        (0..np)
+            .map(|k| {
+                let n = glam::Vec3::from_slice(&normals[3 * k..3 * k + 3]);
+                let rays = k * p2..(k + 1) * p2;
+                let ok = hits[k].is_some()
+                    && n != glam::Vec3::ZERO
+                    && flat_density[k]
+                    && flat_color(&pb.colors[rays.start * 3..rays.end * 3], dc.t1);
+                ok.then(|| rays.map(|i| glam::Vec3::from_array(pb.direction(i)).dot(n).abs()).collect())
+            })
+            .collect()
+    }
+
+    /// The patches of the `crossing` form: for each patch of `pb` that counts (`cos` from
+    /// [`Self::depth_patches`]), its rays and their first crossings; a patch with a ray
+    /// that crosses nothing is left out.
+    pub(crate) fn crossing_patches(&self, pb: &render::RayBatch, cos: &[Option<Vec<f32>>]) -> CrossingPatches {
+        let p2 = (self.config.depth.size * self.config.depth.size) as usize;
+        let active: Vec<(usize, &Vec<f32>)> =
+            cos.iter().enumerate().filter_map(|(k, c)| Some((k, c.as_ref()?))).collect();
+        let rays: Vec<usize> = active.iter().flat_map(|&(k, _)| k * p2..(k + 1) * p2).collect();
+        let origins: Vec<f32> = rays.iter().flat_map(|&i| pb.origin(i)).collect();
+        let dirs: Vec<f32> = rays.iter().flat_map(|&i| pb.direction(i)).collect();
+        let hits = self.crossings(&origins, &dirs);
+        let mut out = CrossingPatches { size: p2, ..Default::default() };
+        for (j, &(_, c)) in active.iter().enumerate() {
+            let Some(t) = hits[j * p2..(j + 1) * p2].iter().copied().collect::<Option<Vec<f32>>>() else { continue };
+            out.origins.extend_from_slice(&origins[3 * j * p2..3 * (j + 1) * p2]);
+            out.dirs.extend_from_slice(&dirs[3 * j * p2..3 * (j + 1) * p2]);
+            out.t.extend(t);
+            out.cos.extend_from_slice(c);
+        }
+        out
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -224,5 +383,51 @@ mod tests {
         assert!(flat_color(&flat, 0.04));
         let edge: Vec<f32> = (0..9).flat_map(|i| if i < 4 { [0.9, 0.9, 0.9] } else { [0.1, 0.1, 0.1] }).collect();
         assert!(!flat_color(&edge, 0.04));
+    }
+    /// The `crossing` form against finite differences: the patches' rays cross the initial
+    /// sphere, their crossings are re-found at every evaluation, and the loss is the
+    /// patches' L1 about their median plane distance.
+    #[test]
+    fn crossing_depth_backward_matches_finite_differences() {
+        use crate::losses::testing::{check_point_term, eight_view_room, randomise_grid, trainer};
+        let scene = eight_view_room();
+        let mut t = trainer(&scene, |c| {
+            c.depth.enabled = true;
+            c.depth.variant = Variant::Crossing;
+            c.depth.weight = 0.7;
+        });
+        let mut rng = render::Rng::new(17);
+        randomise_grid(&mut t, &mut rng);
+        // 3 × 3 blocks of pixels whose rays all cross the (randomised) initial sphere.
+        let mut patches = CrossingPatches { size: 9, ..Default::default() };
+        let mut count = 0;
+        let frames = t.sampler.train_frames().to_vec();
+        'search: for f in frames {
+            for (c0, r0) in (0..16u32).step_by(3).flat_map(|r| (0..22u32).step_by(3).map(move |c| (c, r))) {
+                let pixels: Vec<[u32; 2]> = (0..3).flat_map(|r| (0..3).map(move |c| [c0 + c, r0 + r])).collect();
+                let rays = t.sampler.rays_at(f, &pixels).unwrap();
+                let hits: Option<Vec<f32>> = t.crossings(&rays.origins, &rays.directions).into_iter().collect();
+                if let Some(hits) = hits {
+                    patches.origins.extend_from_slice(&rays.origins);
+                    patches.dirs.extend_from_slice(&rays.directions);
+                    patches.t.extend(hits);
+                    patches.cos.extend((0..9).map(|i| 0.6 + 0.04 * i as f32));
+                    count += 1;
+                    if count == 6 {
+                        break 'search;
+                    }
+                }
+            }
+        }
+        println!("{count} patches whose rays all cross");
+        assert!(count >= 2);
+        let term = CrossingDepth { patches: &patches, drawn: count, weight: 0.7 };
+        let w = t.field.sdf_mlp.effective_weights();
+        let loss = term.evaluate(&SdfAt { field: &t.field, w: &w, h: 0.01 }).loss;
+        assert!(loss > 0.0, "the random grid bends the sphere: {loss}");
+        check_point_term("depth crossings", &t, 0.01, |sdf| {
+            let g = term.evaluate(sdf);
+            (term.weight * g.loss, g)
+        });
     }
 }
