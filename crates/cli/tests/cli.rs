@@ -415,12 +415,15 @@ fn reconstruct_resumes_after_a_kill_and_writes_metrics_and_report() {
         .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with("_normals.png"))
         .count();
     assert!(normals > 0);
-    // `report` rebuilds the page; a bad quality is a usage error naming the value.
+    // `report` rebuilds the page; a bad quality is a usage error naming the value, the flag
+    // and the qualities there are.
     let o = nerfprior(&["report", out.to_str().unwrap(), "--scene", data.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let o = nerfprior(&["reconstruct", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quality", "ultra"]);
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("ultra"), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("ultra") && e.contains("--quality"), "{e}");
+    assert!(["fast", "balanced", "best"].iter().all(|q| e.contains(q)), "{e}");
 }
 
 /// The cue flags end to end: `--mono` on the MonoSDF copy of a built-in room (relative

@@ -1,0 +1,55 @@
+//! `nerfprior mesh`: marching cubes on a trained surface.
+
+use anyhow::{Context, Result};
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct MeshArgs {
+    /// A surface run folder (holding model.safetensors).
+    run: PathBuf,
+    /// Grid points along the longest side of the scene box.
+    #[arg(long, default_value_t = 512)]
+    res: usize,
+    /// Vertex colours from the colour field (seen along the inward normal).
+    #[arg(long)]
+    colors: bool,
+    /// Drop connected pieces with fewer faces than this fraction of the largest (0 keeps all).
+    #[arg(long, default_value_t = 0.0)]
+    min_piece: f64,
+    /// Output PLY [default: RUN/mesh_RES.ply].
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+pub fn run(args: MeshArgs) -> Result<()> {
+    let MeshArgs { run: dir, res, colors, min_piece, out } = args;
+    anyhow::ensure!(res >= 8, "--res {res}: the mesh needs at least 8 grid points along the box's longest side");
+    anyhow::ensure!(
+        (0.0..=1.0).contains(&min_piece),
+        "--min-piece {min_piece}: a fraction of the largest piece's faces, in [0, 1]"
+    );
+    let model = dir.join("model.safetensors");
+    let (field, norm) = surface::load_model(&model).with_context(|| format!("loading {}", model.display()))?;
+    let t = std::time::Instant::now();
+    let mut m = surface::extract_mesh(&field, &norm, res, colors)?;
+    if min_piece > 0.0 {
+        let (clean, removed) = mesh::remove_small_components(&m, min_piece);
+        println!("removed {removed} small pieces");
+        m = clean;
+    }
+    anyhow::ensure!(
+        !m.faces.is_empty(),
+        "{}: the SDF has no zero crossing inside its box at --res {res}: no surface to write",
+        model.display()
+    );
+    let out = out.unwrap_or_else(|| dir.join(format!("mesh_{res}.ply")));
+    geom::ply::write(&out, &m)?;
+    println!(
+        "{} vertices, {} faces in {:.1} s -> {}",
+        m.vertices.len(),
+        m.faces.len(),
+        t.elapsed().as_secs_f64(),
+        out.display()
+    );
+    Ok(())
+}

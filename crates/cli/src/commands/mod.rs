@@ -1,0 +1,199 @@
+//! One module per command group, each with its clap arguments and a `run` that maps them
+//! onto the library. Here: the arguments several commands share, the fixed sets some
+//! flags choose from, and the readers of run folders and configuration files.
+
+pub mod ablate;
+pub mod bench;
+pub mod demo;
+pub mod eval;
+pub mod inspect;
+pub mod mesh;
+pub mod prior;
+pub mod reconstruct;
+pub mod report;
+pub mod surface;
+pub mod survey;
+pub mod synth;
+pub mod tsdf;
+pub mod view;
+pub mod visibility;
+
+use anyhow::{Context, Result};
+use clap::ValueEnum;
+use std::path::{Path, PathBuf};
+
+/// The dataset a training stage reads, the scale of its images and the stage's seed
+/// (`prior`, `surface`, `reconstruct`).
+#[derive(clap::Args)]
+pub struct StageData {
+    /// The dataset (any supported format).
+    pub data: PathBuf,
+    /// Integer image downscale factor.
+    #[arg(long, default_value_t = 1)]
+    pub downscale: u32,
+    /// Random seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// The length and resumption of a single stage's training (`prior`, `surface`).
+#[derive(clap::Args)]
+pub struct Training {
+    /// Training iterations [default: the preset's].
+    #[arg(long)]
+    pub iters: Option<usize>,
+    /// Rays per batch [default: the preset's].
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// Continue from the checkpoint in the output folder.
+    #[arg(long)]
+    pub resume: bool,
+}
+
+/// `--preset` (`prior`, `surface`, `ablate`, `reconstruct`).
+#[derive(clap::Args)]
+pub struct PresetArg {
+    /// indoor or object [default: from where the cameras are].
+    #[arg(long, value_enum)]
+    pub preset: Option<Preset>,
+}
+
+impl PresetArg {
+    /// The preset given, else the one for the kind of the scene.
+    pub fn or_scene(&self, scene: &data::Scene) -> Preset {
+        self.preset.unwrap_or(Preset::of(scene.kind))
+    }
+
+    /// The preset given, else the one for where the cameras of the dataset at `path` are
+    /// (read without decoding its images).
+    pub fn or_load(&self, path: &Path, downscale: u32) -> Result<Preset> {
+        Ok(match self.preset {
+            Some(p) => p,
+            None => {
+                let opts = data::LoadOptions { decode: false, downscale, ..Default::default() };
+                Preset::of(data::load(path, &opts)?.kind)
+            }
+        })
+    }
+}
+
+/// The stage presets.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Preset {
+    Indoor,
+    Object,
+}
+
+impl Preset {
+    /// The preset for a kind of scene.
+    pub fn of(kind: data::SceneKind) -> Self {
+        if kind == data::SceneKind::Indoor {
+            Preset::Indoor
+        } else {
+            Preset::Object
+        }
+    }
+
+    /// The prior's preset of that name.
+    pub fn prior(self) -> ::prior::config::Preset {
+        match self {
+            Preset::Indoor => ::prior::config::Preset::Indoor,
+            Preset::Object => ::prior::config::Preset::Object,
+        }
+    }
+
+    /// The surface's preset of that name.
+    pub fn surface(self) -> ::surface::Preset {
+        match self {
+            Preset::Indoor => ::surface::Preset::Indoor,
+            Preset::Object => ::surface::Preset::Object,
+        }
+    }
+}
+
+/// `--quality` (`demo`, `reconstruct`): [`pipeline::Quality`] by name.
+#[derive(Clone, Copy, ValueEnum)]
+pub enum Quality {
+    Fast,
+    Balanced,
+    Best,
+}
+
+impl From<Quality> for pipeline::Quality {
+    fn from(q: Quality) -> Self {
+        match q {
+            Quality::Fast => pipeline::Quality::Fast,
+            Quality::Balanced => pipeline::Quality::Balanced,
+            Quality::Best => pipeline::Quality::Best,
+        }
+    }
+}
+
+/// The frozen prior of a run folder (its prior.safetensors) or of the file itself.
+pub fn load_prior(path: &Path) -> Result<::prior::Prior> {
+    let file = if path.is_dir() { path.join("prior.safetensors") } else { path.to_path_buf() };
+    ::prior::Prior::load(&file).with_context(|| format!("loading {}", file.display()))
+}
+
+/// A prior configuration file (the TOML a run folder's `config.toml` holds).
+pub fn read_prior_config(path: &Path) -> Result<::prior::config::PriorConfig> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    Ok(::prior::config::PriorConfig::from_toml(&text, &path.display().to_string())?)
+}
+
+/// A surface configuration file (the TOML a run folder's `config.toml` holds).
+pub fn read_surface_config(path: &Path) -> Result<::surface::SurfaceConfig> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    ::surface::SurfaceConfig::from_toml(&text, &path.display().to_string()).map_err(anyhow::Error::msg)
+}
+
+#[cfg(test)]
+mod tests {
+    /// Every configuration shipped in `configs/` parses and validates as the stage its
+    /// name says (`prior-*.toml`, `surface-*.toml`).
+    #[test]
+    fn shipped_configs_parse() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let mut seen = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let name = path.file_name().unwrap().to_string_lossy().to_string();
+            if name.starts_with("prior-") {
+                super::read_prior_config(&path).unwrap();
+            } else if name.starts_with("surface-") {
+                super::read_surface_config(&path).unwrap();
+            } else {
+                panic!("{name}: configs/ files are named prior-*.toml or surface-*.toml");
+            }
+            seen += 1;
+        }
+        assert!(seen >= 2, "{seen} configurations in {}", dir.display());
+    }
+
+    /// The shipped trusted-prior file is exactly what `reconstruct` applies to the indoor
+    /// preset when it finds the prior sharp, so the two cannot drift apart.
+    #[test]
+    fn trusted_prior_file_is_the_indoor_preset_trusting_the_prior() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/surface-trusted-prior.toml");
+        let file = super::read_surface_config(&path).unwrap();
+        let mut c = ::surface::SurfaceConfig::preset(::surface::Preset::Indoor);
+        c.trust_prior();
+        assert_eq!(file.to_toml(), c.to_toml());
+    }
+
+    /// The fixed sets take the spellings the library's parsers take.
+    #[test]
+    fn value_enums_spell_as_the_library() {
+        use clap::ValueEnum;
+        for p in super::Preset::value_variants() {
+            let name = p.to_possible_value().unwrap().get_name().to_string();
+            assert!(name.parse::<::prior::config::Preset>().unwrap() == p.prior(), "{name}");
+            assert!(name.parse::<::surface::Preset>().unwrap() == p.surface(), "{name}");
+        }
+        for q in super::Quality::value_variants() {
+            let name = q.to_possible_value().unwrap().get_name().to_string();
+            let parsed: pipeline::Quality = name.parse().unwrap();
+            assert!(parsed == pipeline::Quality::from(*q), "{name}");
+        }
+    }
+}
