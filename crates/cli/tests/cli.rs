@@ -426,6 +426,46 @@ fn reconstruct_resumes_after_a_kill_and_writes_metrics_and_report() {
     assert!(["fast", "balanced", "best"].iter().all(|q| e.contains(q)), "{e}");
 }
 
+/// The flags that choose from a fixed set refuse anything else as a usage error (exit 2)
+/// naming the value, the flag and the values it takes, before reading the data or
+/// writing anything; the values it takes get past the parser.
+#[test]
+fn fixed_sets_refuse_other_values_as_usage_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, out) = (dir.path().join("no-data"), dir.path().join("out"));
+    let (data, out) = (data.to_str().unwrap(), out.to_str().unwrap());
+    let presets = &["indoor", "object"][..];
+    let qualities = &["fast", "balanced", "best"][..];
+    for (args, flag, values) in [
+        (vec!["prior", data, "--out", out, "--preset", "outdoor"], "--preset", presets),
+        (vec!["surface", data, "--out", out, "--preset", "Indoor"], "--preset", presets),
+        (vec!["surface", data, "--out", out, "--field", "mlp"], "--field", &["grid", "neus-mlp"][..]),
+        (vec!["ablate", data, "--out", out, "--preset", "room"], "--preset", presets),
+        (vec!["reconstruct", data, "--out", out, "--preset", "scene"], "--preset", presets),
+        (vec!["reconstruct", data, "--out", out, "--quality", "ultra"], "--quality", qualities),
+        (vec!["demo", "--out", out, "--quality", "draft"], "--quality", qualities),
+        (vec!["visibility-check", data, "--prior", data, "--sources", "all"], "--sources", &["nearest", "random"][..]),
+    ] {
+        let o = nerfprior(&args);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+        assert!(e.contains(args[args.len() - 1]) && e.contains(flag), "{args:?}: {e}");
+        assert!(values.iter().all(|v| e.contains(v)), "{args:?}: {e}");
+    }
+    assert!(!Path::new(out).exists(), "a usage error writes nothing");
+    // Accepted: the run gets as far as the missing dataset, an error naming it.
+    for args in [
+        vec!["prior", data, "--out", out, "--preset", "object"],
+        vec!["surface", data, "--out", out, "--preset", "indoor", "--field", "neus-mlp"],
+        vec!["reconstruct", data, "--out", out, "--preset", "object", "--quality", "balanced"],
+        vec!["visibility-check", data, "--prior", data, "--sources", "nearest"],
+    ] {
+        let o = nerfprior(&args);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains("no-data"), "{args:?}: {}", stderr(&o));
+    }
+}
+
 /// The cue flags end to end: `--mono` on the MonoSDF copy of a built-in room (relative
 /// depth and normals from `_depth.npy` / `_normal.npy`) and `--sensor-depth` on the room
 /// itself (metric depth for the prior and the surface); each term shows in the logs.
