@@ -64,45 +64,37 @@ pub fn create_dir_all(path: &std::path::Path) -> std::io::Result<()> {
 pub const STALE_AFTER: std::time::Duration = std::time::Duration::from_secs(600);
 
 /// Removes the temporary files [`write_atomic`] leaves in `dir` when its process is killed
-/// between writing and renaming (`.NAME.PID.tmp`), where that process is known to be gone
-/// (no `/proc/PID`; where the system has no `/proc`, nothing is removed) and the file has
-/// not been written for [`STALE_AFTER`] (a writer on another machine sharing the folder
-/// is not in this `/proc`). Best effort: errors are ignored, the outputs themselves are
-/// never touched.
+/// between writing and renaming (`.NAME.XXXXXX.tmp`) once they have not been written for
+/// [`STALE_AFTER`] (a live writer writes its temporary in one go and renames it at once).
+/// Best effort: errors are ignored, the outputs themselves are never touched.
 pub fn remove_stale_temporaries(dir: &std::path::Path) {
-    let proc = std::path::Path::new("/proc");
-    if !proc.is_dir() {
-        return;
-    }
     let Ok(entries) = std::fs::read_dir(dir) else { return };
     for e in entries.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
         let Some(stem) = name.strip_prefix('.').and_then(|n| n.strip_suffix(".tmp")) else { continue };
-        let Some((_, pid)) = stem.rsplit_once('.') else { continue };
+        if !stem.contains('.') {
+            continue;
+        }
         let old = e.metadata().and_then(|m| m.modified()).ok().and_then(|t| t.elapsed().ok()) >= Some(STALE_AFTER);
-        if old && pid.parse::<u32>().is_ok() && pid != std::process::id().to_string() && !proc.join(pid).exists() {
+        if old && e.file_type().is_ok_and(|t| t.is_file()) {
             let _ = std::fs::remove_file(e.path());
         }
     }
 }
 
-/// Writes `bytes` to `path` atomically: to a temporary file in the same folder, then
-/// renamed over the target, so a crash never leaves a half-written output.
+/// Writes `bytes` to `path` atomically: to a temporary file `.NAME.XXXXXX.tmp` in the same
+/// folder (`tempfile`), synced, then renamed over the target, so a crash never leaves a
+/// half-written output under its final name.
 pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
     use std::io::Write;
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    let prefix = format!(".{name}.");
+    let mut tmp = tempfile::Builder::new().prefix(&prefix).suffix(".tmp").tempfile_in(dir)?;
+    tmp.write_all(bytes)?;
+    tmp.as_file().sync_all()?;
+    tmp.persist(path).map_err(|e| e.error)?;
+    Ok(())
 }
 
 #[cfg(test)]
@@ -111,25 +103,30 @@ mod tests {
     fn stale_temporaries_go_and_everything_else_stays() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path();
-        // A process id far above any the system hands out is gone for sure.
-        let stale = p.join(".checkpoint.safetensors.4000000000.tmp");
-        let mine = p.join(format!(".prior.safetensors.{}.tmp", std::process::id()));
+        let stale = p.join(".checkpoint.safetensors.a1B2c3.tmp");
         let output = p.join("metrics.json");
         let other = p.join(".notes.tmp");
-        let fresh = p.join(".mesh.ply.4000000001.tmp");
-        for f in [&stale, &mine, &output, &other, &fresh] {
+        let fresh = p.join(".mesh.ply.x9Y8z7.tmp");
+        for f in [&stale, &output, &other, &fresh] {
             std::fs::write(f, b"x").unwrap();
         }
         let long_ago = std::time::SystemTime::now() - 2 * super::STALE_AFTER;
-        for f in [&stale, &mine, &output, &other] {
+        for f in [&stale, &output, &other] {
             std::fs::File::options().write(true).open(f).unwrap().set_modified(long_ago).unwrap();
         }
         super::remove_stale_temporaries(p);
-        assert!(fresh.exists(), "a recent temporary may be a live writer's elsewhere");
-        if std::path::Path::new("/proc").is_dir() {
-            assert!(!stale.exists(), "the dead process's temporary is removed");
-        }
-        assert!(mine.exists() && output.exists() && other.exists());
+        assert!(fresh.exists(), "a recent temporary may be a live writer's");
+        assert!(!stale.exists(), "an old temporary is removed");
+        assert!(output.exists() && other.exists(), "outputs and other dot files stay");
+        // An atomic write leaves the output and no temporary.
+        super::write_atomic(&output, b"new").unwrap();
+        assert_eq!(std::fs::read(&output).unwrap(), b"new");
+        let left: Vec<String> = std::fs::read_dir(p)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with(".metrics.json."))
+            .collect();
+        assert!(left.is_empty(), "{left:?}");
         // A file given where a folder is wanted is named as such.
         let e = super::create_dir_all(&output).unwrap_err().to_string();
         assert!(e.contains("not a folder"), "{e}");

@@ -100,7 +100,14 @@ pub fn ablate(data: &Path, opts: &AblateOptions) -> Result<Vec<Row>> {
     for r in &rows {
         row_config(r, &opts.surface)?;
     }
-    let frozen = crate::finished_prior(&scene, &opts.out.join("prior"), &opts.prior, opts.seed, false, opts.quiet)?;
+    let frozen = crate::finished_prior(
+        &scene,
+        &opts.out.join("prior"),
+        &opts.prior.clone().into(),
+        opts.seed,
+        false,
+        opts.quiet,
+    )?;
     let mut out = Vec::new();
     for name in &rows {
         let dir = opts.out.join("rows").join(name.replace('+', "_"));
@@ -122,7 +129,7 @@ pub fn ablate(data: &Path, opts: &AblateOptions) -> Result<Vec<Row>> {
                     &scene,
                     with_prior.then_some(&frozen),
                     &dir,
-                    &cfg,
+                    &cfg.into(),
                     opts.seed,
                     false,
                     opts.quiet,

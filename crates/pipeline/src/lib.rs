@@ -19,8 +19,9 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, Clone)]
 pub struct Options {
     pub out: PathBuf,
-    pub prior: prior::config::PriorConfig,
-    pub surface: surface::SurfaceConfig,
+    /// The stages' configurations, each key with the layer that set it.
+    pub prior: stage::Layered<prior::config::PriorConfig>,
+    pub surface: stage::Layered<surface::SurfaceConfig>,
     /// Ground-truth mesh to evaluate against (world frame of the dataset).
     pub gt: Option<PathBuf>,
     pub protocol: eval::Protocol,
@@ -133,10 +134,10 @@ pub fn reconstruct(data: &Path, opts: &Options) -> Result<Report> {
     let frozen = finished_prior(&scene, &prior_dir, &opts.prior, opts.seed, true, opts.quiet)?;
     let survey = prior::survey::survey(&frozen, &scene, SURVEY_RAYS, opts.seed);
     let mut surface_config = opts.surface.clone();
-    let mut surface_adapted = match &survey {
-        Some(s) => opts.adapt.apply(s, &mut surface_config),
-        None => Vec::new(),
-    };
+    let mut surface_adapted = Vec::new();
+    if let Some(s) = &survey {
+        surface_config.change("the prior's survey", |c| surface_adapted = opts.adapt.apply(s, c));
+    }
     if !opts.quiet {
         if let Some(s) = &survey {
             eprintln!("prior survey: {s}");
@@ -151,7 +152,7 @@ pub fn reconstruct(data: &Path, opts: &Options) -> Result<Report> {
     // is not the one this call would train.
     if surf_metrics.exists() {
         let stored = std::fs::read_to_string(surf_dir.join("config.toml")).unwrap_or_default();
-        if stored != surface_config.to_toml() {
+        if surface::SurfaceConfig::from_toml(&stored, "config.toml").ok().as_ref() != Some(&surface_config.config) {
             let note = format!(
                 "not applied: the surface in {} was finished earlier with its own configuration (its config.toml); remove that folder to train it again",
                 surf_dir.display()
@@ -202,7 +203,7 @@ const SURVEY_RAYS: usize = 4096;
 pub(crate) fn finished_prior(
     scene: &data::Scene,
     dir: &Path,
-    config: &prior::config::PriorConfig,
+    config: &stage::Layered<prior::config::PriorConfig>,
     seed: u64,
     renders: bool,
     quiet: bool,
@@ -223,8 +224,8 @@ pub(crate) fn finished_prior(
         // Kept as it is, as the surface is: say so where it was made with another
         // configuration than the one this call asks for.
         let stored = std::fs::read_to_string(dir.join("config.toml")).unwrap_or_default();
-        let same =
-            prior::config::PriorConfig::from_toml(&stored, "config.toml").is_ok_and(|c| c.same_run_as(config, scene));
+        let same = prior::config::PriorConfig::from_toml(&stored, "config.toml")
+            .is_ok_and(|c| c.same_run_as(&config.config, scene));
         if !same {
             eprintln!(
                 "prior: note: it was trained with its own configuration (its config.toml), not the one asked for now; remove {} to train it again",
@@ -242,7 +243,7 @@ pub(crate) fn finished_surface(
     scene: &data::Scene,
     frozen: Option<&prior::Prior>,
     dir: &Path,
-    config: &surface::SurfaceConfig,
+    config: &stage::Layered<surface::SurfaceConfig>,
     seed: u64,
     renders: bool,
     quiet: bool,
@@ -385,12 +386,29 @@ impl Quality {
         }
     }
 
-    /// Applies the trade-off to resolved stage configurations.
-    pub fn apply(self, prior: &mut prior::config::PriorConfig, surface: &mut surface::SurfaceConfig) {
-        let (fp, fs, res) = self.factors();
-        prior.iterations = (prior.iterations as f64 * fp).round() as usize;
-        surface.iterations = (surface.iterations as f64 * fs).round() as usize;
-        surface.mesh_resolution = surface.mesh_resolution.max(res);
+    /// Applies the trade-off to the prior's configuration (as layer `--quality NAME`).
+    pub fn apply_prior(self, prior: &mut stage::Layered<prior::config::PriorConfig>) {
+        let (fp, _, _) = self.factors();
+        prior.change(&format!("--quality {}", self.name()), |c| {
+            c.iterations = (c.iterations as f64 * fp).round() as usize;
+        });
+    }
+
+    /// Applies the trade-off to the surface's configuration (as layer `--quality NAME`).
+    pub fn apply_surface(self, surface: &mut stage::Layered<surface::SurfaceConfig>) {
+        let (_, fs, res) = self.factors();
+        surface.change(&format!("--quality {}", self.name()), |c| {
+            c.iterations = (c.iterations as f64 * fs).round() as usize;
+            c.mesh_resolution = c.mesh_resolution.max(res);
+        });
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Quality::Fast => "fast",
+            Quality::Balanced => "balanced",
+            Quality::Best => "best",
+        }
     }
 }
 

@@ -1,13 +1,8 @@
-//! Regularisers of the TensoRF tensors (DESIGN §2.1): an L1 penalty on the density
-//! components (sparsity: empty space stays empty) and total variation on the planes
-//! (smoothness, important for real indoor captures with few views per surface).
-//!
-//! Both add `weight · ∂R/∂params` into a gradient buffer laid out like the tensor's
-//! parameters and return `weight · R`.
-//! * L1: R = Σ_modes mean|plane| + mean|line| (TensoRF's `density_L1`).
-//! * TV: R = Σ_modes mean over channels of the squared differences of neighbouring plane
-//!   values along each plane axis, each direction averaged over its pairs (TensoRF's
-//!   `TVLoss` on the planes).
+//! The regulariser of the TensoRF density tensor (DESIGN §2.1): an L1 penalty on its
+//! components (sparsity: empty space stays empty), R = Σ_modes mean|plane| + mean|line|
+//! (TensoRF's `density_L1`). It adds `weight · ∂R/∂params` into a gradient buffer laid out
+//! like the tensor's parameters and returns `weight · R`. (TensoRF's total variation on the
+//! planes measured no gain at this project's budgets: docs/experiments.)
 
 use engine::encodings::tensorf_vm::MODES;
 use engine::TensorfVm;
@@ -34,46 +29,6 @@ pub fn l1(vm: &TensorfVm, weight: f32, grads: &mut [f32]) -> f32 {
                 } else {
                     0.0
                 };
-            }
-        }
-    }
-    loss as f32
-}
-
-/// Total variation of the planes; returns `weight · R`.
-pub fn tv(vm: &TensorfVm, weight: f32, grads: &mut [f32]) -> f32 {
-    if weight == 0.0 {
-        return 0.0;
-    }
-    let c = vm.components;
-    let mut loss = 0.0f64;
-    for m in 0..3 {
-        let (u, v, _) = MODES[m];
-        let (ru, rv) = (vm.res[u], vm.res[v]);
-        let off = vm.plane_offset(m);
-        let at = |j: usize, i: usize, k: usize| off + (j * ru + i) * c + k;
-        // Differences along u (pairs (i, i+1)) and along v (pairs (j, j+1)).
-        let ku = weight / ((ru - 1) * rv * c) as f32;
-        let kv = weight / (ru * (rv - 1) * c) as f32;
-        for j in 0..rv {
-            for i in 0..ru {
-                for k in 0..c {
-                    let a = at(j, i, k);
-                    if i + 1 < ru {
-                        let b = at(j, i + 1, k);
-                        let d = vm.params[b] - vm.params[a];
-                        loss += (ku * d * d) as f64;
-                        grads[b] += 2.0 * ku * d;
-                        grads[a] -= 2.0 * ku * d;
-                    }
-                    if j + 1 < rv {
-                        let b = at(j + 1, i, k);
-                        let d = vm.params[b] - vm.params[a];
-                        loss += (kv * d * d) as f64;
-                        grads[b] += 2.0 * kv * d;
-                        grads[a] -= 2.0 * kv * d;
-                    }
-                }
             }
         }
     }
@@ -112,15 +67,5 @@ mod tests {
     #[test]
     fn gradients_match_finite_differences() {
         check_reg("l1", l1);
-        check_reg("tv", tv);
-    }
-
-    #[test]
-    fn tv_is_zero_on_constant_planes() {
-        let mut vm = TensorfVm::new([4, 4, 4], 2, 0.5, 2);
-        vm.params.iter_mut().for_each(|p| *p = 0.3);
-        let mut g = vec![0.0; vm.params.len()];
-        assert_eq!(tv(&vm, 1.0, &mut g), 0.0);
-        assert!(g.iter().all(|x| *x == 0.0));
     }
 }

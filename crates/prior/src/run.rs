@@ -18,7 +18,8 @@ use std::time::Instant;
 #[derive(Debug, Clone)]
 pub struct RunOptions {
     pub out: PathBuf,
-    pub config: PriorConfig,
+    /// The configuration with the layer that set each key (written into `config.toml`).
+    pub config: stage::Layered<PriorConfig>,
     pub seed: u64,
     /// Continue from `out/checkpoint.safetensors` when it exists.
     pub resume: bool,
@@ -68,7 +69,7 @@ fn io_err(path: &Path, e: std::io::Error) -> TrainError {
 pub fn run(scene: &Scene, opts: &RunOptions) -> Result<PriorMetrics, TrainError> {
     // The trainer checks the configuration and the scene first, so a refused run leaves
     // the output folder as it was (a finished run's config.toml is not overwritten).
-    let mut trainer = Trainer::new(scene, opts.config.clone(), opts.seed)?;
+    let mut trainer = Trainer::new(scene, opts.config.config.clone(), opts.seed)?;
     geom::create_dir_all(&opts.out).map_err(|e| io_err(&opts.out, e))?;
     geom::remove_stale_temporaries(&opts.out);
     let ckpt = opts.out.join("checkpoint.safetensors");
@@ -80,8 +81,8 @@ pub fn run(scene: &Scene, opts: &RunOptions) -> Result<PriorMetrics, TrainError>
     }
     // Written once the checkpoint (if any) has been accepted, so it always describes it.
     let cfg_path = opts.out.join("config.toml");
-    geom::write_atomic(&cfg_path, opts.config.to_toml().as_bytes()).map_err(|e| io_err(&cfg_path, e))?;
-    let total = opts.config.iterations;
+    geom::write_atomic(&cfg_path, opts.config.annotated_toml().as_bytes()).map_err(|e| io_err(&cfg_path, e))?;
+    let total = opts.config.config.iterations;
     let log_path = opts.out.join("log.jsonl");
     let mut log =
         std::fs::OpenOptions::new().create(true).append(true).open(&log_path).map_err(|e| io_err(&log_path, e))?;
@@ -110,7 +111,7 @@ pub fn run(scene: &Scene, opts: &RunOptions) -> Result<PriorMetrics, TrainError>
             &[
                 ("loss", l.loss as f64),
                 ("PSNR", psnr_avg),
-                ("samples/ray", l.samples as f64 / opts.config.batch_rays as f64),
+                ("samples/ray", l.samples as f64 / opts.config.config.batch_rays as f64),
             ],
         );
         if opts.checkpoint_every > 0 && trainer.step % opts.checkpoint_every == 0 && trainer.step < total {

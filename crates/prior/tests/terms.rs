@@ -1,9 +1,9 @@
-//! The prior's extra training terms (random background, depth supervision, free space
-//! ahead of the surface) chained with
-//! the volume rendering, against central finite differences.
+//! The prior's extra training terms (learned background, depth supervision, free space
+//! ahead of the surface) chained with the volume rendering, against central finite
+//! differences.
 
 use engine::gradcheck::{check, Tolerance};
-use prior::terms::{depth_l1, depth_l1_beyond, free_space_ahead, free_space_before};
+use prior::terms::{depth_l1, free_space_before};
 use render::environment::{composite, composite_backward};
 use render::volume::{render_density, render_density_backward, RenderGrads, RenderOptions};
 use render::Rng;
@@ -62,8 +62,8 @@ fn background_and_depth_terms_match_finite_differences() {
 }
 
 #[test]
-fn free_space_ahead_matches_finite_differences() {
-    // Two rays of haze in front of one clear peak each; the third ray is left out.
+fn free_space_before_the_cut_matches_finite_differences() {
+    // Three rays of haze in front of one clear peak each; the third ray has no cut.
     let mut rng = Rng::new(5);
     let counts = [10u32, 7, 5];
     let peaks = [7usize, 4, 2];
@@ -82,21 +82,21 @@ fn free_space_ahead_matches_finite_differences() {
     let m = t.len();
     let colors = vec![0.5f32; 3 * m];
     let opts = RenderOptions { background: [0.0; 3], termination: 0.0 };
-    let on = [true, true, false];
     let (margin, weight) = (0.12f32, 0.3f32);
+    let cut = |r: usize| t[offsets[r] as usize + peaks[r]] - margin;
+    let cuts = [cut(0), cut(1), f32::NAN];
     let eval = |s: &[f32], _c: &[f32]| {
         let out = render_density(&offsets, &t, &deltas, s, &colors, &opts);
         (0..3)
             .map(|r| {
-                let mut d = vec![0.0; m];
-                let mut one = [false; 3];
-                one[r] = on[r];
-                free_space_ahead(&offsets, &t, &out.weights, (margin, 0.0), weight, &one, &mut d) as f32
+                let mut one = [f32::NAN; 3];
+                one[r] = cuts[r];
+                free_space_before(&offsets, &t, &out.weights, &one, weight, &mut vec![0.0; m]) as f32
             })
             .collect::<Vec<f32>>()
     };
     let report = check(
-        "free space ahead",
+        "free space before the cut",
         &sigma,
         &colors,
         eval,
@@ -104,7 +104,7 @@ fn free_space_ahead_matches_finite_differences() {
             let out = render_density(&offsets, &t, &deltas, s, c, &opts);
             let mut d_w = vec![0.0f32; m];
             let mut scaled = vec![0.0f32; m];
-            free_space_ahead(&offsets, &t, &out.weights, (margin, 0.0), weight, &on, &mut d_w);
+            free_space_before(&offsets, &t, &out.weights, &cuts, weight, &mut d_w);
             for ray in 0..3 {
                 for i in offsets[ray] as usize..offsets[ray + 1] as usize {
                     scaled[i] = d_w[i] * r[ray];
@@ -119,11 +119,11 @@ fn free_space_ahead_matches_finite_differences() {
     .unwrap();
     assert!(report.checked >= m);
     // The loss is the opacity gathered ahead of the cut: zero with nothing there, and the
-    // samples at or behind the cut get no gradient.
+    // samples at or behind the cut, and the ray without one, get no gradient.
     let out = render_density(&offsets, &t, &deltas, &sigma, &colors, &opts);
     let mut d_w = vec![0.0f32; m];
-    let loss = free_space_ahead(&offsets, &t, &out.weights, (margin, 0.0), 1.0, &[], &mut d_w);
-    let ahead: f64 = (0..3)
+    let loss = free_space_before(&offsets, &t, &out.weights, &cuts, 1.0, &mut d_w);
+    let ahead: f64 = (0..2)
         .map(|r| {
             let (a, p) = (offsets[r] as usize, offsets[r] as usize + peaks[r]);
             (a..p).filter(|&i| t[i] < t[p] - margin).map(|i| out.weights[i] as f64).sum::<f64>()
@@ -133,51 +133,7 @@ fn free_space_ahead_matches_finite_differences() {
     let first_behind = offsets[0] as usize + peaks[0] - 2; // t = t_peak − 0.10 ≥ the cut
     assert_eq!(d_w[first_behind], 0.0);
     assert_eq!(d_w[offsets[0] as usize], 1.0);
+    assert!(d_w[offsets[2] as usize..].iter().all(|g| *g == 0.0), "no cut, no carving");
     let empty = vec![0.0f32; m];
-    assert_eq!(free_space_ahead(&offsets, &t, &empty, (margin, 0.0), 1.0, &[], &mut vec![0.0; m]), 0.0);
-    // A peak below `min_peak` is not a settled surface: its ray is left alone.
-    let peaks_w: Vec<f32> = (0..3).map(|r| out.weights[offsets[r] as usize + peaks[r]]).collect();
-    let above = peaks_w.iter().cloned().fold(0.0f32, f32::max) + 1e-3;
-    let mut d_none = vec![0.0f32; m];
-    assert_eq!(free_space_ahead(&offsets, &t, &out.weights, (margin, above), 1.0, &[], &mut d_none), 0.0);
-    assert!(d_none.iter().all(|g| *g == 0.0));
-    let lowest = peaks_w.iter().cloned().fold(f32::INFINITY, f32::min);
-    let mut d_all = vec![0.0f32; m];
-    let same = free_space_ahead(&offsets, &t, &out.weights, (margin, lowest), 1.0, &[], &mut d_all);
-    assert!((same - loss).abs() < 1e-9 && d_all == d_w, "a min_peak at the lowest peak keeps every ray");
-    // Given cuts (the plane sweep's) at the peaks less the margin, the term is the same;
-    // a NaN cut leaves its ray alone, and the gradient is `weight` ahead of the cut only.
-    let cuts: Vec<f32> = (0..3).map(|r| t[offsets[r] as usize + peaks[r]] - margin).collect();
-    let mut d_cut = vec![0.0f32; m];
-    let given = free_space_before(&offsets, &t, &out.weights, &cuts, 1.0, &mut d_cut);
-    assert!((given - loss).abs() < 1e-9 && d_cut == d_w, "{given} vs {loss}");
-    let mut d_two = vec![0.0f32; m];
-    let two = free_space_before(&offsets, &t, &out.weights, &[f32::NAN, cuts[1], cuts[2]], 2.0, &mut d_two);
-    let ray0: f64 = (0..offsets[1] as usize).map(|i| d_w[i] as f64 * out.weights[i] as f64).sum();
-    assert!((two - 2.0 * (loss - ray0)).abs() < 1e-6, "{two} vs {}", 2.0 * (loss - ray0));
-    assert!(d_two[..offsets[1] as usize].iter().all(|g| *g == 0.0));
-    assert!(d_two[offsets[1] as usize..].iter().zip(&d_w[offsets[1] as usize..]).all(|(a, b)| *a == 2.0 * b));
-}
-
-/// The stereo depth's L1 with a dead band: no pull within the band, the L1's pull beyond
-/// it, and its loss the central differences' integral.
-#[test]
-fn depth_beyond_a_band_pulls_only_outside_it() {
-    let targets = [Some(1.0f32), Some(1.0), Some(1.0), None];
-    let depth = [1.05f32, 1.3, 0.6, 5.0];
-    let (l, g) = depth_l1_beyond(&depth, &targets, 0.1, 2.0);
-    assert_eq!(g, vec![0.0, 2.0, -2.0, 0.0]);
-    assert!((l - 2.0 * (0.2 + 0.3)).abs() < 1e-5, "{l}");
-    for r in 0..4 {
-        let h = 1e-3f32;
-        let at = |x: f32| {
-            let mut d = depth;
-            d[r] = x;
-            depth_l1_beyond(&d, &targets, 0.1, 2.0).0
-        };
-        let fd = (at(depth[r] + h) - at(depth[r] - h)) / (2.0 * h as f64);
-        assert!((fd - g[r] as f64).abs() < 1e-2, "ray {r}: {fd} vs {}", g[r]);
-    }
-    // With no band it is the plain L1.
-    assert_eq!(depth_l1_beyond(&depth, &targets, 0.0, 2.0), depth_l1(&depth, &targets, 2.0));
+    assert_eq!(free_space_before(&offsets, &t, &empty, &cuts, 1.0, &mut vec![0.0; m]), 0.0);
 }

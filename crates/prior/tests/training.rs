@@ -1,7 +1,7 @@
 //! The prior's training on a tiny built-in scene: the loss falls, held-out PSNR beats the
 //! first steps', and a run resumed from its checkpoint continues where it stopped.
 
-use prior::config::{FreeSpaceCut, Preset, PriorConfig};
+use prior::config::{Preset, PriorConfig};
 use prior::train::Trainer;
 use render::BackgroundModel;
 
@@ -86,44 +86,14 @@ fn depth_error_quantile(t: &Trainer, scene: &data::Scene, q: f64) -> f64 {
     err.get((q * err.len() as f64) as usize).copied().unwrap_or(f64::INFINITY)
 }
 
-/// The free space ahead of the textured rays' surfaces (`free_space_weight`): nothing before
-/// `free_space_from`, a positive term after it, and the rendered depth ends closer to the
-/// truth than without it (the haze in front of the room's plain walls is carved away).
-#[test]
-fn free_space_ahead_of_textured_surfaces_clears_the_haze() {
-    let scene = tiny_room();
-    let peak = |w: f32| PriorConfig {
-        free_space_weight: w,
-        free_space_cut: FreeSpaceCut::Peak,
-        free_space_margin: 0.05,
-        ..tiny_config(150)
-    };
-    let run = |w: f32| train_for_depth(&scene, peak(w));
-    let (logs, with) = run(1.0);
-    let c = tiny_config(150);
-    let from = c.step_at(c.free_space_from);
-    assert!(logs[..from].iter().all(|l| l.free_space == 0.0), "off before free_space_from");
-    assert!(logs[from..].iter().all(|l| l.free_space > 0.0), "on after it");
-    let (off, without) = run(0.0);
-    assert!(off.iter().all(|l| l.free_space == 0.0));
-    println!("median depth error {with:.3} m with the free-space term, {without:.3} m without");
-    assert!(with < 0.8 * without, "the free-space term clears the haze: {with} vs {without}");
-    let mut bad = tiny_config(10);
-    bad.free_space_weight = -1.0;
-    assert!(bad.validate().unwrap_err().contains("free_space_weight"));
-    bad.free_space_weight = 1.0;
-    bad.free_space_from = 1.5;
-    assert!(bad.validate().unwrap_err().contains("free_space_from"));
-}
-
-/// The free-space term with the plane sweep's cut (the indoor preset's): on a room seen
-/// sharply enough for the sweep to answer, the haze goes as with the cut at the largest
-/// weight, and the sweep gives some of the textured rays a cut at every step it is on.
+/// The free-space term (the indoor preset's): nothing before `free_space_from`; after it,
+/// on a room seen sharply enough for the plane sweep to answer, the sweep gives some of
+/// the textured rays a cut at every step and the haze in front of the plain walls goes.
 #[test]
 fn free_space_up_to_the_stereo_depth_clears_the_haze() {
     let scene = sweepable_room();
     let preset = PriorConfig::preset(Preset::Indoor);
-    assert_eq!((preset.free_space_weight, preset.free_space_cut), (1.0, FreeSpaceCut::Stereo));
+    assert_eq!(preset.free_space_weight, 1.0);
     let c = |w: f32| PriorConfig { free_space_weight: w, ..sweep_config(200) };
     let (logs, with) = train_for_depth(&scene, c(1.0));
     let from = c(1.0).step_at(c(1.0).free_space_from);
@@ -139,35 +109,12 @@ fn free_space_up_to_the_stereo_depth_clears_the_haze() {
     let mut bad = c(1.0);
     bad.free_space_min_ncc = 1.5;
     assert!(bad.validate().unwrap_err().contains("free_space_min_ncc"));
-}
-
-/// The sweep's depth as a target (`stereo_depth_weight`): on the rays the sweep answers,
-/// from `free_space_from` on, and nowhere else; it puts the furniture the carving alone
-/// leaves painted on the walls behind it where it stands, which shows in the large depth
-/// errors (the 90th percentile over a view).
-#[test]
-fn the_stereo_depth_puts_the_surfaces_where_the_sweep_sees_them() {
-    let scene = sweepable_room();
-    let c = |w: f32| PriorConfig { stereo_depth_weight: w, ..sweep_config(200) };
-    let run = |w: f32| {
-        let (logs, t) = train(&scene, c(w));
-        (logs, [0.5, 0.9].map(|q| depth_error_quantile(&t, &scene, q)))
-    };
-    let (logs, with) = run(2.5);
-    let from = c(2.5).step_at(c(2.5).free_space_from);
-    assert!(logs[..from].iter().all(|l| l.depth_rays == 0 && l.depth == 0.0), "off before free_space_from");
-    assert!(logs[from..].iter().all(|l| l.depth_rays == l.stereo_rays && l.depth_rays > 0), "on every answered ray");
-    let (off, without) = run(0.0);
-    assert!(off.iter().all(|l| l.depth_rays == 0));
-    println!(
-        "depth error median / 90th percentile: {:.3} / {:.3} m with the sweep's depth, {:.3} / {:.3} m without",
-        with[0], with[1], without[0], without[1]
-    );
-    assert!(with[1] < 0.9 * without[1], "the large errors shrink: {with:?} vs {without:?}");
-    assert!(with[0] < 1.1 * without[0], "the median does not grow: {with:?} vs {without:?}");
-    let mut bad = c(2.5);
-    bad.free_space_weight = 0.0;
-    assert!(bad.validate().unwrap_err().contains("stereo_depth_weight"));
+    bad.free_space_min_ncc = 0.7;
+    bad.free_space_weight = -1.0;
+    assert!(bad.validate().unwrap_err().contains("free_space_weight"));
+    bad.free_space_weight = 1.0;
+    bad.free_space_from = 1.5;
+    assert!(bad.validate().unwrap_err().contains("free_space_from"));
 }
 
 #[test]
@@ -281,27 +228,6 @@ fn depth_supervision_pins_the_depth() {
     println!("depth term {a:.4} → {b:.4}; median depth error {with:.3} m with, {without:.3} m without");
     assert!(b < 0.5 * a, "the depth term falls: {a} → {b}");
     assert!(with < 0.5 * without, "depth supervision pins the depth: {with} vs {without}");
-}
-
-/// The distortion loss restricted to textured pixels: none of it where no pixel is that
-/// textured, all of it with no threshold, and in between with a threshold the room's
-/// texture crosses (its plain walls below, the objects' edges above).
-#[test]
-fn distortion_applies_only_to_textured_rays() {
-    let scene = tiny_room();
-    let distortion_after = |min_texture: f32| {
-        let mut c = tiny_config(30);
-        c.distortion_weight = 0.01;
-        c.distortion_min_texture = min_texture;
-        let mut t = Trainer::new(&scene, c, 4).unwrap();
-        (0..30).map(|_| t.train_step().unwrap().distortion).last().unwrap()
-    };
-    let (all, some, none) = (distortion_after(0.0), distortion_after(0.01), distortion_after(2.0));
-    assert_eq!(none, 0.0, "no pixel has a grey-level deviation of 2");
-    assert!(all > 0.0 && some > 0.0 && some < all, "all rays {all}, textured ones {some}");
-    let mut c = tiny_config(30);
-    c.distortion_min_texture = -1.0;
-    assert!(c.validate().unwrap_err().contains("distortion_min_texture"));
 }
 
 /// The object scene's images have no alpha channel and show a sky behind the ground: with

@@ -6,10 +6,7 @@
 //!   K1 = 0.01, K2 = 0.03, over the "valid" region (windows fully inside the image), the
 //!   mean over pixels and channels; the formulation of the reference code NeRF papers
 //!   report (MipNeRF's `compute_ssim`, copied into TensoRF), including its clamping of
-//!   negative variances;
-//! * [`distortion`]: the distortion loss of Mip-NeRF 360 on the rendering weights, which
-//!   pulls each ray's weight into one compact interval and so removes the semi-transparent
-//!   fog a grid field grows in empty space early in training.
+//!   negative variances.
 
 use crate::error::RenderError;
 
@@ -149,47 +146,6 @@ fn filter_valid(src: &[f64], w: usize, h: usize, k: &[f64; SSIM_WINDOW]) -> Vec<
     out
 }
 
-/// The distortion loss of Mip-NeRF 360 (Barron et al. 2022, Eq. 15) for each ray of a
-/// batch, summed over the rays: with weights w_i on intervals of midpoint m_i and length δ_i,
-///
-///   L = Σ_i Σ_j w_i w_j |m_i − m_j| + ⅓ Σ_i w_i² δ_i.
-///
-/// Along a ray the midpoints are sorted, so with W_<i = Σ_{j<i} w_j and S_<i = Σ_{j<i} w_j m_j
-/// the double sum is 2 Σ_i w_i (m_i W_<i − S_<i), and its gradient
-/// ∂/∂w_k = 2 [m_k W_<k − S_<k + S_>k − m_k W_>k] + ⅔ w_k δ_k: both O(samples).
-/// Returns the summed loss times `weight`, and writes `weight`·∂L/∂w_i into `grad` (added).
-pub fn distortion(
-    offsets: &[u32],
-    mids: &[f32],
-    deltas: &[f32],
-    weights: &[f32],
-    weight: f32,
-    grad: &mut [f32],
-) -> f64 {
-    assert_eq!(mids.len(), weights.len(), "one midpoint per weight");
-    assert_eq!(deltas.len(), weights.len(), "one interval per weight");
-    assert_eq!(grad.len(), weights.len(), "one gradient per weight");
-    let mut total = 0.0f64;
-    for r in 0..offsets.len().saturating_sub(1) {
-        let (a, b) = (offsets[r] as usize, offsets[r + 1] as usize);
-        let (w, m, d) = (&weights[a..b], &mids[a..b], &deltas[a..b]);
-        let (w_all, s_all): (f64, f64) =
-            w.iter().zip(m).fold((0.0, 0.0), |(ws, ss), (&wi, &mi)| (ws + wi as f64, ss + (wi * mi) as f64));
-        let (mut w_lo, mut s_lo) = (0.0f64, 0.0f64);
-        let mut loss = 0.0f64;
-        for i in 0..w.len() {
-            let (wi, mi, di) = (w[i] as f64, m[i] as f64, d[i] as f64);
-            let (w_hi, s_hi) = (w_all - w_lo - wi, s_all - s_lo - wi * mi);
-            loss += 2.0 * wi * (mi * w_lo - s_lo) + wi * wi * di / 3.0;
-            grad[a + i] += (weight as f64 * (2.0 * (mi * w_lo - s_lo + s_hi - mi * w_hi) + 2.0 * wi * di / 3.0)) as f32;
-            w_lo += wi;
-            s_lo += wi * mi;
-        }
-        total += loss;
-    }
-    total * weight as f64
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -235,55 +191,6 @@ mod tests {
             |p, _| vec![l1(p, &target).value],
             |p, _, r| (l1(p, &target).grad.iter().map(|g| g * r[0]).collect(), vec![]),
             tol,
-        )
-        .unwrap();
-    }
-
-    #[test]
-    fn distortion_matches_the_double_sum_and_finite_differences() {
-        let mut rng = Rng::new(7);
-        let offsets = [0u32, 5, 5, 12];
-        let n = 12;
-        let deltas: Vec<f32> = (0..n).map(|_| rng.range(0.01, 0.1)).collect();
-        let mut mids = vec![0.0f32; n];
-        for r in 0..3 {
-            let mut t = rng.range(0.0, 0.2);
-            for i in offsets[r] as usize..offsets[r + 1] as usize {
-                t += deltas[i] + rng.range(0.0, 0.3); // gaps: skipped empty space
-                mids[i] = t;
-            }
-        }
-        let w: Vec<f32> = (0..n).map(|_| rng.range(0.0, 0.3)).collect();
-        let mut g = vec![0.0; n];
-        let fast = distortion(&offsets, &mids, &deltas, &w, 1.0, &mut g);
-        let mut direct = 0.0f64;
-        for r in 0..3 {
-            let idx = offsets[r] as usize..offsets[r + 1] as usize;
-            for i in idx.clone() {
-                for j in idx.clone() {
-                    direct += (w[i] * w[j] * (mids[i] - mids[j]).abs()) as f64;
-                }
-                direct += (w[i] * w[i] * deltas[i]) as f64 / 3.0;
-            }
-        }
-        assert!((fast - direct).abs() < 1e-5 * direct.max(1.0), "{fast} vs {direct}");
-        // A single delta-like peak has only its own interval term; spreading the same weight
-        // over two far intervals costs more.
-        let mut g2 = vec![0.0; 2];
-        let one = distortion(&[0, 1], &[1.0], &[0.1], &[1.0], 1.0, &mut g2[..1]);
-        let two = distortion(&[0, 2], &[1.0, 2.0], &[0.1, 0.1], &[0.5, 0.5], 1.0, &mut g2);
-        assert!(two > one);
-        check(
-            "distortion",
-            &w,
-            &[],
-            |p, _| vec![distortion(&offsets, &mids, &deltas, p, 0.7, &mut vec![0.0; n]) as f32],
-            |p, _, r| {
-                let mut g = vec![0.0; n];
-                distortion(&offsets, &mids, &deltas, p, 0.7, &mut g);
-                (g.iter().map(|v| v * r[0]).collect(), vec![])
-            },
-            Tolerance { max_params: n, ..Default::default() },
         )
         .unwrap();
     }

@@ -2,29 +2,35 @@
 
 use serde::{Deserialize, Serialize};
 
+/// Every key has a default (the indoor preset's value, [`SurfaceConfig::default`]), so a
+/// configuration file need only hold the keys it changes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct SurfaceConfig {
     /// The SDF network: "grid" (hash grid + small MLP, the default) or "neus-mlp" (the
     /// paper's 8×256 MLP).
-    #[serde(default)]
     pub field: crate::field::FieldKind,
+    /// Hash-grid rows per level as a power of two (the `grid` field's size: 2^16 rows of
+    /// 2 features per level keep one level's table in a 1 MiB L2 cache; larger tables hold
+    /// finer detail in big scenes at a slower step).
+    pub grid_log2_size: u32,
+    /// Training steps.
     pub iterations: usize,
+    /// Rays per step.
     pub batch_rays: usize,
     /// Stratified sections per ray (the SDF is evaluated at sections + 1 points).
     pub sections: usize,
     /// Points added per ray by hierarchical up-sampling (0: none).
-    #[serde(default)]
     pub fine_samples: usize,
     /// What places the fine points: the SDF's rendering weights at a fixed s ("sdf", NeuS)
     /// or the prior's ("prior"; without a prior, the SDF's).
-    #[serde(default)]
     pub fine_sampler: FineSampler,
+    /// Adam learning rates of the hash grid and of the MLPs.
     pub lr_grid: f32,
     pub lr_mlp: f32,
     /// Learning rate of ln s.
     pub lr_s: f32,
-    /// Warm-up as a fraction of the run, then cosine decay to `lr_min_factor`.
+    /// Warm-up as a fraction of the run, then cosine decay to `lr_min_factor` of the rates.
     pub warmup: f64,
     pub lr_min_factor: f32,
     /// Hash-grid levels active at the start; all are active from `coarse_to_fine_until`
@@ -45,11 +51,9 @@ pub struct SurfaceConfig {
     /// only: a room's distance field bends sharply on its medial axis, far from any wall,
     /// and penalising that resists the walls moving out to the corners (measured in
     /// BENCHMARKS.md).
-    #[serde(default)]
     pub lambda_curvature: f32,
     /// The curvature weight falls linearly to 0 at this fraction of the run (0: constant),
     /// as the finer grid levels that carry edges come in.
-    #[serde(default)]
     pub curvature_until: f64,
     /// L_σ supervises a sample where the prior's alpha at its own march step is above
     /// `sigma_occupied_alpha` (weight 1) or below `sigma_empty_alpha` (weight 0.5).
@@ -62,13 +66,10 @@ pub struct SurfaceConfig {
     pub mesh_resolution: usize,
     /// Floor of the inverse deviation s, growing log-linearly from the initial s to this
     /// value over the run (0: no floor, s is only learned).
-    #[serde(default)]
     pub s_floor_final: f32,
     /// Weight of the free-space hinge at the training cameras (0: off): the SDF at each
     /// camera centre is held above `camera_free_space_margin` (normalised units).
-    #[serde(default)]
     pub camera_free_space: f32,
-    #[serde(default = "default_camera_margin")]
     pub camera_free_space_margin: f32,
     /// What rays that leave the box unstopped see: `"fixed"` (the default: the colour RGBA
     /// images were composited on), `"auto"` (learned for a scene seen from
@@ -77,27 +78,64 @@ pub struct SurfaceConfig {
     /// `"learned"` (spherical harmonics of the ray direction, `render::environment`,
     /// started from the prior's when it learned one). Off by default: on the cow scene the
     /// surface learning it lost the ground and the cow (F 0.107 against 0.666).
-    #[serde(default)]
     pub background: render::BackgroundModel,
     /// Degree of the learned background's spherical harmonics (0: one colour; at most 3).
-    #[serde(default = "default_background_degree")]
     pub background_degree: usize,
     /// Multi-view consistency (paper §3.2): rays from source views towards each reference
     /// ray's surface crossing join the batch when the visibility check passes.
-    #[serde(default)]
     pub multiview: MultiviewConfig,
     /// Depth consistency (paper §3.3).
-    #[serde(default)]
     pub depth: crate::depth::DepthConfig,
-    #[serde(default)]
     pub sensor_depth: SensorDepthConfig,
     /// `+mono`: monocular depth and normal cues.
-    #[serde(default)]
     pub mono: crate::mono::MonoConfig,
     /// Points the plane sweep through the photographs finds, held on the zero level
     /// (off by default; `sweep`).
-    #[serde(default)]
     pub sweep_points: crate::sweep::SweepPointsConfig,
+}
+
+impl Default for SurfaceConfig {
+    /// The indoor preset: rooms seen from inside (an inverted-sphere start, free space at
+    /// the cameras), sized for minutes on a laptop CPU; schedules are fractions of the run.
+    fn default() -> Self {
+        SurfaceConfig {
+            field: crate::field::FieldKind::Grid,
+            grid_log2_size: engine::encodings::hash_grid::HashGridConfig::default().log2_table_size,
+            iterations: 2000,
+            batch_rays: 1024,
+            sections: 64,
+            fine_samples: 0,
+            fine_sampler: FineSampler::Sdf,
+            lr_grid: 0.01,
+            lr_mlp: 0.001,
+            lr_s: 0.005,
+            warmup: 0.02,
+            lr_min_factor: 0.05,
+            initial_levels: 4,
+            coarse_to_fine_until: 0.5,
+            lambda_sigma: 0.3,
+            lambda_color: 0.1,
+            prior_final_factor: 0.1,
+            lambda_eikonal: 0.2,
+            lambda_curvature: 1e-3,
+            curvature_until: 0.5,
+            sigma_occupied_alpha: 0.5,
+            sigma_empty_alpha: 0.01,
+            init_radius: 0.9,
+            inverted: true,
+            mesh_resolution: 256,
+            s_floor_final: 800.0,
+            camera_free_space: 0.1,
+            camera_free_space_margin: default_camera_margin(),
+            background: render::BackgroundModel::Fixed,
+            background_degree: default_background_degree(),
+            multiview: MultiviewConfig::default(),
+            depth: crate::depth::DepthConfig::default(),
+            sensor_depth: SensorDepthConfig::default(),
+            mono: crate::mono::MonoConfig::default(),
+            sweep_points: crate::sweep::SweepPointsConfig::default(),
+        }
+    }
 }
 
 /// What places the hierarchical (fine) points along each ray.
@@ -218,19 +256,48 @@ impl std::str::FromStr for Preset {
     }
 }
 
+impl Preset {
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Indoor => "indoor",
+            Preset::Object => "object",
+        }
+    }
+}
+
 impl SurfaceConfig {
+    /// The preset's configuration: its overlay (`presets/NAME.toml`) on the defaults.
     pub fn preset(p: Preset) -> Self {
-        let text = match p {
-            Preset::Indoor => include_str!("../presets/indoor.toml"),
-            Preset::Object => include_str!("../presets/object.toml"),
-        };
-        Self::from_toml(text, "built-in preset").expect("built-in presets parse")
+        Self::layered(p).config
     }
 
+    /// The preset as the first layers of a configuration, each key remembering its layer.
+    pub fn layered(p: Preset) -> stage::Layered<SurfaceConfig> {
+        let mut l = stage::Layered::new(SurfaceConfig::default());
+        if p == Preset::Object {
+            l.overlay("preset object", include_str!("../presets/object.toml")).expect("built-in presets parse");
+        }
+        l
+    }
+
+    /// A configuration file (`what` names it in messages) as layers: its `base` preset
+    /// (`fallback` when it names none), then its keys. Checked.
+    pub fn layered_file(text: &str, what: &str, fallback: Preset) -> Result<stage::Layered<SurfaceConfig>, String> {
+        let (base, table) = stage::layers::split_base(text, what)?;
+        let preset = match base {
+            Some(b) => b.parse().map_err(|e| format!("{what}: {e}"))?,
+            None => fallback,
+        };
+        let mut l = Self::layered(preset);
+        l.overlay_table(&format!("file {what}"), table)?;
+        l.config.validate().map_err(|e| format!("{what}: {e}"))?;
+        Ok(l)
+    }
+
+    /// A configuration from TOML: a whole one (a run's `config.toml`), or the keys that
+    /// differ from its `base` preset (the indoor defaults when it names none). Checked.
     pub fn from_toml(text: &str, what: &str) -> Result<Self, String> {
-        let c: SurfaceConfig = toml::from_str(text).map_err(|e| format!("{what}: {e}"))?;
-        c.validate().map_err(|e| format!("{what}: {e}"))?;
-        Ok(c)
+        Ok(Self::layered_file(text, what, Preset::Indoor)?.config)
     }
 
     pub fn to_toml(&self) -> String {
@@ -305,6 +372,13 @@ impl SurfaceConfig {
         }
         self.mono.validate()?;
         self.sweep_points.validate()?;
+        if !(10..=24).contains(&self.grid_log2_size) {
+            return Err(format!(
+                "grid_log2_size is a power of two of the hash table's rows per level, 10–24 (2^24 rows of 2 features \
+                 are 128 MiB a level), got {}",
+                self.grid_log2_size
+            ));
+        }
         if self.mesh_resolution < 8 {
             return Err("mesh_resolution must be at least 8".into());
         }

@@ -104,7 +104,8 @@ pub fn load_model(path: &Path) -> Result<(SdfField, Normalization), TrainError> 
 #[derive(Debug, Clone)]
 pub struct RunOptions {
     pub out: PathBuf,
-    pub config: SurfaceConfig,
+    /// The configuration with the layer that set each key (written into `config.toml`).
+    pub config: stage::Layered<SurfaceConfig>,
     pub seed: u64,
     pub resume: bool,
     pub checkpoint_every: usize,
@@ -137,8 +138,8 @@ pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Re
     // The trainer checks the configuration, the scene and the prior first, so a refused run
     // leaves the output folder as it was (a finished run's config.toml is not overwritten).
     let setup = Instant::now();
-    let mut trainer = Trainer::new(scene, opts.config.clone(), prior, opts.seed)?;
-    if opts.config.sweep_points.weight > 0.0 && !opts.quiet {
+    let mut trainer = Trainer::new(scene, opts.config.config.clone(), prior, opts.seed)?;
+    if opts.config.config.sweep_points.weight > 0.0 && !opts.quiet {
         eprintln!(
             "surface: {} sweep points held on the zero level (plane sweep over {} training frames, {:.1} s)",
             trainer.sweep_point_count(),
@@ -154,11 +155,11 @@ pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Re
     }
     // Written once the checkpoint (if any) has been accepted, so it always describes it.
     let cfg_path = opts.out.join("config.toml");
-    geom::write_atomic(&cfg_path, opts.config.to_toml().as_bytes()).map_err(|e| io_err(&cfg_path, e))?;
+    geom::write_atomic(&cfg_path, opts.config.annotated_toml().as_bytes()).map_err(|e| io_err(&cfg_path, e))?;
     let log_path = opts.out.join("log.jsonl");
     let mut log =
         std::fs::OpenOptions::new().create(true).append(true).open(&log_path).map_err(|e| io_err(&log_path, e))?;
-    let total = opts.config.iterations;
+    let total = opts.config.config.iterations;
     let mut bar = Progress::new("surface", total, trainer.step, "rays");
     if opts.quiet {
         bar = bar.quiet();
@@ -200,7 +201,7 @@ pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Re
     let model = opts.out.join("model.safetensors");
     save_model(&trainer.field, &scene.normalization, &model)?;
     let heldout_psnr = evaluate(scene, &trainer, opts)?;
-    let m = trainer.mesh(opts.config.mesh_resolution, true).map_err(|e| TrainError::Invalid(e.to_string()))?;
+    let m = trainer.mesh(opts.config.config.mesh_resolution, true).map_err(|e| TrainError::Invalid(e.to_string()))?;
     let mesh_path = opts.out.join("mesh.ply");
     geom::ply::write(&mesh_path, &m).map_err(|e| TrainError::Invalid(e.to_string()))?;
     let metrics = SurfaceMetrics {

@@ -47,7 +47,7 @@ pub fn run(args: AblateArgs) -> Result<()> {
         anyhow::bail!("{}: no ground-truth mesh (give one with --gt)", gt.display());
     }
     let mut surf = match &args.config {
-        Some(p) => read_surface_config(p)?,
+        Some(p) => read_surface_config(p, preset)?.config,
         None => surface::SurfaceConfig::preset(preset.surface()),
     };
     if let Some(n) = args.budget {

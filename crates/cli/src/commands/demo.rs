@@ -26,8 +26,8 @@ pub fn run(args: DemoArgs) -> Result<()> {
     }
     let mut opts = pipeline::Options {
         out: out.clone(),
-        prior: prior::config::PriorConfig::preset(prior::config::Preset::Indoor),
-        surface: surface::SurfaceConfig::preset(surface::Preset::Indoor),
+        prior: prior::config::PriorConfig::layered(prior::config::Preset::Indoor),
+        surface: surface::SurfaceConfig::layered(surface::Preset::Indoor),
         gt: Some(scene_dir.join("mesh_gt.ply")),
         protocol: "neural-rgbd".parse()?,
         downscale: 1,
@@ -35,7 +35,9 @@ pub fn run(args: DemoArgs) -> Result<()> {
         quiet: false,
         adapt: pipeline::Adapt::AUTO,
     };
-    pipeline::Quality::from(quality).apply(&mut opts.prior, &mut opts.surface);
+    let quality = pipeline::Quality::from(quality);
+    quality.apply_prior(&mut opts.prior);
+    quality.apply_surface(&mut opts.surface);
     let report = pipeline::reconstruct(&scene_dir, &opts)?;
     println!("{report}");
     println!("total {:.0} s; figures in {}", t.elapsed().as_secs_f64(), out.join("metrics.json").display());

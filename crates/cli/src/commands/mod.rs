@@ -135,16 +135,19 @@ pub fn load_prior(path: &Path) -> Result<::prior::Prior> {
     ::prior::Prior::load(&file).with_context(|| format!("loading {}", file.display()))
 }
 
-/// A prior configuration file (the TOML a run folder's `config.toml` holds).
-pub fn read_prior_config(path: &Path) -> Result<::prior::config::PriorConfig> {
+/// A prior configuration file: the keys that differ from its `base` preset (`fallback`
+/// when it names none; a run folder's whole `config.toml` works too), as layers.
+pub fn read_prior_config(path: &Path, fallback: Preset) -> Result<stage::Layered<::prior::config::PriorConfig>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    Ok(::prior::config::PriorConfig::from_toml(&text, &path.display().to_string())?)
+    Ok(::prior::config::PriorConfig::layered_file(&text, &path.display().to_string(), fallback.prior())?)
 }
 
-/// A surface configuration file (the TOML a run folder's `config.toml` holds).
-pub fn read_surface_config(path: &Path) -> Result<::surface::SurfaceConfig> {
+/// A surface configuration file: the keys that differ from its `base` preset (`fallback`
+/// when it names none; a run folder's whole `config.toml` works too), as layers.
+pub fn read_surface_config(path: &Path, fallback: Preset) -> Result<stage::Layered<::surface::SurfaceConfig>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    ::surface::SurfaceConfig::from_toml(&text, &path.display().to_string()).map_err(anyhow::Error::msg)
+    ::surface::SurfaceConfig::layered_file(&text, &path.display().to_string(), fallback.surface())
+        .map_err(anyhow::Error::msg)
 }
 
 #[cfg(test)]
@@ -159,9 +162,9 @@ mod tests {
             let path = entry.unwrap().path();
             let name = path.file_name().unwrap().to_string_lossy().to_string();
             if name.starts_with("prior-") {
-                super::read_prior_config(&path).unwrap();
+                super::read_prior_config(&path, super::Preset::Indoor).unwrap();
             } else if name.starts_with("surface-") {
-                super::read_surface_config(&path).unwrap();
+                super::read_surface_config(&path, super::Preset::Indoor).unwrap();
             } else {
                 panic!("{name}: configs/ files are named prior-*.toml or surface-*.toml");
             }
@@ -175,10 +178,13 @@ mod tests {
     #[test]
     fn trusted_prior_file_is_the_indoor_preset_trusting_the_prior() {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/surface-trusted-prior.toml");
-        let file = super::read_surface_config(&path).unwrap();
+        // Its `base` is the indoor preset whatever the command's preset.
+        let file = super::read_surface_config(&path, super::Preset::Object).unwrap();
         let mut c = ::surface::SurfaceConfig::preset(::surface::Preset::Indoor);
         c.trust_prior();
-        assert_eq!(file.to_toml(), c.to_toml());
+        assert_eq!(file.config.to_toml(), c.to_toml());
+        assert_eq!(file.origin("lambda_sigma"), format!("file {}", path.display()));
+        assert_eq!(file.origin("iterations"), "default");
     }
 
     /// The fixed sets take the spellings the library's parsers take.

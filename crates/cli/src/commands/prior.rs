@@ -13,7 +13,7 @@ pub struct PriorArgs {
     out: PathBuf,
     #[command(flatten)]
     preset: PresetArg,
-    /// A full configuration file (TOML, every field; see crates/prior/presets) used instead of the preset.
+    /// A configuration file (TOML): the keys that differ from its `base` preset, or from the preset (configs/ has examples; a run's config.toml lists every key).
     #[arg(long)]
     config: Option<PathBuf>,
     #[command(flatten)]
@@ -26,16 +26,16 @@ pub struct PriorArgs {
 pub fn run(args: PriorArgs) -> Result<()> {
     let StageData { data: path, downscale, seed } = args.stage;
     let scene = data::load(&path, &data::LoadOptions { downscale, ..Default::default() })?;
-    let preset = args.preset.or_scene(&scene).prior();
+    let preset = args.preset.or_scene(&scene);
     let mut config = match &args.config {
-        Some(f) => read_prior_config(f)?,
-        None => prior::config::PriorConfig::preset(preset),
+        Some(f) => read_prior_config(f, preset)?,
+        None => prior::config::PriorConfig::layered(preset.prior()),
     };
     if let Some(n) = args.training.iters {
-        config.iterations = n;
+        config.change("--iters", |c| c.iterations = n);
     }
     if let Some(b) = args.training.batch {
-        config.batch_rays = b;
+        config.change("--batch", |c| c.batch_rays = b);
     }
     let opts = prior::run::RunOptions {
         out: args.out.clone(),

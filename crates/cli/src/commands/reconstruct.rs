@@ -31,10 +31,10 @@ pub struct ReconstructArgs {
     /// Marching-cubes resolution (points along the longest side) [default: 256, more with --quality].
     #[arg(long)]
     mesh_res: Option<usize>,
-    /// Prior configuration file (TOML, as in a prior run's config.toml) instead of the preset; --quality does not scale it.
+    /// Prior configuration file (TOML): the keys that differ from its `base` preset, or from the preset; --quality does not scale it.
     #[arg(long)]
     prior_config: Option<PathBuf>,
-    /// Surface configuration file (TOML, as in a surface run's config.toml) instead of the preset; --quality does not scale it.
+    /// Surface configuration file (TOML): the keys that differ from its `base` preset, or from the preset; --quality does not scale it.
     #[arg(long)]
     surface_config: Option<PathBuf>,
     /// Use the dataset's metric depth maps (RGB-D captures): as supervision of the surface (the paper's "+depth") and of the prior (its depth_weight, 0.1 unless the prior configuration sets one).
@@ -53,10 +53,28 @@ pub struct ReconstructArgs {
 fn options(args: &ReconstructArgs) -> Result<pipeline::Options> {
     let StageData { data: path, downscale, seed } = &args.stage;
     let preset = args.preset.or_load(path, *downscale)?;
+    let quality = pipeline::Quality::from(args.quality);
+    // Each stage: its preset or file, the quality (not for a file), then the flags.
+    let prior = match &args.prior_config {
+        Some(f) => read_prior_config(f, preset)?,
+        None => {
+            let mut l = prior::config::PriorConfig::layered(preset.prior());
+            quality.apply_prior(&mut l);
+            l
+        }
+    };
+    let surface = match &args.surface_config {
+        Some(f) => read_surface_config(f, preset)?,
+        None => {
+            let mut l = surface::SurfaceConfig::layered(preset.surface());
+            quality.apply_surface(&mut l);
+            l
+        }
+    };
     let mut opts = pipeline::Options {
         out: args.out.clone(),
-        prior: prior::config::PriorConfig::preset(preset.prior()),
-        surface: surface::SurfaceConfig::preset(preset.surface()),
+        prior,
+        surface,
         gt: args.gt.clone(),
         protocol: args.protocol.parse()?,
         downscale: *downscale,
@@ -68,30 +86,25 @@ fn options(args: &ReconstructArgs) -> Result<pipeline::Options> {
             pipeline::Adapt { start: args.preset.preset.is_none(), trust: !args.sensor_depth }
         },
     };
-    pipeline::Quality::from(args.quality).apply(&mut opts.prior, &mut opts.surface);
-    if let Some(f) = &args.prior_config {
-        opts.prior = read_prior_config(f)?;
-    }
-    if let Some(f) = &args.surface_config {
-        opts.surface = read_surface_config(f)?;
-    }
     if args.sensor_depth {
-        opts.surface.sensor_depth.enabled = true;
-        if opts.prior.depth_weight == 0.0 {
-            opts.prior.depth_weight = 0.1;
-        }
+        opts.surface.change("--sensor-depth", |c| c.sensor_depth.enabled = true);
+        opts.prior.change("--sensor-depth", |c| {
+            if c.depth_weight == 0.0 {
+                c.depth_weight = 0.1;
+            }
+        });
     }
     if args.mono {
-        opts.surface.mono.enabled = true;
+        opts.surface.change("--mono", |c| c.mono.enabled = true);
     }
     if let Some(n) = args.prior_iters {
-        opts.prior.iterations = n;
+        opts.prior.change("--prior-iters", |c| c.iterations = n);
     }
     if let Some(n) = args.surface_iters {
-        opts.surface.iterations = n;
+        opts.surface.change("--surface-iters", |c| c.iterations = n);
     }
     if let Some(n) = args.mesh_res {
-        opts.surface.mesh_resolution = n;
+        opts.surface.change("--mesh-res", |c| c.mesh_resolution = n);
     }
     Ok(opts)
 }

@@ -33,7 +33,7 @@ pub struct SurfaceArgs {
     out: PathBuf,
     #[command(flatten)]
     preset: PresetArg,
-    /// A full configuration file (TOML, every field; see crates/surface/presets) used instead of the preset.
+    /// A configuration file (TOML): the keys that differ from its `base` preset, or from the preset (configs/ has examples; a run's config.toml lists every key).
     #[arg(long)]
     config: Option<PathBuf>,
     #[command(flatten)]
@@ -49,19 +49,19 @@ pub struct SurfaceArgs {
 pub fn run(args: SurfaceArgs) -> Result<()> {
     let StageData { data: path, downscale, seed } = args.stage;
     let scene = data::load(&path, &data::LoadOptions { downscale, ..Default::default() })?;
-    let preset = args.preset.or_scene(&scene).surface();
+    let preset = args.preset.or_scene(&scene);
     let mut config = match &args.config {
-        Some(f) => read_surface_config(f)?,
-        None => surface::SurfaceConfig::preset(preset),
+        Some(f) => read_surface_config(f, preset)?,
+        None => surface::SurfaceConfig::layered(preset.surface()),
     };
     if let Some(n) = args.training.iters {
-        config.iterations = n;
+        config.change("--iters", |c| c.iterations = n);
     }
     if let Some(f) = args.field {
-        config.field = f.into();
+        config.change("--field", |c| c.field = f.into());
     }
     if let Some(b) = args.training.batch {
-        config.batch_rays = b;
+        config.change("--batch", |c| c.batch_rays = b);
     }
     let prior = match &args.prior {
         Some(d) => {

@@ -7,13 +7,11 @@ use super::{Trainer, WEIGHT_THRESHOLD};
 use crate::field::{FieldGrads, FieldWorkspace};
 use render::environment::{self, Environment};
 use render::volume::{render_density, render_density_backward};
-use render::{RayBatch, RenderGrads, Rng};
+use render::{RayBatch, RenderGrads};
 
 /// What one chunk of rays produced.
 pub(super) struct ChunkGrads {
     pub(super) sse: f64,
-    /// Distortion loss of the chunk (weighted, mean over the batch's rays).
-    pub(super) dist: f64,
     /// Summed |Σ w t − t_measured| of the chunk's rays with a depth.
     pub(super) depth_l1: f64,
     /// Free-space loss of the chunk (weighted, mean over the batch's rays).
@@ -29,27 +27,19 @@ pub(super) struct ChunkGrads {
 pub(super) struct ChunkTerms<'s> {
     /// Per-sample gradient of the density features, filled by the chunk.
     pub(super) d_dens: &'s mut [f32],
-    pub(super) distortion: f32,
-    pub(super) random_background: bool,
     pub(super) depth: f32,
-    /// Distance from the target within which the depth term does not pull (0: plain L1).
-    pub(super) depth_band: f32,
     /// Measured depth of rays `ra..rb` as ray parameters (empty: none).
     pub(super) depth_targets: &'s [Option<f32>],
-    /// Which of rays `ra..rb` the distortion loss applies to (empty: all).
-    pub(super) distortion_rays: &'s [bool],
-    /// Weight of the free space ahead of the surface and the rays it applies to (empty: all).
+    /// Weight of the free space ahead of the surfaces.
     pub(super) free_space: f32,
-    pub(super) free_space_rays: &'s [bool],
-    /// Per ray of `ra..rb`, where its carving stops (`free_space_cut = "stereo"`; NaN: not
-    /// carved; empty: at the ray's largest weight).
+    /// Per ray of `ra..rb`, where its carving stops (the plane sweep's depth less the
+    /// margin; NaN: not carved; empty: no carving).
     pub(super) free_space_cuts: &'s [f32],
 }
 
-/// What the terms on a chunk's rendering give: the distortion loss, the free-space loss and
-/// the summed depth L1, with the gradients with respect to the weights and the depths.
+/// What the terms on a chunk's rendering give: the free-space loss and the summed depth
+/// L1, with the gradients with respect to the weights and the depths.
 struct RayTermGrads {
-    dist: f64,
     free: f64,
     pub(super) depth_l1: f64,
     d_w: Vec<f32>,
@@ -104,18 +94,10 @@ impl Trainer<'_> {
             colors[j * 3..j * 3 + 3].copy_from_slice(&ws.rgb()[k * 3..k * 3 + 3]);
         }
         let mut out = render_density(&local, t, deltas, &sigma, &colors, &opts);
-        // A random background per ray (training only): what the rays leave unexplained
-        // cannot be painted with a fixed colour, so closed rooms must become opaque. Or
-        // the learned one, in training and rendering alike.
-        let bg: Vec<f32> = match &backward {
-            Some(ChunkTerms { random_background: true, .. }) => (ra..rb)
-                .flat_map(|r| {
-                    let mut h = Rng::new((self.step as u64) << 32 ^ r as u64);
-                    [h.uniform(), h.uniform(), h.uniform()]
-                })
-                .collect(),
-            _ if self.field.environment.is_some() => self.backgrounds(rays, ra, rb),
-            _ => Vec::new(),
+        // The learned background, in training and rendering alike.
+        let bg: Vec<f32> = match self.field.environment.is_some() {
+            true => self.backgrounds(rays, ra, rb),
+            false => Vec::new(),
         };
         if !bg.is_empty() {
             environment::composite(&mut out.color, &out.opacity, &bg, opts.background);
@@ -125,7 +107,6 @@ impl Trainer<'_> {
         let Some(terms) = backward else {
             return ChunkGrads {
                 sse,
-                dist: 0.0,
                 depth_l1: 0.0,
                 free: 0.0,
                 out: Some(out),
@@ -134,14 +115,14 @@ impl Trainer<'_> {
                 d_app: vec![],
             };
         };
-        let RayTermGrads { dist, free, depth_l1, d_w, d_depth } = self.ray_terms(&local, t, deltas, &out, &terms);
+        let RayTermGrads { free, depth_l1, d_w, d_depth } = self.ray_terms(&local, t, &out, &terms);
         let (d_op, d_bg) = match bg.is_empty() {
             true => (Vec::new(), Vec::new()),
             false => environment::composite_backward(&dcol, &out.opacity, &bg, opts.background),
         };
         let rg = RenderGrads {
             color: Some(&dcol),
-            weights: (terms.distortion > 0.0 || terms.free_space > 0.0).then_some(&d_w[..]),
+            weights: (terms.free_space > 0.0).then_some(&d_w[..]),
             opacity: (!bg.is_empty()).then_some(&d_op[..]),
             depth: (terms.depth > 0.0).then_some(&d_depth[..]),
         };
@@ -177,45 +158,16 @@ impl Trainer<'_> {
             e.backward(&rays.directions[ra * 3..rb * 3], &bg, &d_bg, &mut g.environment);
         }
         self.field.backward_color(w, &d_rgb_sel, ws, &mut g, &mut d_app);
-        ChunkGrads { sse, dist, depth_l1, free, out: None, grads: Some(g), unit_app: unit_sel, d_app }
+        ChunkGrads { sse, depth_l1, free, out: None, grads: Some(g), unit_app: unit_sel, d_app }
     }
 
     /// The terms on a chunk's rendering beside the colour loss (`local` the chunk's ray
-    /// offsets into its samples at `t` with lengths `deltas`): the distortion loss, free
-    /// space ahead of the surfaces and depth supervision, with their gradients with respect
-    /// to the rendering weights and depths.
-    fn ray_terms(
-        &self,
-        local: &[u32],
-        t: &[f32],
-        deltas: &[f32],
-        out: &render::RenderOutput,
-        terms: &ChunkTerms,
-    ) -> RayTermGrads {
-        let m = t.len();
-        let mut d_w = vec![0.0f32; m];
-        let dist = if terms.distortion > 0.0 && terms.distortion_rays.is_empty() {
-            render::losses::distortion(local, t, deltas, &out.weights, terms.distortion, &mut d_w)
-        } else if terms.distortion > 0.0 {
-            let mut sum = 0.0;
-            for (r, _) in terms.distortion_rays.iter().enumerate().filter(|(_, on)| **on) {
-                let (a, b) = (local[r] as usize, local[r + 1] as usize);
-                let w = &out.weights[a..b];
-                sum += render::losses::distortion(
-                    &[0, (b - a) as u32],
-                    &t[a..b],
-                    &deltas[a..b],
-                    w,
-                    terms.distortion,
-                    &mut d_w[a..b],
-                );
-            }
-            sum
-        } else {
-            0.0
-        };
-        let free = match terms.free_space > 0.0 {
-            true if !terms.free_space_cuts.is_empty() => crate::terms::free_space_before(
+    /// offsets into its samples at `t`): free space ahead of the surfaces and depth
+    /// supervision, with their gradients with respect to the rendering weights and depths.
+    fn ray_terms(&self, local: &[u32], t: &[f32], out: &render::RenderOutput, terms: &ChunkTerms) -> RayTermGrads {
+        let mut d_w = vec![0.0f32; t.len()];
+        let free = match terms.free_space > 0.0 && !terms.free_space_cuts.is_empty() {
+            true => crate::terms::free_space_before(
                 local,
                 t,
                 &out.weights,
@@ -223,20 +175,11 @@ impl Trainer<'_> {
                 terms.free_space,
                 &mut d_w,
             ),
-            true => crate::terms::free_space_ahead(
-                local,
-                t,
-                &out.weights,
-                (self.config.free_space_margin, self.config.free_space_min_peak),
-                terms.free_space,
-                terms.free_space_rays,
-                &mut d_w,
-            ),
             false => 0.0,
         };
         // Depth supervision: L1 between Σ w t and the measured depth (ray parameter).
-        let (depth_l1, d_depth) = crate::terms::depth_l1_beyond(&out.depth, terms.depth_targets, terms.depth_band, 1.0);
+        let (depth_l1, d_depth) = crate::terms::depth_l1(&out.depth, terms.depth_targets, 1.0);
         let d_depth: Vec<f32> = d_depth.iter().map(|g| g * terms.depth).collect();
-        RayTermGrads { dist, free, depth_l1, d_w, d_depth }
+        RayTermGrads { free, depth_l1, d_w, d_depth }
     }
 }

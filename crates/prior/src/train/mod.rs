@@ -18,7 +18,7 @@ mod state;
 
 pub use state::FrameRender;
 
-use crate::config::{resolution_for, FreeSpaceCut, PriorConfig};
+use crate::config::{resolution_for, PriorConfig, APP_FEATURES, DENSITY_SHIFT, DISTANCE_SCALE, FREE_SPACE_MIN_TEXTURE};
 use crate::field::{FieldConfig, FieldGrads, FieldWorkspace, RadianceField};
 use crate::regularizers;
 use chunk::{ChunkGrads, ChunkTerms};
@@ -54,16 +54,13 @@ pub struct StepLog {
     pub psnr: f32,
     pub samples: usize,
     pub l1: f32,
-    pub tv: f32,
-    pub distortion: f32,
     /// Opacity gathered ahead of the textured rays' surfaces (`free_space_weight`), its
     /// weighted mean over the batch's rays.
     pub free_space: f32,
-    /// Rays given a cut by the plane sweep (`free_space_cut = "stereo"`).
+    /// Rays given a cut by the plane sweep.
     pub stereo_rays: usize,
-    /// Depth supervision: mean L1 between rendered and measured depth (normalised units;
-    /// with `stereo_depth_weight` the sweep's depth, beyond the margin) over the rays with
-    /// a depth, and how many had one.
+    /// Depth supervision: mean L1 between rendered and measured depth (normalised units)
+    /// over the rays with a depth, and how many had one.
     pub depth: f32,
     pub depth_rays: usize,
 }
@@ -86,7 +83,7 @@ pub struct Trainer<'a> {
     /// The run's figures so far, kept in the checkpoint (updated by the caller before
     /// each save; see [`engine::checkpoint::RunLedger`]).
     pub ledger: engine::checkpoint::RunLedger,
-    /// The plane sweep giving the free-space cuts (`free_space_cut = "stereo"`).
+    /// The plane sweep giving the free-space cuts.
     stereo: Option<crate::stereo::Stereo>,
 }
 
@@ -149,11 +146,11 @@ impl<'a> Trainer<'a> {
             resolution: res,
             density_components: config.density_components,
             appearance_components: config.appearance_components,
-            app_features: config.app_features,
+            app_features: APP_FEATURES,
             mlp_hidden: config.mlp_hidden,
-            density_shift: config.density_shift,
-            distance_scale: config.distance_scale,
-            environment_degree: config.learns_background(scene).then_some(config.background_degree),
+            density_shift: DENSITY_SHIFT,
+            distance_scale: DISTANCE_SCALE,
+            environment_degree: config.learns_background(scene).then_some(render::environment::DEFAULT_DEGREE),
             ..FieldConfig::default()
         };
         let mut field = RadianceField::new(fc, bbox, seed);
@@ -164,8 +161,7 @@ impl<'a> Trainer<'a> {
         }
         let opt = Optimizers::new(&field, &config, 0);
         let march_step = grid_step(&bbox32(&bbox), res.map(|r| r as u32), config.step_ratio);
-        let stereo = (config.free_space_weight > 0.0 && config.free_space_cut == FreeSpaceCut::Stereo)
-            .then(|| crate::stereo::Stereo::for_config(scene, &config));
+        let stereo = (config.free_space_weight > 0.0).then(|| crate::stereo::Stereo::for_config(scene, &config));
         Ok(Trainer {
             field,
             opt,
@@ -219,49 +215,31 @@ impl<'a> Trainer<'a> {
         let w = self.field.mlp.effective_weights();
         let mut grads = self.field.zero_grads();
         let n_rays = rays.len();
-        let mut depth_t =
+        let depth_t =
             if cfg.depth_weight > 0.0 { self.sampler.metric_depth_targets(&rays, rays.len()) } else { Vec::new() };
-        let mut depth_w = cfg.depth_weight;
-        let mut depth_band = 0.0;
-        let textured = |min: f32| -> Vec<bool> {
-            let images = &self.sampler.scene().images;
-            (0..n_rays)
-                .map(|r| {
-                    let [c, row] = rays.pixels[r];
-                    images[rays.frames[r] as usize].texture_std(c, row) >= min
-                })
-                .collect()
-        };
-        let dist_rays = match cfg.distortion_weight > 0.0 && cfg.distortion_min_texture > 0.0 {
-            true => textured(cfg.distortion_min_texture),
-            false => Vec::new(),
-        };
+        let depth_w = cfg.depth_weight;
         let free_space_weight = match self.step >= cfg.step_at(cfg.free_space_from) {
             true => cfg.free_space_weight,
             false => 0.0,
         };
-        let free_rays = match free_space_weight > 0.0 && cfg.free_space_min_texture > 0.0 {
-            true => textured(cfg.free_space_min_texture),
-            false => Vec::new(),
-        };
-        let stereo_t = match (&self.stereo, free_space_weight > 0.0) {
-            (Some(st), true) => self.stereo_depths(st, &rays, &free_rays),
+        // The carving applies to textured rays, up to the margin before the plane sweep's
+        // depth for their pixel (NaN: no convincing depth, not carved).
+        let free_cuts: Vec<f32> = match (&self.stereo, free_space_weight > 0.0) {
+            (Some(st), true) => {
+                let images = &self.sampler.scene().images;
+                let textured: Vec<bool> = (0..n_rays)
+                    .map(|r| {
+                        let [c, row] = rays.pixels[r];
+                        images[rays.frames[r] as usize].texture_std(c, row) >= FREE_SPACE_MIN_TEXTURE
+                    })
+                    .collect();
+                self.stereo_depths(st, &rays, &textured).iter().map(|t| t - cfg.free_space_margin).collect()
+            }
             _ => Vec::new(),
         };
-        // The carving stops the margin before the sweep's depth (NaN stays NaN: not carved).
-        let free_cuts: Vec<f32> = stereo_t.iter().map(|t| t - cfg.free_space_margin).collect();
-        // The sweep's depth as a depth target, where the dataset has none of its own; a
-        // mean over the batch's rays, as the carving (each answered ray pulls as hard
-        // however few the sweep answers).
-        if cfg.stereo_depth_weight > 0.0 && !stereo_t.is_empty() && depth_t.iter().all(Option::is_none) {
-            depth_t = stereo_t.iter().map(|t| (!t.is_nan()).then_some(*t)).collect();
-            let answered = depth_t.iter().filter(|t| t.is_some()).count();
-            depth_w = cfg.stereo_depth_weight * answered as f32 / n_rays as f32;
-            depth_band = cfg.free_space_margin;
-        }
         let n_depth = depth_t.iter().filter(|t| t.is_some()).count();
         // Sub-batches of whole rays holding at most SUB_BATCH_SAMPLES samples.
-        let mut sums = [0.0f64; 4]; // squared error, distortion, depth L1, free space
+        let mut sums = [0.0f64; 3]; // squared error, depth L1, free space
         let mut r0 = 0;
         while r0 < n_rays {
             let mut r1 = r0 + 1;
@@ -273,8 +251,8 @@ impl<'a> Trainer<'a> {
                 &rays,
                 &s,
                 (r0, r1),
-                (&depth_t, n_depth, depth_w, depth_band),
-                (&dist_rays, &free_rays, &free_cuts, free_space_weight),
+                (&depth_t, n_depth, depth_w),
+                (&free_cuts, free_space_weight),
                 &mut grads,
             );
             for (a, b) in sums.iter_mut().zip(part) {
@@ -282,11 +260,9 @@ impl<'a> Trainer<'a> {
             }
             r0 = r1;
         }
-        let [sse, dist, depth_l1, free] = sums;
+        let [sse, depth_l1, free] = sums;
         let l1_w = if self.masks_done == 0 { cfg.l1_weight_initial } else { cfg.l1_weight_rest };
         let l1 = regularizers::l1(&self.field.density, l1_w, &mut grads.density);
-        let tv = regularizers::tv(&self.field.density, cfg.tv_weight_density, &mut grads.density)
-            + regularizers::tv(&self.field.appearance, cfg.tv_weight_app, &mut grads.appearance);
         let mlp_grad = self.field.mlp.param_gradient(&grads.mlp);
         let f = &mut self.field;
         let o = &mut self.opt;
@@ -304,14 +280,12 @@ impl<'a> Trainer<'a> {
         let depth = (depth_l1 / n_depth.max(1) as f64) as f32;
         Ok(StepLog {
             step: self.step,
-            loss: mse + l1 + tv + dist as f32 + free as f32 + depth_w * depth,
+            loss: mse + l1 + free as f32 + depth_w * depth,
             psnr: render::losses::psnr(mse),
             samples: s.len(),
             l1,
-            tv,
-            distortion: dist as f32,
             free_space: free as f32,
-            stereo_rays: stereo_t.iter().filter(|t| !t.is_nan()).count(),
+            stereo_rays: free_cuts.iter().filter(|t| !t.is_nan()).count(),
             depth,
             depth_rays: n_depth,
         })
@@ -335,20 +309,19 @@ impl<'a> Trainer<'a> {
     }
 
     /// Forward and backward of rays `r0..r1` (`rays.len()` in the batch, `depth` the
-    /// batch's depth targets, how many rays have one, their weight and dead band, then the
-    /// rays the distortion and free-space terms apply to, the plane sweep's cuts and the
-    /// term's weight); adds gradients, returns the summed squared error, the distortion
-    /// loss, the summed depth L1 and the free-space loss.
+    /// batch's depth targets, how many rays have one and their weight, then the plane
+    /// sweep's cuts of the free-space term and its weight); adds gradients, returns the
+    /// summed squared error, the summed depth L1 and the free-space loss.
     fn sub_batch(
         &self,
         w: &[f32],
         rays: &RayBatch,
         s: &render::Samples,
         (r0, r1): (usize, usize),
-        (depth_t, n_depth, depth_w, depth_band): (&[Option<f32>], usize, f32, f32),
-        (dist_rays, free_rays, free_cuts, free_w): (&[bool], &[bool], &[f32], f32),
+        (depth_t, n_depth, depth_w): (&[Option<f32>], usize, f32),
+        (free_cuts, free_w): (&[f32], f32),
         grads: &mut FieldGrads,
-    ) -> [f64; 4] {
+    ) -> [f64; 3] {
         let n_total = rays.len();
         let dc = 3 * self.field.config.density_components;
         let base = s.offsets[r0] as usize;
@@ -363,7 +336,7 @@ impl<'a> Trainer<'a> {
                 let d: Vec<f32> = bg.iter().zip(target).map(|(b, c)| inv * (b - c)).collect();
                 e.backward(&rays.directions[r0 * 3..r1 * 3], &bg, &d, &mut grads.environment);
             }
-            return [sse, 0.0, 0.0, 0.0];
+            return [sse, 0.0, 0.0];
         }
         let mut d_dens = vec![0.0f32; m * dc];
         // Split the per-sample buffer at ray-chunk boundaries so tasks own disjoint slices.
@@ -378,7 +351,6 @@ impl<'a> Trainer<'a> {
             rest_d = b;
             ra = rb;
         }
-        let cfg = &self.config;
         let parts: Vec<ChunkGrads> = tasks
             .into_par_iter()
             .map_init(FieldWorkspace::default, |ws, (ra, rb, dd)| {
@@ -401,27 +373,22 @@ impl<'a> Trainer<'a> {
                     },
                     Some(ChunkTerms {
                         d_dens: dd,
-                        distortion: cfg.distortion_weight / n_total as f32,
-                        random_background: cfg.random_background,
                         depth: depth_w / n_depth.max(1) as f32,
-                        depth_band,
                         depth_targets: depth_t.get(ra..rb).unwrap_or(&[]),
-                        distortion_rays: dist_rays.get(ra..rb).unwrap_or(&[]),
                         free_space: free_w / n_total as f32,
-                        free_space_rays: free_rays.get(ra..rb).unwrap_or(&[]),
                         free_space_cuts: free_cuts.get(ra..rb).unwrap_or(&[]),
                     }),
                 )
             })
             .collect();
-        let mut sums = [0.0f64; 4];
+        let mut sums = [0.0f64; 3];
         let (mut unit_app, mut d_app) = (Vec::new(), Vec::new());
         for p in parts {
             let g = p.grads.expect("training chunks return gradients");
             engine::parallel::add_assign(&mut grads.basis, &g.basis);
             engine::parallel::add_assign(&mut grads.mlp, &g.mlp);
             engine::parallel::add_assign(&mut grads.environment, &g.environment);
-            for (a, b) in sums.iter_mut().zip([p.sse, p.dist, p.depth_l1, p.free]) {
+            for (a, b) in sums.iter_mut().zip([p.sse, p.depth_l1, p.free]) {
                 *a += b;
             }
             unit_app.extend(p.unit_app);

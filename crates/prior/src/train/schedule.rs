@@ -46,7 +46,7 @@ impl Trainer<'_> {
         let res = self.field.config.resolution.map(|r| (r as u32).clamp(2, 256));
         let step = self.march_step;
         let field = &self.field;
-        let grid = OccupancyGrid::build(bbox32(&field.bbox), res, self.config.alpha_mask_threshold, |p| {
+        let grid = OccupancyGrid::build(bbox32(&field.bbox), res, crate::config::ALPHA_MASK_THRESHOLD, |p| {
             let mut a = vec![0.0; p.len() / 3];
             a.par_chunks_mut(4096).zip(p.par_chunks(4096 * 3)).for_each(|(o, q)| field.alpha_at(q, step, o));
             a

@@ -254,12 +254,15 @@ impl<'a> Trainer<'a> {
         let sampler = RaySampler::new(scene)?;
         let b = scene.normalization.box_to_normalized(&scene.bounds);
         let bbox = Aabb32::from_aabb(&b);
-        let fc = FieldConfig {
+        let mut fc = FieldConfig {
             init_radius: initial_radius(scene, &config),
             inverted: config.inverted,
             environment_degree: config.background.learned_for(scene).then_some(config.background_degree),
             ..FieldConfig::for_kind(config.field)
         };
+        if config.field == crate::field::FieldKind::Grid {
+            fc.grid.log2_table_size = config.grid_log2_size;
+        }
         let mut field = SdfField::new(fc, bbox.min, bbox.max, seed);
         // A learned background starts from the prior's, where it learned one of the same degree.
         if let (Some(e), Some(pe)) = (&mut field.environment, prior.and_then(|p| p.field.environment.as_ref())) {
