@@ -327,9 +327,20 @@ pub fn run(threads: usize, scale: f64) -> ThreadResult {
     pool.install(|| run_inner(threads, scale))
 }
 
-fn run_inner(threads: usize, scale: f64) -> ThreadResult {
-    let sized = |n: usize| ((n as f64 * scale) as usize).max(CHUNK * 4);
-    // (a) default SDF field: hash grid + MLP, forward and backward.
+/// The figures of the default SDF field (hash grid + MLP): its forward and backward, the
+/// fused MLP against plain `gemm` calls, the hash grid against a pure gather.
+struct FieldFigures {
+    mlp: Mlp,
+    grid: HashGridConfig,
+    samples: usize,
+    t_field: f64,
+    mlp_ratio: f64,
+    t_gather: f64,
+    t_hash_fwd: f64,
+    hash_ratio: f64,
+}
+
+fn field_figures(threads: usize, sized: &impl Fn(usize) -> usize) -> FieldFigures {
     let gcfg = HashGridConfig::default();
     let grid = HashGrid::new(gcfg, 1);
     let mlp = Mlp::new(default_sdf_mlp(grid.output_dim()), 2);
@@ -374,7 +385,19 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
         paired_times(7, || sink += grid.gather_only(&x), || grid.forward_parallel(&x, &mut enc));
     std::hint::black_box(sink);
 
-    // (b) NeuS SDF MLP with 6 frequencies.
+    FieldFigures { mlp, grid: gcfg, samples: n, t_field, mlp_ratio, t_gather, t_hash_fwd, hash_ratio }
+}
+
+/// The figures of the NeuS SDF MLP (6 frequencies, 8×256 with a skip): its time and the
+/// same widths as a plain chain against plain `gemm` calls.
+struct NeusFigures {
+    plain: Mlp,
+    samples: usize,
+    t_neus: f64,
+    neus_ratio: f64,
+}
+
+fn neus_figures(threads: usize, sized: &impl Fn(usize) -> usize) -> NeusFigures {
     let fe = Frequency::new(3, 6);
     let neus = Mlp::new(MlpConfig::neus_sdf(fe.output_dim(), 256), 4);
     let nw = neus.effective_weights();
@@ -410,7 +433,12 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
         },
     );
 
-    // (c) TensoRF VM density (16 components) + appearance (48 components, basis 144 → 27).
+    NeusFigures { plain: neus_plain, samples: nn, t_neus, neus_ratio }
+}
+
+/// The TensoRF VM lookups (density 16 components, appearance 48), alone and with the
+/// appearance basis (144 → 27): (samples, seconds, seconds with the basis).
+fn tensorf_figures(sized: &impl Fn(usize) -> usize) -> (usize, f64, f64) {
     let res = [128, 128, 128];
     let dens = TensorfVm::new(res, 16, 0.1, 6);
     let app = TensorfVm::new(res, 48, 0.1, 7);
@@ -499,6 +527,15 @@ fn run_inner(threads: usize, scale: f64) -> ThreadResult {
         TensorfVm::backward_modes_many(&mut [(&dens, &tx, &ones_d, &mut d_dens), (&app, &tx, &d_afeat, &mut d_app)]);
     });
 
+    (tn, t_tensorf, t_tensorf_basis)
+}
+
+fn run_inner(threads: usize, scale: f64) -> ThreadResult {
+    let sized = |n: usize| ((n as f64 * scale) as usize).max(CHUNK * 4);
+    let FieldFigures { mlp, grid: gcfg, samples: n, t_field, mlp_ratio, t_gather, t_hash_fwd, hash_ratio } =
+        field_figures(threads, &sized);
+    let NeusFigures { plain: neus_plain, samples: nn, t_neus, neus_ratio } = neus_figures(threads, &sized);
+    let (tn, t_tensorf, t_tensorf_basis) = tensorf_figures(&sized);
     let mut shapes: Vec<(usize, usize)> = mlp.layer_dims();
     for s in neus_plain.layer_dims() {
         if !shapes.contains(&s) {

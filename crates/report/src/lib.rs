@@ -63,9 +63,8 @@ fn series(log: &[serde_json::Value], key: &str, name: &str) -> plot::Series {
 }
 
 /// The surface's optional terms (log key, legend), charted only where the run used them.
-const OPTIONAL_SURFACE_TERMS: [(&str, &str); 8] = [
+const OPTIONAL_SURFACE_TERMS: [(&str, &str); 7] = [
     ("depth", "depth consistency"),
-    ("multiview_photometric", "multi-view photometric"),
     ("sweep_points", "sweep points"),
     ("sensor_depth", "sensor depth"),
     ("camera_free_space", "camera free space"),

@@ -68,9 +68,8 @@ pub struct SurfaceConfig {
     /// value over the run (0: no floor, s is only learned).
     pub s_floor_final: f32,
     /// Weight of the free-space hinge at the training cameras (0: off): the SDF at each
-    /// camera centre is held above `camera_free_space_margin` (normalised units).
+    /// camera centre is held above [`CAMERA_FREE_SPACE_MARGIN`].
     pub camera_free_space: f32,
-    pub camera_free_space_margin: f32,
     /// What rays that leave the box unstopped see: `"fixed"` (the default: the colour RGBA
     /// images were composited on), `"auto"` (learned for a scene seen from
     /// outside whose images have no alpha channel, else the colour they were composited
@@ -126,7 +125,6 @@ impl Default for SurfaceConfig {
             mesh_resolution: 256,
             s_floor_final: 800.0,
             camera_free_space: 0.1,
-            camera_free_space_margin: default_camera_margin(),
             background: render::BackgroundModel::Fixed,
             background_degree: default_background_degree(),
             multiview: MultiviewConfig::default(),
@@ -173,9 +171,8 @@ fn default_background_degree() -> usize {
     render::environment::DEFAULT_DEGREE
 }
 
-fn default_camera_margin() -> f32 {
-    0.05
-}
+/// The free-space hinge's margin at the cameras (normalised units).
+pub const CAMERA_FREE_SPACE_MARGIN: f32 = 0.05;
 
 /// How a point's visibility from a source view is decided.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -208,18 +205,11 @@ pub struct MultiviewConfig {
     /// Source views per reference view (K).
     pub k: usize,
     pub visibility: VisibilityMethod,
-    /// Half-length Δ (normalised units) and samples M of the local rendering, threshold t0
-    /// on the mean absolute RGB difference.
+    /// Half-length Δ (normalised units) of the local rendering (its samples are the
+    /// paper's M = [`crate::multiview::SAMPLES`]), threshold t0 on the mean absolute RGB
+    /// difference.
     pub delta: f32,
-    pub samples: usize,
     pub t0: f32,
-    /// Weight of the photometric consistency at each visible crossing (0: off, the
-    /// paper's constraint alone): the grey level of the source image at p*'s projection
-    /// against the reference pixel's, both blurred by `photometric_blur` (pixels, the
-    /// Gaussian's σ), differentiated through p*'s position along the reference ray (see
-    /// [`crate::multiview::photometric`]).
-    pub photometric: f32,
-    pub photometric_blur: f32,
 }
 
 impl Default for MultiviewConfig {
@@ -231,10 +221,7 @@ impl Default for MultiviewConfig {
             k: 3,
             visibility: VisibilityMethod::Prior,
             delta: 0.1,
-            samples: 64,
             t0: 0.02,
-            photometric: 0.0,
-            photometric_blur: 1.0,
         }
     }
 }
@@ -335,7 +322,6 @@ impl SurfaceConfig {
             ("init_radius", self.init_radius),
             ("s_floor_final", self.s_floor_final),
             ("camera_free_space", self.camera_free_space),
-            ("camera_free_space_margin", self.camera_free_space_margin),
         ];
         if let Some((name, v)) = other.iter().find(|(_, v)| !v.is_finite() || *v < 0.0) {
             return Err(format!("{name} must be finite and ≥ 0, got {v}"));
@@ -347,18 +333,8 @@ impl SurfaceConfig {
             return Err("warmup, coarse_to_fine_until and curvature_until are fractions of the run (0–1)".into());
         }
         let mv = &self.multiview;
-        if !(0.0..=1.0).contains(&mv.from)
-            || mv.samples == 0
-            || !(mv.delta > 0.0)
-            || !(mv.t0 > 0.0)
-            || !(mv.photometric >= 0.0)
-            || !(mv.photometric_blur >= 0.0)
-        {
-            return Err(
-                "multiview: from is a fraction of the run (0–1); samples, delta and t0 must be > 0, photometric and \
-                 photometric_blur ≥ 0"
-                    .into(),
-            );
+        if !(0.0..=1.0).contains(&mv.from) || !(mv.delta > 0.0) || !(mv.t0 > 0.0) {
+            return Err("multiview: from is a fraction of the run (0–1); delta and t0 must be > 0".into());
         }
         let dc = &self.depth;
         if !(0.0..=1.0).contains(&dc.from) || dc.size < 2 || dc.stride == 0 || dc.patches == 0 || !(dc.weight >= 0.0) {
@@ -397,7 +373,6 @@ impl SurfaceConfig {
         self.inverted = indoor.inverted;
         self.init_radius = indoor.init_radius;
         self.camera_free_space = indoor.camera_free_space;
-        self.camera_free_space_margin = indoor.camera_free_space_margin;
     }
 
     /// Trusts the prior's geometry: L_σ held strongly for the whole run (λ1 = 3; no decay of

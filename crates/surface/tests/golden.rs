@@ -3,8 +3,7 @@
 //!
 //! A tiny built-in room trains a prior for a few steps with its preset's terms (free space
 //! by the plane sweep, depth supervision), then a surface for a few steps with every
-//! optional term switched on from the first step (multi-view rays and the photometric
-//! term, depth consistency, sensor depth, `+mono`, the sweep points, curvature, camera
+//! optional term switched on from the first step (multi-view rays, depth consistency, sensor depth, `+mono`, the sweep points, curvature, camera
 //! free space, prior-guided fine points). Each checkpoint tensor is reduced to its sum,
 //! sum of squares and a few samples, compared with the recorded values at a relative
 //! tolerance of 1e-4 (the same machine reproduces them bit for bit; another CPU's vector
@@ -99,7 +98,6 @@ fn a_fixed_seed_trains_the_recorded_prior_and_surface() {
     // The early sphere's crossings are far from the room's surfaces: a loose colour
     // threshold lets some source rays through the prior's check.
     sc.multiview.t0 = 0.3;
-    sc.multiview.photometric = 0.05;
     sc.depth.enabled = true;
     sc.depth.from = 0.0;
     sc.depth.patches = 8;
@@ -116,7 +114,6 @@ fn a_fixed_seed_trains_the_recorded_prior_and_surface() {
         assert!(!log.rolled_back, "step {}: rolled back", log.step);
         terms.multiview_rays += log.multiview_rays;
         terms.multiview_candidates += log.multiview_candidates;
-        terms.multiview_photometric_pairs += log.multiview_photometric_pairs;
         terms.depth_patches += log.depth_patches;
         terms.sensor_depth_rays += log.sensor_depth_rays;
         terms.mono_rays += log.mono_rays;
@@ -125,10 +122,7 @@ fn a_fixed_seed_trains_the_recorded_prior_and_surface() {
     println!("{terms:?}");
     // Every term the test pins took part.
     assert!(terms.multiview_rays > 0 && terms.sensor_depth_rays > 0 && terms.mono_rays > 0, "{terms:?}");
-    assert!(
-        terms.sweep_points_total > 0 && terms.depth_patches > 0 && terms.multiview_photometric_pairs > 0,
-        "{terms:?}"
-    );
+    assert!(terms.sweep_points_total > 0 && terms.depth_patches > 0, "{terms:?}");
     let surf_ckpt = dir.path().join("surface.safetensors");
     st.save_checkpoint(&surf_ckpt).unwrap();
     check("surface", &fingerprint(&Tensors::load(&surf_ckpt).unwrap()), SURFACE);
@@ -267,87 +261,105 @@ const PRIOR: &[(&str, f64, f64, [f32; 8])] = &[
 const SURFACE: &[(&str, f64, f64, [f32; 8])] = &[
     (
         "adam0.m",
-        1.4790932862534845e-2,
-        4.810495704873944e-4,
+        1.4621971171145031e-2,
+        4.814799853060544e-4,
         [
-            2.5484746e-6,
-            9.76298e-7,
-            -2.2509766e-6,
-            -5.012177e-7,
-            -3.1589945e-8,
-            -9.029004e-8,
-            -6.0189673e-6,
-            -8.9437344e-7,
+            2.2324439e-6,
+            1.0072126e-6,
+            -2.4182445e-6,
+            -4.945595e-7,
+            -3.12112e-8,
+            -9.191919e-8,
+            -5.9068043e-6,
+            1.158608e-7,
         ],
     ),
     (
         "adam0.v",
-        2.4474402061114444e-4,
-        3.952982543318341e-10,
+        2.453631050997197e-4,
+        3.952371066260375e-10,
         [
-            2.0101521e-11,
-            7.347518e-12,
-            2.4888197e-10,
-            6.2970484e-13,
-            1.22331e-15,
-            2.511075e-14,
-            4.5068952e-11,
-            3.4879445e-12,
+            1.746498e-11,
+            7.447595e-12,
+            2.5636457e-10,
+            6.279591e-13,
+            1.202637e-15,
+            2.5336851e-14,
+            4.419712e-11,
+            6.471348e-12,
         ],
     ),
     (
         "adam1.m",
-        -4.480026518447346e0,
-        1.6013548909536504e0,
-        [-1.9498275e-3, 4.0056018e-4, 1.19261185e-5, 5.656482e-4, 1.9004734e-4, 4.1181984e-6, -4.08626e-4, -6.28068e-4],
+        -4.426491712936089e0,
+        1.6042703724606135e0,
+        [-1.9064413e-3, 3.0466804e-4, 1.193722e-5, 6.344714e-4, 3.154501e-4, 3.9731194e-6, -3.2034487e-4, -5.726382e-4],
     ),
     (
         "adam1.v",
-        6.691915216820612e-1,
-        5.26462772780352e-2,
-        [1.6597303e-6, 9.061783e-8, 5.213018e-11, 3.8344817e-7, 3.2938743e-8, 3.108839e-11, 2.2544756e-7, 2.443454e-7],
-    ),
-    (
-        "adam2.m",
-        8.37343294976158e-2,
-        7.612667809037717e-4,
+        6.705164103482171e-1,
+        5.298159575471399e-2,
         [
-            -1.0353559e-5,
-            1.070548e-4,
-            1.0334049e-8,
-            6.5250024e-5,
-            1.4759068e-5,
-            3.2734162e-5,
-            1.2196841e-6,
-            4.249274e-10,
+            1.5463005e-6,
+            5.199194e-8,
+            5.1928926e-11,
+            3.6647242e-7,
+            1.2999485e-7,
+            2.9932522e-11,
+            2.7326914e-7,
+            1.6199284e-7,
         ],
     ),
     (
+        "adam2.m",
+        8.345454634496799e-2,
+        7.571353015401139e-4,
+        [-1.0313913e-5, 1.0669267e-4, 1.037286e-8, 6.4891465e-5, 1.4647876e-5, 3.24793e-5, 1.2615387e-6, 4.2462286e-10],
+    ),
+    (
         "adam2.v",
-        3.7663494842698575e-4,
-        2.5235929313887126e-8,
+        3.759593181563485e-4,
+        2.5183585572131676e-8,
         [
-            4.5259824e-11,
-            2.905931e-9,
-            7.782705e-17,
-            2.0232378e-9,
-            1.0167631e-10,
-            6.9004025e-10,
-            5.515076e-11,
-            4.2567149e-19,
+            4.5057284e-11,
+            2.9259604e-9,
+            7.8438e-17,
+            2.020321e-9,
+            9.893547e-11,
+            6.920513e-10,
+            5.4931837e-11,
+            4.2505818e-19,
         ],
     ),
     (
         "adam3.m",
-        2.0157749531790614e-4,
-        4.063348661864047e-8,
-        [2.015775e-4, 2.015775e-4, 2.015775e-4, 2.015775e-4, 2.015775e-4, 2.015775e-4, 2.015775e-4, 2.015775e-4],
+        2.52800527960062e-4,
+        6.39081069368861e-8,
+        [
+            2.5280053e-4,
+            2.5280053e-4,
+            2.5280053e-4,
+            2.5280053e-4,
+            2.5280053e-4,
+            2.5280053e-4,
+            2.5280053e-4,
+            2.5280053e-4,
+        ],
     ),
     (
         "adam3.v",
-        7.514086064475123e-6,
-        5.646148938433924e-11,
-        [7.514086e-6, 7.514086e-6, 7.514086e-6, 7.514086e-6, 7.514086e-6, 7.514086e-6, 7.514086e-6, 7.514086e-6],
+        7.467483555956278e-6,
+        5.576331065847742e-11,
+        [
+            7.4674836e-6,
+            7.4674836e-6,
+            7.4674836e-6,
+            7.4674836e-6,
+            7.4674836e-6,
+            7.4674836e-6,
+            7.4674836e-6,
+            7.4674836e-6,
+        ],
     ),
     ("adam4.m", -0e0, -0e0, [0e0, 0e0, 0e0, 0e0, 0e0, 0e0, 0e0, 0e0]),
     ("adam4.v", -0e0, -0e0, [0e0, 0e0, 0e0, 0e0, 0e0, 0e0, 0e0, 0e0]),
@@ -368,24 +380,24 @@ const SURFACE: &[(&str, f64, f64, [f32; 8])] = &[
     ),
     (
         "color_mlp",
-        4.201244275434874e0,
-        4.456014786962886e1,
+        4.203422969992971e0,
+        4.455916579350235e1,
         [
-            -1.8286468e-1,
-            -6.715935e-2,
-            -5.991222e-2,
-            9.576851e-2,
-            -4.2686775e-2,
-            -3.255236e-2,
-            7.742995e-2,
-            -4.3030694e-2,
+            -1.8287109e-1,
+            -6.715095e-2,
+            -5.9935726e-2,
+            9.579506e-2,
+            -4.2881276e-2,
+            -3.2524366e-2,
+            7.74192e-2,
+            -4.30305e-2,
         ],
     ),
     (
         "grid",
-        -1.1178651989802024e3,
-        3.7047880304176584e2,
-        [4.942987e-2, 1.8446628e-2, 1.7952908e-2, 4.6948623e-2, 3.304753e-2, -8.966076e-3, 4.358409e-3, 3.7790302e-2],
+        -1.254481085953621e3,
+        3.712080979703811e2,
+        [4.9549356e-2, 1.8329218e-2, 1.797272e-2, 4.691113e-2, 3.3019144e-2, -9.093574e-3, 4.3387627e-3, 3.09548e-2],
     ),
     (
         "log_s",
@@ -395,17 +407,17 @@ const SURFACE: &[(&str, f64, f64, [f32; 8])] = &[
     ),
     (
         "sdf_mlp",
-        -2.18254325929709e2,
-        7.096370134983512e1,
+        -2.1815353997368948e2,
+        7.096835321210042e1,
         [
-            6.2553695e-4,
-            -1.8712285e-4,
-            -2.3006721e-1,
-            1.56096e-3,
-            -7.2024716e-4,
-            -2.3073159e-1,
-            6.784008e-3,
-            -7.965941e-4,
+            8.1710046e-4,
+            -2.0709983e-4,
+            -2.3008603e-1,
+            1.1967184e-3,
+            -2.5699908e-4,
+            -2.3070394e-1,
+            6.515636e-3,
+            1.3419902e-3,
         ],
     ),
 ];

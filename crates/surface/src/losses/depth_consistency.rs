@@ -1,48 +1,29 @@
 //! Depth consistency (paper §3.3, Eq. 7–8): within a small patch of neighbouring pixels on
-//! a textureless, confidently flat part of the scene, the rendered depths must describe
-//! one plane.
+//! a textureless, confidently flat part of the scene, the surface must describe one plane.
 //!
-//! Four forms of the per-ray quantity q_i compared across the patch (n the surface normal
-//! at the patch centre's crossing, d_i the unit ray directions, D̂_i the rendered depths
-//! along the rays):
-//! * [`Variant::Plane`]: q_i = D̂_i·|d_i·n|, the distance of the ray's surface
-//!   point from the plane through the camera centre orthogonal to n. It is the same for
-//!   every ray exactly when the points lie on one plane with normal n, whatever the plane's
-//!   tilt: zero on any plane, positive on a bump.
-//! * [`Variant::Median`]: the same q_i, compared with their median instead of their mean:
-//!   the L1 distance of the patch's points from the plane with normal n that fits them best
-//!   in L1. A bump is pulled back onto the plane the rest of the patch describes. About the
-//!   mean, each of the eight flat rays of a patch with one bump is pulled 1/9 of the way
-//!   towards the bump, as far in all as the bump is pulled back, so a wall with persistent
-//!   lumps creeps towards them.
-//! * [`Variant::Crossing`] (default): as `Median`, with the first SDF crossing t*_i of each ray in
-//!   place of its rendered depth D̂_i = Σ w t, differentiated through the crossing
-//!   (∂t*/∂θ = −∂f/∂θ / f′, as the multi-view photometric term): only the zero level moves.
-//!   The rendered depth can also be lowered by density in front of the surface, and the
-//!   term on it pulls the walls towards the cameras, the more the stronger it is. On the
-//!   small room (`full`, 1000 steps): F @ 5 cm 0.776 against 0.768 with `Plane`, walls
-//!   +0.69 against +1.44 cm in front; at λ4 = 2, 0.786 against 0.679 (BENCHMARKS.md).
-//! * [`Variant::Cosine`]: q_i = (D̂_i − D̄)·cos⟨n, d_i⟩, Eq. 7 as printed. Distances along
-//!   diverging rays differ across a patch even on a plane, the more so the more the plane
-//!   is tilted, so it is not zero there and pulls tilted planes towards fronto-parallel
-//!   ones; kept for comparison.
+//! Per ray i of a patch (n the surface normal at the patch centre's crossing, d_i the unit
+//! ray direction, t*_i the ray's first SDF crossing), q_i = t*_i·|d_i·n| is the distance of
+//! the ray's surface point from the plane through the camera centre orthogonal to n: the
+//! same for every ray exactly when the points lie on one plane with normal n, whatever its
+//! tilt. The loss of a patch is the mean of |q_i − median q|, the L1 distance of its points
+//! from the plane with normal n that fits them best in L1: a bump is pulled back onto the
+//! plane the rest of the patch describes, and the flat rays stay where they are. It is
+//! differentiated through the crossings (∂t*/∂θ = −∂f/∂θ / f′), so only the zero level
+//! moves. (Eq. 7 as printed, on the rendered depths Σ w t about the patch mean along the
+//! rays, and the rendered-depth forms of this plane distance measured worse: they are not
+//! zero on tilted planes, or pull the walls towards the cameras; docs/experiments.)
 //!
-//! The loss of a patch is the mean of |q_i − q̄| (Cosine: of |q_i|, q already centred), and
-//! each patch counts only when both confidence signs are 1: the colour spread of the patch
+//! Each patch counts only when both confidence signs are 1: the colour spread of the patch
 //! in the image below t1 (sgn_c) and the variance of the prior's density around the
 //! crossing on its tangent plane below t2 (sgn_σ).
 
-use super::{PointGrads, PointTerm, RayTerm, RenderedRays, SdfAt};
+use super::{PointGrads, PointTerm, SdfAt, MIN_SLOPE};
 use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Variant {
-    Plane,
-    Median,
-    Crossing,
-    Cosine,
-}
+/// The prior density's variance for sgn_σ is taken over this many points on a circle of
+/// [`PROBE_RADIUS`] (normalised units) in the tangent plane.
+pub const PROBES: usize = 8;
+pub const PROBE_RADIUS: f32 = 0.02;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -59,83 +40,36 @@ pub struct DepthConfig {
     /// sgn_c: the patch's colour standard deviation (mean over R, G, B, in [0, 1]) must be
     /// below t1 (0.04 ≈ the 10/255 of the authors' draft).
     pub t1: f32,
-    /// sgn_σ: the prior density's variance over `probes` points on a circle of
-    /// `probe_radius` (normalised units) in the tangent plane must be below t2.
+    /// sgn_σ: the prior density's variance around the crossing in the tangent plane must be
+    /// below t2.
     pub t2: f32,
-    pub probe_radius: f32,
-    pub probes: usize,
-    pub variant: Variant,
 }
 
 impl Default for DepthConfig {
     fn default() -> Self {
-        DepthConfig {
-            enabled: false,
-            from: 0.75,
-            weight: 0.5,
-            patches: 32,
-            size: 3,
-            stride: 4,
-            t1: 0.04,
-            t2: 0.1,
-            probe_radius: 0.02,
-            probes: 8,
-            variant: Variant::Crossing,
-        }
+        DepthConfig { enabled: false, from: 0.75, weight: 0.5, patches: 32, size: 3, stride: 4, t1: 0.04, t2: 0.1 }
     }
 }
 
-/// Loss of one patch and its gradient with respect to each rendered depth, given the
-/// depths and |cos⟨n, d_i⟩| (held constant: the normal is not differentiated). Eq. 7 sums
-/// ‖·‖₂ of a scalar per ray, i.e. absolute values: the loss is the mean over the patch of
-/// |q_i − q̄| (a squared form was tried first and its gradients, ∝ the deviation, vanished
-/// at the centimetre deviations that matter).
-pub fn patch_loss(variant: Variant, depths: &[f32], cos: &[f32]) -> (f32, Vec<f32>) {
+/// Loss of one patch and its gradient with respect to each crossing t*_i, given the
+/// crossings and |cos⟨n, d_i⟩| (held constant: the normal is not differentiated). Eq. 7
+/// sums ‖·‖₂ of a scalar per ray, i.e. absolute values: the loss is the mean over the patch
+/// of |q_i − median q|. The median minimises Σ|q_i − m| over m, so its own movement changes
+/// the loss by nothing: ∂/∂t_j = c_j/n · sgn e_j; rays within 1e-6 of the median (the
+/// median ray itself, and rounding-level ties) count as on the plane.
+pub fn patch_loss(depths: &[f32], cos: &[f32]) -> (f32, Vec<f32>) {
     let n = depths.len();
     if n < 2 {
         return (0.0, vec![0.0; n]);
     }
     let nf = n as f32;
-    // e_i = q_i − q̄ with q_i = D_i·c_i (Plane), or e_i = (D_i − D̄)·c_i (Cosine).
-    let e: Vec<f32> = match variant {
-        Variant::Plane => {
-            let q: Vec<f32> = depths.iter().zip(cos).map(|(d, c)| d * c).collect();
-            let mean = q.iter().sum::<f32>() / nf;
-            q.iter().map(|x| x - mean).collect()
-        }
-        Variant::Median | Variant::Crossing => {
-            let q: Vec<f32> = depths.iter().zip(cos).map(|(d, c)| d * c).collect();
-            let mut sorted = q.clone();
-            sorted.sort_by(f32::total_cmp);
-            let median = if n % 2 == 1 { sorted[n / 2] } else { 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]) };
-            q.iter().map(|x| x - median).collect()
-        }
-        Variant::Cosine => {
-            let mean = depths.iter().sum::<f32>() / nf;
-            depths.iter().zip(cos).map(|(d, c)| (d - mean) * c).collect()
-        }
-    };
+    let q: Vec<f32> = depths.iter().zip(cos).map(|(d, c)| d * c).collect();
+    let mut sorted = q.clone();
+    sorted.sort_by(f32::total_cmp);
+    let median = if n % 2 == 1 { sorted[n / 2] } else { 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]) };
+    let e: Vec<f32> = q.iter().map(|x| x - median).collect();
     let loss = e.iter().map(|x| x.abs()).sum::<f32>() / nf;
-    let sg: Vec<f32> = e.iter().map(|x| x.signum()).collect();
-    let grad = match variant {
-        // ∂/∂D_j = c_j/n · (sgn e_j − (1/n) Σ_i sgn e_i).
-        Variant::Plane => {
-            let m = sg.iter().sum::<f32>() / nf;
-            sg.iter().zip(cos).map(|(s, c)| c / nf * (s - m)).collect()
-        }
-        // The median minimises Σ|q_i − m| over m, so its own movement changes the loss by
-        // nothing (as many q_i above as below): ∂/∂D_j = c_j/n · sgn e_j.
-        // Rays within 1e-6 of the median count as on the plane (the median ray itself, and
-        // rounding-level ties).
-        Variant::Median | Variant::Crossing => {
-            e.iter().zip(cos).map(|(x, c)| if x.abs() <= 1e-6 { 0.0 } else { c / nf * x.signum() }).collect()
-        }
-        // ∂/∂D_j = 1/n · (sgn e_j · c_j − (1/n) Σ_i sgn e_i · c_i).
-        Variant::Cosine => {
-            let m = sg.iter().zip(cos).map(|(s, c)| s * c).sum::<f32>() / nf;
-            sg.iter().zip(cos).map(|(s, c)| (s * c - m) / nf).collect()
-        }
-    };
+    let grad = e.iter().zip(cos).map(|(x, c)| if x.abs() <= 1e-6 { 0.0 } else { c / nf * x.signum() }).collect();
     (loss, grad)
 }
 
@@ -155,7 +89,7 @@ pub fn flat_color(colors: &[f32], t1: f32) -> bool {
     sd / 3.0 < t1
 }
 
-/// The patches of the [`Variant::Crossing`] form, `size` rays each, one after the other:
+/// The patches of a step that count, `size` rays each, one after the other:
 /// the rays (normalised frame, n × 3 each), their first crossings at the step's start, and
 /// |cos⟨n, d_i⟩| of each.
 #[derive(Default)]
@@ -167,7 +101,7 @@ pub struct CrossingPatches {
     pub cos: Vec<f32>,
 }
 
-/// The [`Variant::Crossing`] form as a term on SDF values: the sum over `patches` of each
+/// Depth consistency as a term on SDF values: the sum over `patches` of each
 /// patch's loss at its refined crossings, over the `drawn` patches of the step (a patch
 /// failing a sign counts zero, as in Eq. 7), differentiated through the crossings.
 pub struct CrossingDepth<'a> {
@@ -178,7 +112,6 @@ pub struct CrossingDepth<'a> {
 
 impl PointTerm for CrossingDepth<'_> {
     fn evaluate(&self, sdf: &SdfAt) -> PointGrads {
-        use crate::multiview::photometric::MIN_SLOPE;
         let (patches, drawn) = (self.patches, self.drawn);
         if patches.t.is_empty() || drawn == 0 {
             return PointGrads::none(sdf);
@@ -193,7 +126,7 @@ impl PointTerm for CrossingDepth<'_> {
             if slope[rays.clone()].iter().any(|&s| s >= -MIN_SLOPE) {
                 continue;
             }
-            let (l, g) = patch_loss(Variant::Crossing, &t[rays.clone()], &patches.cos[rays.clone()]);
+            let (l, g) = patch_loss(&t[rays.clone()], &patches.cos[rays.clone()]);
             loss += l as f64;
             for (i, gi) in rays.zip(g) {
                 if gi != 0.0 {
@@ -205,38 +138,6 @@ impl PointTerm for CrossingDepth<'_> {
         let (d_feat, g_mlp) = sdf.value_backward(&pts, |j| d_f[j]);
         let count = d_f.len();
         PointGrads { loss: (loss / drawn as f64) as f32, positions: pts, d_feat, g_mlp, count }
-    }
-}
-
-/// The rendered forms ([`Variant::Plane`], [`Variant::Median`], [`Variant::Cosine`]) as a
-/// term on rendered rays: the patches are the batch's rays from `first` on, `size` each,
-/// `cos[k]` the |cos⟨n, d_i⟩| of patch k when it counts; `weight` is λ4 over the patches
-/// drawn.
-pub struct RenderedPatches<'a> {
-    pub first: usize,
-    pub size: usize,
-    pub cos: &'a [Option<Vec<f32>>],
-    pub variant: Variant,
-    pub weight: f32,
-}
-
-impl RayTerm for RenderedPatches<'_> {
-    fn apply(&self, rays: &RenderedRays, d_depth: &mut [f32]) -> f64 {
-        let (ra, rb) = (rays.start, rays.start + rays.depth.len());
-        let mut sum = 0.0f64;
-        if rb <= self.first {
-            return sum;
-        }
-        for start in (ra.max(self.first)..rb).step_by(self.size) {
-            let Some(cos) = &self.cos[(start - self.first) / self.size] else { continue };
-            let local = start - ra..start - ra + self.size;
-            let (l, g) = patch_loss(self.variant, &rays.depth[local.clone()], cos);
-            sum += l as f64;
-            for (d, gi) in d_depth[local].iter_mut().zip(g) {
-                *d = self.weight * gi;
-            }
-        }
-        sum
     }
 }
 
@@ -273,7 +174,7 @@ impl crate::train::Trainer<'_> {
             .collect();
         let flat_density: Vec<bool> = match self.prior {
             Some(prior) => {
-                prior.density_variance(&pts, &normals, dc.probe_radius, dc.probes).iter().map(|v| *v < dc.t2).collect()
+                prior.density_variance(&pts, &normals, PROBE_RADIUS, PROBES).iter().map(|v| *v < dc.t2).collect()
             }
             None => vec![true; np],
         };
@@ -290,7 +191,7 @@ impl crate::train::Trainer<'_> {
             .collect()
     }
 
-    /// The patches of the `crossing` form: for each patch of `pb` that counts (`cos` from
+    /// The step's patches: for each patch of `pb` that counts (`cos` from
     /// [`Self::depth_patches`]), its rays and their first crossings; a patch with a ray
     /// that crosses nothing is left out.
     pub(crate) fn crossing_patches(&self, pb: &render::RayBatch, cos: &[Option<Vec<f32>>]) -> CrossingPatches {
@@ -339,27 +240,14 @@ mod tests {
     fn zero_on_any_plane_positive_on_a_bump() {
         for n in [[0.0, 0.0, 1.0], [0.3, -0.2, 1.0], [0.8, 0.1, 0.6]] {
             let (d, c) = plane_depths(n, 2.0, 0.0);
-            for v in [Variant::Plane, Variant::Median] {
-                let (l, _) = patch_loss(v, &d, &c);
-                assert!(l < 1e-6, "{v:?}, plane {n:?}: {l}");
-            }
+            let (l, _) = patch_loss(&d, &c);
+            assert!(l < 1e-6, "plane {n:?}: {l}");
+            // About the median only the bump is pulled.
             let (d, c) = plane_depths(n, 2.0, 0.05);
-            assert!(patch_loss(Variant::Plane, &d, &c).0 > 1e-3, "bump on {n:?}");
-            // About the median only the bump is pulled; about the mean the flat rays are
-            // pulled towards it too.
-            let (l, g) = patch_loss(Variant::Median, &d, &c);
+            let (l, g) = patch_loss(&d, &c);
             assert!(l > 1e-3, "bump on {n:?}");
             assert!(g[4] > 0.0 && g.iter().enumerate().all(|(i, v)| i == 4 || *v == 0.0), "{g:?}");
-            let (_, g) = patch_loss(Variant::Plane, &d, &c);
-            assert!(g[4] > 0.0 && g[0] < 0.0, "{g:?}");
-            assert!(patch_loss(Variant::Cosine, &d, &c).0 > 1e-3);
         }
-        // Eq. 7 as printed is not zero on a plane, and grows with the plane's tilt.
-        let (d, c) = plane_depths([0.0, 0.0, 1.0], 2.0, 0.0);
-        let front = patch_loss(Variant::Cosine, &d, &c).0;
-        let (d, c) = plane_depths([0.8, 0.1, 0.6], 2.0, 0.0);
-        let tilted = patch_loss(Variant::Cosine, &d, &c).0;
-        assert!(front > 0.0 && tilted > 10.0 * front, "fronto-parallel {front}, tilted {tilted}");
     }
 
     #[test]
@@ -369,12 +257,10 @@ mod tests {
         for (i, v) in d.iter_mut().enumerate() {
             *v += 2e-3 * (1.7 * i as f32).sin();
         }
-        for v in [Variant::Plane, Variant::Median, Variant::Cosine] {
-            let eval = |_p: &[f32], x: &[f32]| vec![patch_loss(v, x, &c).0];
-            let analytic =
-                |_p: &[f32], x: &[f32], r: &[f32]| (vec![], patch_loss(v, x, &c).1.iter().map(|g| g * r[0]).collect());
-            check(&format!("{v:?}"), &[], &d, eval, analytic, Tolerance::default()).unwrap();
-        }
+        let eval = |_p: &[f32], x: &[f32]| vec![patch_loss(x, &c).0];
+        let analytic =
+            |_p: &[f32], x: &[f32], r: &[f32]| (vec![], patch_loss(x, &c).1.iter().map(|g| g * r[0]).collect());
+        check("patch", &[], &d, eval, analytic, Tolerance::default()).unwrap();
     }
 
     #[test]
@@ -393,7 +279,6 @@ mod tests {
         let scene = eight_view_room();
         let mut t = trainer(&scene, |c| {
             c.depth.enabled = true;
-            c.depth.variant = Variant::Crossing;
             c.depth.weight = 0.7;
         });
         let mut rng = render::Rng::new(17);

@@ -10,8 +10,7 @@
 //!   only ask for a rendered depth implement [`RayTerm`].
 //! * **terms on SDF values at points** of their own (not the rays' samples): the eikonal
 //!   and curvature terms ([`eikonal`]), free space at the cameras ([`camera_free_space`]),
-//!   the plane sweep's points ([`sweep_points`]), the multi-view photometric term
-//!   ([`photometric`]) and depth consistency on the SDF's crossings
+//!   the plane sweep's points ([`sweep_points`]) and depth consistency on the SDF's crossings
 //!   ([`depth_consistency::CrossingDepth`]). They implement [`PointTerm`]: each evaluates
 //!   the SDF through [`SdfAt`] and returns its loss with a [`PointGrads`], which
 //!   [`PointSum`] gathers for one scatter into the hash grid.
@@ -21,7 +20,6 @@ pub mod color;
 pub mod depth_consistency;
 pub mod eikonal;
 pub mod mono;
-pub mod photometric;
 pub mod prior_color;
 pub mod prior_density;
 pub mod sensor_depth;
@@ -38,6 +36,9 @@ const PROBE_CHUNK: usize = 128;
 
 /// Step of the central differences along a ray at a crossing (normalised units).
 pub const CROSSING_EPS: f32 = 1e-3;
+/// Crossings whose ray meets the surface more obliquely than f′ = ∇f·d > −this are left
+/// out (the crossing's position t* is ill-conditioned there).
+pub const MIN_SLOPE: f32 = 0.1;
 
 /// The SDF as the point terms see it: the field with the SDF MLP's effective weights `w`
 /// (the parameters a term's MLP gradient is taken in) and the central-difference step `h`.
@@ -218,9 +219,8 @@ impl SdfAt<'_> {
     /// Crossings `t` of the rays `origins + t·dirs` (n × 3 each), refined in place by two
     /// Newton steps on the SDF, and f′ = ∇f·d at each (central differences of step
     /// [`CROSSING_EPS`]). A ray meeting the surface more obliquely than f′ <
-    /// −[`MIN_SLOPE`](crate::multiview::photometric::MIN_SLOPE) is left where it was.
+    /// −[`MIN_SLOPE`] is left where it was.
     pub fn refine_crossings(&self, origins: &[f32], dirs: &[f32], t: &mut [f32]) -> Vec<f32> {
-        use crate::multiview::photometric::MIN_SLOPE;
         const EPS: f32 = CROSSING_EPS;
         let n = t.len();
         let mut slope = vec![0.0f32; n];

@@ -4,7 +4,6 @@
 use super::{TrainError, Trainer};
 use crate::losses::depth_consistency::CrossingPatches;
 use crate::losses::mono::MonoTargets;
-use crate::multiview::photometric::Pair;
 use render::{RayBatch, Rng};
 use std::ops::Range;
 
@@ -16,10 +15,8 @@ pub(crate) struct StepBatch {
     pub multiview: Range<usize>,
     pub patches: Range<usize>,
     pub mono: Range<usize>,
-    /// Projections the multi-view visibility check looked at, and the visible crossings
-    /// the photometric term compares.
+    /// Projections the multi-view visibility check looked at.
     pub multiview_candidates: usize,
-    pub photometric_pairs: Vec<Pair>,
     /// Per depth patch, |cos⟨n, d_i⟩| of its rays when it counts; the `crossing` form's
     /// patches.
     pub patch_cos: Vec<Option<Vec<f32>>>,
@@ -50,11 +47,10 @@ impl Trainer<'_> {
         let progress = self.progress();
         let mut rays = self.sampler.sample(cfg.batch_rays, rng);
         let sampled = 0..rays.len();
-        let (mut multiview_candidates, mut photometric_pairs) = (0, Vec::new());
+        let mut multiview_candidates = 0;
         if cfg.multiview.enabled && progress >= cfg.multiview.from {
-            let (extra, cand, pairs) = self.multiview_rays(&rays);
+            let (extra, cand) = self.multiview_rays(&rays);
             multiview_candidates = cand;
-            photometric_pairs = pairs;
             rays.append(&extra);
         }
         let multiview = sampled.end..rays.len();
@@ -62,9 +58,7 @@ impl Trainer<'_> {
         if cfg.depth.enabled && progress >= cfg.depth.from {
             let pb = self.sampler.sample_patches(cfg.depth.patches, cfg.depth.size, cfg.depth.stride, rng)?;
             patch_cos = self.depth_patches(&pb);
-            if cfg.depth.variant == crate::depth::Variant::Crossing {
-                crossing_patches = self.crossing_patches(&pb, &patch_cos);
-            }
+            crossing_patches = self.crossing_patches(&pb, &patch_cos);
             rays.append(&pb);
         }
         let patches = multiview.end..rays.len();
@@ -95,7 +89,6 @@ impl Trainer<'_> {
             patches,
             mono,
             multiview_candidates,
-            photometric_pairs,
             patch_cos,
             crossing_patches,
             mono_targets,
@@ -112,16 +105,15 @@ impl Trainer<'_> {
     /// regula-falsi steps), its projection into each of the reference frame's K source
     /// views, the visibility check, and for each visible pair a ray from the source camera
     /// through p* with the source pixel's (bilinear) colour as target. Also returns how
-    /// many projections were checked, and the visible crossings for the photometric term.
-    fn multiview_rays(&self, rays: &RayBatch) -> (RayBatch, usize, Vec<Pair>) {
+    /// many projections were checked.
+    fn multiview_rays(&self, rays: &RayBatch) -> (RayBatch, usize) {
         use crate::config::VisibilityMethod;
         use crate::multiview::{bilinear, by_opacity, color_difference, project, Check};
         let mv = &self.config.multiview;
         let n = mv.rays.min(rays.len());
         let mut out = RayBatch::with_capacity(n * mv.k);
-        let mut photo = Vec::new();
         if n == 0 {
-            return (out, 0, photo);
+            return (out, 0);
         }
         let (o, d) = (&rays.origins[..3 * n], &rays.directions[..3 * n]);
         let hits = self.crossings(o, d);
@@ -142,7 +134,7 @@ impl Trainer<'_> {
         }
         let src: Vec<[f32; 3]> = cand.iter().map(|c| bilinear(&scene.images[c.1], c.2)).collect();
         let method = if self.prior.is_none() { VisibilityMethod::Projection } else { mv.visibility };
-        let check = Check { delta: mv.delta, samples: mv.samples, t0: mv.t0 };
+        let check = Check { delta: mv.delta, samples: crate::multiview::SAMPLES, t0: mv.t0 };
         let pairs = || -> Vec<([f32; 3], [f32; 3])> { cand.iter().map(|c| (c.3, c.4)).collect() };
         let visible: Vec<bool> = match (method, self.prior) {
             (VisibilityMethod::Prior | VisibilityMethod::PriorNormalized, Some(prior)) => check
@@ -171,14 +163,7 @@ impl Trainer<'_> {
             let fwd = scene.frames[c.1].pose.forward().as_vec3();
             let pixel = [c.2.x as u32, c.2.y as u32];
             out.push(c.3, dir.to_array(), *sc, dir.dot(fwd), c.1 as u32, pixel);
-            let reference = self.grey[rays.frames[c.0] as usize].as_ref().and_then(|g| {
-                let [col, row] = rays.pixels[c.0];
-                g.sample(glam::DVec2::new(col as f64 + 0.5, row as f64 + 0.5))
-            });
-            if let Some(reference) = reference {
-                photo.push(Pair { origin: rays.origin(c.0), dir: rays.direction(c.0), t: c.5, source: c.1, reference });
-            }
         }
-        (out, cand.len(), photo)
+        (out, cand.len())
     }
 }

@@ -69,9 +69,9 @@ pub(crate) struct ChunkInputs<'a> {
     pub lam_color: f32,
     pub n_sup: f32,
     pub n_occ: f32,
-    /// The terms on rendered depths: the depth-consistency patches, sensor depth and the
-    /// `+mono` depth, in that order, each where it is on.
-    pub depth_terms: [Option<&'a dyn RayTerm>; 3],
+    /// The terms on rendered depths: sensor depth and the `+mono` depth, in that order,
+    /// each where it is on.
+    pub depth_terms: [Option<&'a dyn RayTerm>; 2],
     /// `+mono` normals, from the batch's first `+mono` ray on.
     pub normals: Option<ChunkNormals<'a>>,
 }
@@ -83,7 +83,7 @@ pub(crate) struct Chunk {
     pub sigma: f64,
     pub prior_color: f64,
     /// Loss sums of the depth terms, in [`ChunkInputs::depth_terms`]'s order.
-    pub depth_terms: [f64; 3],
+    pub depth_terms: [f64; 2],
     pub mono_normal: f64,
     /// ∂L/∂g of the central-difference SDF gradient at each `+mono` section in the chunk.
     pub mono_d_g: Vec<(usize, [f32; 3])>,

@@ -13,7 +13,7 @@
 //!    opacities, colour, volume rendering, the terms on rendered rays and the backward pass
 //!    down to per-sample hash-feature gradients;
 //! 4. the terms on SDF values at points of their own (eikonal, curvature, camera free
-//!    space, sweep points, photometric, depth on crossings), gathered by
+//!    space, sweep points, depth on crossings), gathered by
 //!    [`crate::losses::PointSum`];
 //! 5. one level-parallel scatter into the hash tables, and Adam on the named groups
 //!    ([`Optimizers`]).
@@ -29,10 +29,9 @@ mod state;
 use crate::config::SurfaceConfig;
 use crate::field::{FieldConfig, FieldWs, SdfField};
 use crate::losses::camera_free_space::CameraFreeSpace;
-use crate::losses::depth_consistency::{CrossingDepth, RenderedPatches};
+use crate::losses::depth_consistency::CrossingDepth;
 use crate::losses::eikonal::{Curvature, Eikonal};
 use crate::losses::mono::{ChunkNormals, MonoDepth};
-use crate::losses::photometric::Photometric;
 use crate::losses::prior_density::{self, PriorTargets, Sections, Thresholds};
 use crate::losses::sensor_depth::SensorDepth;
 use crate::losses::sweep_points::SweepPoints;
@@ -86,10 +85,6 @@ pub struct StepLog {
     /// projections that passed the visibility check).
     pub multiview_rays: usize,
     pub multiview_candidates: usize,
-    /// Mean photometric penalty at the visible crossings (`multiview.photometric`) and how
-    /// many crossings it was taken at.
-    pub multiview_photometric: f32,
-    pub multiview_photometric_pairs: usize,
     /// Depth-consistency loss (mean over the patches drawn, zero for those failing a
     /// confidence sign) and how many passed both signs.
     pub depth: f32,
@@ -190,8 +185,6 @@ pub struct Trainer<'a> {
     /// Their cells (`sweep_points.override_cell`), where L_σ does not hold the prior's
     /// empty space.
     sweep_cells: crate::sweep::Cells,
-    /// Blurred grey levels of the training frames (`multiview.photometric` > 0).
-    pub(crate) grey: Vec<Option<crate::multiview::photometric::GreyImage>>,
 }
 
 /// The weights of a step's scheduled terms.
@@ -215,15 +208,13 @@ impl StepWeights {
     }
 }
 
-/// The losses of the terms on SDF values at points, and the photometric term's count.
+/// The losses of the terms on SDF values at points.
 #[derive(Default)]
 struct PointLosses {
     eikonal: f32,
     curvature: f32,
     camera_free_space: f32,
     sweep_points: f32,
-    photometric: f32,
-    photometric_pairs: usize,
     crossing_depth: f32,
 }
 
@@ -292,26 +283,13 @@ impl<'a> Trainer<'a> {
                 "mono: no training frame has a depth map or normals (monocular cues, e.g. MonoSDF's *_depth.npy and *_normal.npy)".into(),
             ));
         }
-        let (sweep_points, released) = if config.sweep_points.weight > 0.0 {
+        let sweep_points = if config.sweep_points.weight > 0.0 {
             crate::sweep::sweep_points(scene, &sampler, &config.sweep_points, &bbox)?
         } else {
-            Default::default()
+            Vec::new()
         };
-        let sweep_cells = crate::sweep::Cells::new(&released, config.sweep_points.override_cell);
-        let mut grey = vec![None; scene.frames.len()];
-        if config.multiview.enabled && config.multiview.photometric > 0.0 {
-            use crate::multiview::photometric::GreyImage;
-            let blurred: Vec<(usize, GreyImage)> = sampler
-                .train_frames()
-                .par_iter()
-                .map(|&f| (f, GreyImage::blurred(&scene.images[f], config.multiview.photometric_blur)))
-                .collect();
-            for (f, g) in blurred {
-                grey[f] = Some(g);
-            }
-        }
+        let sweep_cells = crate::sweep::Cells::new(&sweep_points, config.sweep_points.override_cell);
         Ok(Trainer {
-            grey,
             sweep_cells,
             sweep_points,
             mono_frames,
@@ -422,17 +400,6 @@ impl<'a> Trainer<'a> {
         let cfg = &self.config;
         let (rays, mc) = (&batch.rays, &cfg.mono);
         let p2 = StepBatch::patch_rays(self);
-        let n_active = batch.patch_cos.iter().filter(|c| c.is_some()).count();
-        // Eq. 7 sums over the rays with sgn_c·sgn_σ inside the sum: a patch that fails a
-        // sign contributes zero but still counts in the mean, as a ray the colour loss
-        // averages over does.
-        let patches = RenderedPatches {
-            first: batch.patches.start,
-            size: p2,
-            cos: &batch.patch_cos,
-            variant: cfg.depth.variant,
-            weight: cfg.depth.weight / batch.patch_cos.len().max(1) as f32,
-        };
         let n_sensor = batch.sensor_targets.iter().filter(|t| t.is_some()).count();
         let sensor =
             SensorDepth { targets: &batch.sensor_targets, weight: cfg.sensor_depth.weight / n_sensor.max(1) as f32 };
@@ -443,7 +410,6 @@ impl<'a> Trainer<'a> {
             z_scales: &rays.z_scales,
             weight: mc.depth_weight / mono.depth_groups.max(1) as f32,
         };
-        let on_crossings = cfg.depth.variant == crate::depth::Variant::Crossing;
         // `+mono` normals: the central-difference SDF gradient at every section of the
         // groups' rays (forward only; the backward follows the rendering).
         let mono_sec0 = samples.sec_off[batch.mono.start];
@@ -474,7 +440,6 @@ impl<'a> Trainer<'a> {
             n_sup: targets.counts().0,
             n_occ: targets.counts().1,
             depth_terms: [
-                (n_active > 0 && !on_crossings).then_some(&patches as &dyn RayTerm),
                 Some(&sensor as &dyn RayTerm),
                 (mc.depth_weight > 0.0).then_some(&mono_depth as &dyn RayTerm),
             ],
@@ -488,7 +453,7 @@ impl<'a> Trainer<'a> {
                 weight: mc.normal_weight / mono.normal_rays.max(1) as f32,
             }),
         };
-        let (n_plain, n_mono0, n_rays) = (batch.multiview.end, batch.mono.start, rays.len());
+        let (n_plain, n_mono0, n_rays) = (batch.patches.start, batch.patches.end, rays.len());
         let per = (RAY_CHUNK / p2.max(1)).max(1) * p2.max(1);
         let chunks: Vec<(usize, usize)> = (0..n_plain)
             .step_by(RAY_CHUNK)
@@ -534,20 +499,13 @@ impl<'a> Trainer<'a> {
         let cameras = CameraFreeSpace {
             cameras: &self.camera_points,
             weight: cfg.camera_free_space,
-            margin: cfg.camera_free_space_margin,
+            margin: crate::config::CAMERA_FREE_SPACE_MARGIN,
         };
         out.camera_free_space = points.evaluate(sdf, &cameras).0;
         let sp = &cfg.sweep_points;
         let sweep =
             SweepPoints { points: &self.sweep_points, pick: &batch.sweep_pick, weight: sp.weight, margin: sp.margin };
         out.sweep_points = points.evaluate(sdf, &sweep).0;
-        let photometric = Photometric {
-            pairs: &batch.photometric_pairs,
-            grey: &self.grey,
-            scene: self.scene(),
-            weight: cfg.multiview.photometric,
-        };
-        (out.photometric, out.photometric_pairs) = points.evaluate(sdf, &photometric);
         let crossing =
             CrossingDepth { patches: &batch.crossing_patches, drawn: batch.patch_cos.len(), weight: cfg.depth.weight };
         out.crossing_depth = points.evaluate(sdf, &crossing).0;
@@ -591,7 +549,7 @@ impl<'a> Trainer<'a> {
         let mut g_col = vec![0.0f32; self.field.color_mlp.grad_len()];
         let mut g_env = vec![0.0f32; env_len];
         let (mut col, mut sig, mut pcol, mut dls, mut mnor) = (color::ColorSums::default(), 0.0, 0.0, 0.0, 0.0f64);
-        let mut depth_sums = [0.0f64; 3];
+        let mut depth_sums = [0.0f64; 2];
         let mut d_feat = Vec::with_capacity(samples.pos.len() / 3 * fd_dim + points.d_feat.len());
         for p in parts {
             engine::parallel::add_assign(&mut g_sdf, &p.g_sdf);
@@ -621,12 +579,9 @@ impl<'a> Trainer<'a> {
         let rgb = (col.l1 / (3 * n_rays.max(1)) as f64) as f32;
         let sigma = (sig / n_sup as f64) as f32;
         let color = (pcol / (3.0 * n_occ as f64)) as f32;
-        let depth = match cfg.depth.variant {
-            crate::depth::Variant::Crossing => pl.crossing_depth,
-            _ => (depth_sums[0] / batch.patch_cos.len().max(1) as f64) as f32,
-        };
-        let sensor_depth = (depth_sums[1] / n_sensor.max(1) as f64) as f32;
-        let mono_depth = (depth_sums[2] / mono.depth_groups.max(1) as f64) as f32;
+        let depth = pl.crossing_depth;
+        let sensor_depth = (depth_sums[0] / n_sensor.max(1) as f64) as f32;
+        let mono_depth = (depth_sums[1] / mono.depth_groups.max(1) as f64) as f32;
         let mono_normal = (mnor / mono.normal_rays.max(1) as f64) as f32;
         let mc = &cfg.mono;
         let loss = rgb
@@ -638,7 +593,6 @@ impl<'a> Trainer<'a> {
             + cfg.sensor_depth.weight * sensor_depth
             + cfg.camera_free_space * pl.camera_free_space
             + cfg.sweep_points.weight * pl.sweep_points
-            + cfg.multiview.photometric * pl.photometric
             + mc.depth_weight * mono_depth
             + mc.normal_weight * mono_normal;
         let finite = loss.is_finite()
@@ -659,8 +613,6 @@ impl<'a> Trainer<'a> {
             rolled_back: false,
             multiview_rays: batch.multiview.len(),
             multiview_candidates: batch.multiview_candidates,
-            multiview_photometric: pl.photometric,
-            multiview_photometric_pairs: pl.photometric_pairs,
             depth,
             depth_patches: batch.patch_cos.iter().filter(|c| c.is_some()).count(),
             sensor_depth,
