@@ -16,7 +16,6 @@ pub mod gradcheck;
 pub mod linalg;
 pub mod mlp;
 pub mod parallel;
-pub mod progress;
 pub mod simd;
 
 pub use adam::{Adam, AdamConfig, Schedule};

@@ -9,11 +9,8 @@
 use crate::config::PriorConfig;
 use crate::train::{TrainError, Trainer};
 use data::Scene;
-use engine::progress::Progress;
 use serde::Serialize;
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 #[derive(Debug, Clone)]
 pub struct RunOptions {
@@ -65,62 +62,62 @@ fn io_err(path: &Path, e: std::io::Error) -> TrainError {
     TrainError::Invalid(format!("{}: {e}", path.display()))
 }
 
+impl stage::runner::Trainable for Trainer<'_> {
+    type Log = crate::train::StepLog;
+    type Error = TrainError;
+
+    fn step(&self) -> usize {
+        self.step
+    }
+
+    fn train_step(&mut self) -> Result<stage::runner::StepReport<Self::Log>, TrainError> {
+        let l = Trainer::train_step(self)?;
+        Ok(stage::runner::StepReport {
+            log: l,
+            rays: self.config.batch_rays as u64,
+            samples: l.samples as u64,
+            psnr: l.psnr as f64,
+            figures: vec![("loss", l.loss as f64), ("samples/ray", l.samples as f64 / self.config.batch_rays as f64)],
+            notable: false,
+        })
+    }
+
+    fn ledger(&self) -> engine::checkpoint::RunLedger {
+        self.ledger
+    }
+
+    fn set_ledger(&mut self, ledger: engine::checkpoint::RunLedger) {
+        self.ledger = ledger;
+    }
+
+    fn save_checkpoint(&self, path: &Path) -> Result<(), TrainError> {
+        Trainer::save_checkpoint(self, path)
+    }
+
+    fn load_checkpoint(&mut self, path: &Path) -> Result<(), TrainError> {
+        Trainer::load_checkpoint(self, path)
+    }
+
+    fn io_error(path: &Path, e: std::io::Error) -> TrainError {
+        io_err(path, e)
+    }
+}
+
 /// Trains (or resumes) the prior on `scene` and writes the run folder.
 pub fn run(scene: &Scene, opts: &RunOptions) -> Result<PriorMetrics, TrainError> {
     // The trainer checks the configuration and the scene first, so a refused run leaves
     // the output folder as it was (a finished run's config.toml is not overwritten).
     let mut trainer = Trainer::new(scene, opts.config.config.clone(), opts.seed)?;
-    geom::create_dir_all(&opts.out).map_err(|e| io_err(&opts.out, e))?;
-    geom::remove_stale_temporaries(&opts.out);
-    let ckpt = opts.out.join("checkpoint.safetensors");
-    if opts.resume && ckpt.is_file() {
-        trainer.load_checkpoint(&ckpt)?;
-        if !opts.quiet {
-            eprintln!("resumed from {} at step {}", ckpt.display(), trainer.step);
-        }
-    }
-    // Written once the checkpoint (if any) has been accepted, so it always describes it.
-    let cfg_path = opts.out.join("config.toml");
-    geom::write_atomic(&cfg_path, opts.config.annotated_toml().as_bytes()).map_err(|e| io_err(&cfg_path, e))?;
-    let total = opts.config.config.iterations;
-    let log_path = opts.out.join("log.jsonl");
-    let mut log =
-        std::fs::OpenOptions::new().create(true).append(true).open(&log_path).map_err(|e| io_err(&log_path, e))?;
-    let mut progress = Progress::new("prior", total, trainer.step, "rays");
-    if opts.quiet {
-        progress = progress.quiet();
-    }
-    let start = Instant::now();
-    // The figures of the run before this process (zero unless resumed).
-    let before = trainer.ledger;
-    let (mut samples, mut psnr_avg) = (0u64, before.psnr);
-    let ledger_now = |t: &Trainer, samples: u64, psnr: f64| {
-        before.continued(start.elapsed().as_secs_f64(), t.rays_done, samples, psnr)
+    let lo = stage::runner::LoopOptions {
+        name: "prior",
+        out: opts.out.clone(),
+        total: opts.config.config.iterations,
+        resume: opts.resume,
+        checkpoint_every: opts.checkpoint_every,
+        config_toml: opts.config.annotated_toml(),
+        quiet: opts.quiet,
     };
-    while trainer.step < total {
-        let l = trainer.train_step()?;
-        samples += l.samples as u64;
-        psnr_avg = if psnr_avg == 0.0 { l.psnr as f64 } else { 0.95 * psnr_avg + 0.05 * l.psnr as f64 };
-        if l.step % 50 == 0 || l.step == total {
-            let line = serde_json::to_string(&l).unwrap_or_default();
-            writeln!(log, "{line}").map_err(|e| io_err(&log_path, e))?;
-        }
-        progress.update(
-            trainer.step,
-            trainer.rays_done as f64,
-            &[
-                ("loss", l.loss as f64),
-                ("PSNR", psnr_avg),
-                ("samples/ray", l.samples as f64 / opts.config.config.batch_rays as f64),
-            ],
-        );
-        if opts.checkpoint_every > 0 && trainer.step % opts.checkpoint_every == 0 && trainer.step < total {
-            trainer.ledger = ledger_now(&trainer, samples, psnr_avg);
-            trainer.save_checkpoint(&ckpt)?;
-        }
-    }
-    trainer.ledger = ledger_now(&trainer, samples, psnr_avg);
-    trainer.save_checkpoint(&ckpt)?;
+    stage::runner::train(&mut trainer, &lo)?;
     let prior_path = opts.out.join("prior.safetensors");
     trainer.prior().save(&prior_path)?;
     let metrics = evaluate(scene, &trainer, opts)?;

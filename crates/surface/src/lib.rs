@@ -26,10 +26,8 @@ pub use train::{StepLog, TrainError, Trainer};
 
 use data::Scene;
 use engine::checkpoint::Tensors;
-use engine::progress::Progress;
 use geom::Normalization;
 use serde::Serialize;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -133,6 +131,52 @@ fn io_err(path: &Path, e: std::io::Error) -> TrainError {
     TrainError::Invalid(format!("{}: {e}", path.display()))
 }
 
+impl stage::runner::Trainable for Trainer<'_> {
+    type Log = StepLog;
+    type Error = TrainError;
+
+    fn step(&self) -> usize {
+        self.step
+    }
+
+    fn train_step(&mut self) -> Result<stage::runner::StepReport<StepLog>, TrainError> {
+        let rays_before = self.rays_done;
+        let last = Trainer::train_step(self)?;
+        // A rolled-back step's terms are not finite: the last good one is what is reported.
+        if !last.rolled_back {
+            self.last = last;
+        }
+        Ok(stage::runner::StepReport {
+            log: last,
+            rays: self.rays_done - rays_before,
+            samples: 0,
+            psnr: if last.rolled_back { f64::NAN } else { last.psnr as f64 },
+            figures: vec![("loss", last.loss as f64), ("eik", last.eikonal as f64), ("s", last.s as f64)],
+            notable: last.rolled_back,
+        })
+    }
+
+    fn ledger(&self) -> engine::checkpoint::RunLedger {
+        self.ledger
+    }
+
+    fn set_ledger(&mut self, ledger: engine::checkpoint::RunLedger) {
+        self.ledger = ledger;
+    }
+
+    fn save_checkpoint(&self, path: &Path) -> Result<(), TrainError> {
+        Trainer::save_checkpoint(self, path)
+    }
+
+    fn load_checkpoint(&mut self, path: &Path) -> Result<(), TrainError> {
+        Trainer::load_checkpoint(self, path)
+    }
+
+    fn io_error(path: &Path, e: std::io::Error) -> TrainError {
+        io_err(path, e)
+    }
+}
+
 /// Trains (or resumes) the surface on `scene` with an optional prior and writes the run folder.
 pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Result<SurfaceMetrics, TrainError> {
     // The trainer checks the configuration, the scene and the prior first, so a refused run
@@ -147,57 +191,17 @@ pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Re
             setup.elapsed().as_secs_f64()
         );
     }
-    geom::create_dir_all(&opts.out).map_err(|e| io_err(&opts.out, e))?;
-    geom::remove_stale_temporaries(&opts.out);
-    let ckpt = opts.out.join("checkpoint.safetensors");
-    if opts.resume && ckpt.exists() {
-        trainer.load_checkpoint(&ckpt)?;
-    }
-    // Written once the checkpoint (if any) has been accepted, so it always describes it.
-    let cfg_path = opts.out.join("config.toml");
-    geom::write_atomic(&cfg_path, opts.config.annotated_toml().as_bytes()).map_err(|e| io_err(&cfg_path, e))?;
-    let log_path = opts.out.join("log.jsonl");
-    let mut log =
-        std::fs::OpenOptions::new().create(true).append(true).open(&log_path).map_err(|e| io_err(&log_path, e))?;
-    let total = opts.config.config.iterations;
-    let mut bar = Progress::new("surface", total, trainer.step, "rays");
-    if opts.quiet {
-        bar = bar.quiet();
-    }
-    let start = Instant::now();
-    let start_rays = trainer.rays_done;
-    // The figures of the run before this process (zero unless resumed).
-    let before = trainer.ledger;
-    let ledger_now =
-        |t: &Trainer| before.continued(start.elapsed().as_secs_f64(), t.rays_done - start_rays, 0, t.last.psnr as f64);
-    while trainer.step < total {
-        let last = trainer.train_step()?;
-        // A rolled-back step's terms are not finite: the last good one is what is reported.
-        if !last.rolled_back {
-            trainer.last = last;
-        }
-        bar.update(
-            trainer.step,
-            (trainer.rays_done - start_rays) as f64,
-            &[
-                ("loss", last.loss as f64),
-                ("PSNR", last.psnr as f64),
-                ("eik", last.eikonal as f64),
-                ("s", last.s as f64),
-            ],
-        );
-        if trainer.step % 25 == 0 || trainer.step == total || last.rolled_back {
-            let line = serde_json::to_string(&last).unwrap_or_default();
-            writeln!(log, "{line}").map_err(|e| io_err(&log_path, e))?;
-        }
-        if trainer.step % opts.checkpoint_every.max(1) == 0 && trainer.step < total {
-            trainer.ledger = ledger_now(&trainer);
-            trainer.save_checkpoint(&ckpt)?;
-        }
-    }
-    trainer.ledger = ledger_now(&trainer);
+    let lo = stage::runner::LoopOptions {
+        name: "surface",
+        out: opts.out.clone(),
+        total: opts.config.config.iterations,
+        resume: opts.resume,
+        checkpoint_every: opts.checkpoint_every,
+        config_toml: opts.config.annotated_toml(),
+        quiet: opts.quiet,
+    };
+    stage::runner::train(&mut trainer, &lo)?;
     let train_seconds = trainer.ledger.train_seconds;
-    trainer.save_checkpoint(&ckpt)?;
     let model = opts.out.join("model.safetensors");
     save_model(&trainer.field, &scene.normalization, &model)?;
     let heldout_psnr = evaluate(scene, &trainer, opts)?;

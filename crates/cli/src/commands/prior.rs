@@ -18,7 +18,7 @@ pub struct PriorArgs {
     config: Option<PathBuf>,
     #[command(flatten)]
     training: Training,
-    /// Steps between checkpoints.
+    /// Steps between checkpoints (0: only the last).
     #[arg(long, default_value_t = 500)]
     checkpoint_every: usize,
 }

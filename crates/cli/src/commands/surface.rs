@@ -41,7 +41,7 @@ pub struct SurfaceArgs {
     /// SDF network: grid (hash grid + small MLP) or neus-mlp (the paper's 8×256 MLP, much slower on CPU) [default: the config's, grid].
     #[arg(long, value_enum)]
     field: Option<Field>,
-    /// Steps between checkpoints.
+    /// Steps between checkpoints (0: only the last).
     #[arg(long, default_value_t = 250)]
     checkpoint_every: usize,
 }
