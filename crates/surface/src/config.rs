@@ -379,11 +379,9 @@ impl SurfaceConfig {
     /// λ1 nor of λ2, the prior colour's weight), 32 fine points per ray drawn from the
     /// prior's rendering weights, no curvature term (`lambda_curvature` and `curvature_until`
     /// 0).
-    /// For a prior whose rays stop sharply (a textured scene, or one trained with depth):
-    /// on the small room with a depth-trained prior F @ 5 cm 0.837 against 0.435 with the
-    /// indoor preset; with a hazy photometric prior it is worse (0.281 against 0.332), the
-    /// strong weight then following the haze. `configs/surface-trusted-prior.toml` is the
-    /// indoor preset with this applied.
+    /// For a prior whose rays stop sharply (a textured scene, or one trained with depth); on a
+    /// hazy prior the strong weight follows the haze (BENCHMARKS.md).
+    /// `configs/surface-trusted-prior.toml` is the indoor preset with this applied.
     pub fn trust_prior(&mut self) {
         self.lambda_sigma = 3.0;
         self.prior_final_factor = 1.0;
@@ -396,21 +394,17 @@ impl SurfaceConfig {
     /// L_σ's occupied samples only where the prior is opaque over its own step
     /// (`sigma_occupied_alpha` 0.98 instead of 0.5), for a trusted prior of a closed scene:
     /// there the band of alpha 0.5–0.98 is the soft front of the walls, which otherwise
-    /// becomes lumps, blobs and an inward offset of the surface. On the default room with
-    /// the demo's prior: F @ 5 cm 0.662 → 0.754, F @ 2 cm 0.384 → 0.443, the walls' RMS 3.55
-    /// → 3.09 cm, objects 0.324 → 0.335 (0.9 gives 0.692, 0.995 0.764). On the fox capture,
-    /// whose prior stops 89 % of the rays, that band carries the geometry: held-out PSNR 14.8
-    /// dB against 22+ dB with 0.5 (BENCHMARKS.md, "The occupied threshold of L_σ on a
-    /// trusted prior").
+    /// becomes lumps, blobs and an inward offset of the surface. In a capture whose
+    /// background shows (the fox) that band carries the geometry, so only closed scenes get
+    /// it (docs/experiments, "occupied threshold").
     pub fn occupied_core_only(&mut self) {
         self.sigma_occupied_alpha = 0.98;
     }
 
     /// The plane sweep's points held on the zero level (`sweep_points.weight` 1), for a
     /// trusted prior of a closed scene: where the prior paints the furniture onto the walls
-    /// behind it, the sweep still finds the furniture's textured edges. On the default
-    /// room with the demo's prior (and 0.98 above): F @ 5 cm 0.754 → 0.800, F @ 2 cm 0.443
-    /// → 0.572, objects 0.335 → 0.684 (BENCHMARKS.md, "Sweep points").
+    /// behind it, the sweep still finds the furniture's textured edges (docs/experiments,
+    /// "sweep points").
     pub fn hold_sweep_points(&mut self) {
         self.sweep_points.weight = 1.0;
     }
