@@ -360,7 +360,7 @@ fn reconstruct_resumes_after_a_kill_and_writes_metrics_and_report() {
         "--gt",
         gt.to_str().unwrap(),
         "--prior-iters",
-        "40",
+        "80",
         "--surface-iters",
         "300",
         "--mesh-res",
@@ -387,7 +387,8 @@ fn reconstruct_resumes_after_a_kill_and_writes_metrics_and_report() {
     assert!(stderr(&o).contains("prior: finished output found"), "{}", stderr(&o));
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
-    assert_eq!(m["prior"]["iterations"], 40);
+    assert_eq!(m["prior"]["iterations"], 80);
+    assert_eq!(m["status"], serde_json::json!({ "prior": "ok", "surface": "ok", "evaluation": "ok" }), "{m}");
     assert_eq!(m["surface"]["iterations"], 300);
     for k in ["fscore", "chamfer", "normal_consistency", "objects_fscore"] {
         assert!(m["evaluation"][k].is_number(), "evaluation lacks {k}: {m}");
@@ -424,6 +425,33 @@ fn reconstruct_resumes_after_a_kill_and_writes_metrics_and_report() {
     let e = stderr(&o);
     assert!(e.contains("ultra") && e.contains("--quality"), "{e}");
     assert!(["fast", "balanced", "best"].iter().all(|q| e.contains(q)), "{e}");
+}
+
+/// A stage whose result is useless stops the run: a prior trained too briefly to learn the
+/// images fails its check with the cause and what to try, exit 1; `metrics.json` records
+/// each stage's verdict and the report is written with the failure first.
+#[test]
+fn a_prior_that_learned_nothing_stops_the_run_and_the_report_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("room");
+    assert!(synth(&data, "room", 9, 40, 30).status.success());
+    let out = dir.path().join("run");
+    let o = nerfprior(&["reconstruct", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--prior-iters", "20"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("prior:") && e.contains("has not learned the images") && e.contains("--prior-iters"), "{e}");
+    assert!(!e.contains("panicked"), "{e}");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert!(m["status"]["prior"].as_str().unwrap().starts_with("failed: "), "{m}");
+    assert_eq!(
+        (m["status"]["surface"].as_str(), m["status"]["evaluation"].as_str()),
+        (Some("not run"), Some("not run"))
+    );
+    assert!(!out.join("surface").exists(), "the surface is not trained on a useless prior");
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    let (failure, headline) = (html.find("id=\"failure\"").unwrap(), html.find("id=\"headline\"").unwrap());
+    assert!(failure < headline && html.contains("has not learned the images"), "the failure comes first");
 }
 
 /// The flags that choose from a fixed set refuse anything else as a usage error (exit 2)
@@ -478,7 +506,7 @@ fn reconstruct_uses_the_cues_it_is_given() {
         let text = std::fs::read_to_string(&p).unwrap();
         serde_json::from_str(text.lines().last().unwrap()).unwrap()
     };
-    let small = ["--prior-iters", "20", "--surface-iters", "30", "--mesh-res", "32"];
+    let small = ["--prior-iters", "80", "--surface-iters", "30", "--mesh-res", "32"];
     let mono_out = dir.path().join("mono");
     let monosdf = data.join("monosdf");
     let mut args = vec!["reconstruct", monosdf.to_str().unwrap(), "--out", mono_out.to_str().unwrap(), "--mono"];

@@ -9,6 +9,7 @@
 //! last checkpoint, so the same command after a kill resumes where it stopped.
 
 pub mod ablate;
+pub mod checks;
 pub mod tsdf;
 
 use anyhow::{Context, Result};
@@ -105,9 +106,11 @@ impl Adapt {
     }
 }
 
-/// `OUT/metrics.json`: the prior's, the surface's and (with a ground truth) the evaluation's figures.
+/// `OUT/metrics.json`: each stage's verdict, the prior's, the surface's and (with a ground
+/// truth) the evaluation's figures.
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
+    pub status: checks::Status,
     pub prior: serde_json::Value,
     pub surface: serde_json::Value,
     pub evaluation: Option<serde_json::Value>,
@@ -125,32 +128,69 @@ fn read_json(path: &Path) -> Result<serde_json::Value> {
     serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))
 }
 
-/// Runs (or resumes) the pipeline on the dataset at `data`.
+/// Runs (or resumes) the pipeline on the dataset at `data`. A stage whose result is useless
+/// ([`checks`]) stops the run with an error that says why and what to try; `metrics.json`
+/// and the report are still written, with the failure first.
 pub fn reconstruct(data: &Path, opts: &Options) -> Result<Report> {
     let scene = data::load(data, &data::LoadOptions { downscale: opts.downscale, ..Default::default() })?;
     geom::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
     let prior_dir = opts.out.join("prior");
-    let prior_metrics = prior_dir.join("metrics.json");
     let frozen = finished_prior(&scene, &prior_dir, &opts.prior, opts.seed, true, opts.quiet)?;
     let survey = prior::survey::survey(&frozen, &scene, SURVEY_RAYS, opts.seed);
+    let surf_dir = opts.out.join("surface");
+    let mut report = Report {
+        status: checks::Status::default(),
+        prior: read_json(&prior_dir.join("metrics.json"))?,
+        surface: serde_json::Value::Null,
+        evaluation: None,
+        survey,
+        surface_adapted: Vec::new(),
+        mesh: surf_dir.join("mesh.ply"),
+        report: opts.out.join("report.html"),
+    };
+    let checked = checks::check_prior(scene.kind, &report.prior, report.survey.as_ref().map(|s| s.coverage));
+    report.status.prior = checks::Status::verdict(&checked);
+    if let Err(why) = checked {
+        return Err(failed(&scene, data, opts, &report, "prior", &why));
+    }
+    let surface_config = adapted_surface(opts, &mut report, &surf_dir);
+    finished_surface(&scene, Some(&frozen), &surf_dir, &surface_config, opts.seed, true, opts.quiet)?;
+    report.surface = read_json(&surf_dir.join("metrics.json"))?;
+    let checked = checks::check_surface(&report.prior, &report.surface);
+    report.status.surface = checks::Status::verdict(&checked);
+    if let Err(why) = checked {
+        return Err(failed(&scene, data, opts, &report, "surface", &why));
+    }
+    if let Some(gt) = &opts.gt {
+        let m = score_mesh(&report.mesh, gt, &scene, &opts.protocol, opts.seed)?;
+        let text = serde_json::to_string_pretty(&m)?;
+        let p = surf_dir.join("mesh.eval.json");
+        geom::write_atomic(&p, text.as_bytes()).with_context(|| format!("writing {}", p.display()))?;
+        report.evaluation = Some(serde_json::to_value(&m)?);
+        report.status.evaluation = "ok".into();
+    }
+    write_run_report(&scene, data, opts, &report)?;
+    Ok(report)
+}
+
+/// The surface configuration with the changes the prior's survey calls for (recorded in
+/// `report.surface_adapted`, and printed).
+fn adapted_surface(opts: &Options, report: &mut Report, surf_dir: &Path) -> stage::Layered<surface::SurfaceConfig> {
     let mut surface_config = opts.surface.clone();
-    let mut surface_adapted = Vec::new();
-    if let Some(s) = &survey {
-        surface_config.change("the prior's survey", |c| surface_adapted = opts.adapt.apply(s, c));
+    if let Some(s) = &report.survey {
+        surface_config.change("the prior's survey", |c| report.surface_adapted = opts.adapt.apply(s, c));
     }
     if !opts.quiet {
-        if let Some(s) = &survey {
+        if let Some(s) = &report.survey {
             eprintln!("prior survey: {s}");
         }
-        for c in &surface_adapted {
+        for c in &report.surface_adapted {
             eprintln!("surface: {c}");
         }
     }
-    let surf_dir = opts.out.join("surface");
-    let surf_metrics = surf_dir.join("metrics.json");
     // A surface finished by an earlier call is kept as it is: say so where its configuration
     // is not the one this call would train.
-    if surf_metrics.exists() {
+    if surf_dir.join("metrics.json").exists() {
         let stored = std::fs::read_to_string(surf_dir.join("config.toml")).unwrap_or_default();
         if surface::SurfaceConfig::from_toml(&stored, "config.toml").ok().as_ref() != Some(&surface_config.config) {
             let note = format!(
@@ -160,38 +200,32 @@ pub fn reconstruct(data: &Path, opts: &Options) -> Result<Report> {
             if !opts.quiet {
                 eprintln!("surface: {note}");
             }
-            surface_adapted = vec![note];
+            report.surface_adapted = vec![note];
         }
     }
-    finished_surface(&scene, Some(&frozen), &surf_dir, &surface_config, opts.seed, true, opts.quiet)?;
-    let mesh = surf_dir.join("mesh.ply");
-    let evaluation = match &opts.gt {
-        Some(gt) => {
-            let m = score_mesh(&mesh, gt, &scene, &opts.protocol, opts.seed)?;
-            let text = serde_json::to_string_pretty(&m)?;
-            let p = surf_dir.join("mesh.eval.json");
-            geom::write_atomic(&p, text.as_bytes()).with_context(|| format!("writing {}", p.display()))?;
-            Some(serde_json::to_value(&m)?)
-        }
-        None => None,
-    };
-    let page = opts.out.join("report.html");
-    let report = Report {
-        prior: read_json(&prior_metrics)?,
-        surface: read_json(&surf_metrics)?,
-        evaluation,
-        survey,
-        surface_adapted,
-        mesh,
-        report: page,
-    };
+    surface_config
+}
+
+/// `metrics.json`, the mesh's pictures and `report.html` of the run folder.
+fn write_run_report(scene: &data::Scene, data: &Path, opts: &Options, report: &Report) -> Result<()> {
     let p = opts.out.join("metrics.json");
-    geom::write_atomic(&p, serde_json::to_string_pretty(&report)?.as_bytes())
+    geom::write_atomic(&p, serde_json::to_string_pretty(report)?.as_bytes())
         .with_context(|| format!("writing {}", p.display()))?;
-    mesh_normal_views(&scene, &report.mesh, &surf_dir.join("renders"))?;
+    if report.mesh.is_file() {
+        mesh_normal_views(scene, &report.mesh, &opts.out.join("surface").join("renders"))?;
+    }
     let title = format!("nerfprior: {}", data.file_name().map(|n| n.to_string_lossy()).unwrap_or_default());
-    report::write(&opts.out, &report::Options { up: Some(camera_up(&scene)), title, ..Default::default() })?;
-    Ok(report)
+    report::write(&opts.out, &report::Options { up: Some(camera_up(scene)), title, ..Default::default() })?;
+    Ok(())
+}
+
+/// The error of a stage that failed its check, after the run's metrics and report have
+/// been written with the failure.
+fn failed(scene: &data::Scene, data: &Path, opts: &Options, report: &Report, stage: &str, why: &str) -> anyhow::Error {
+    if let Err(e) = write_run_report(scene, data, opts, report) {
+        return e.context(format!("{stage}: {why}"));
+    }
+    anyhow::anyhow!("{stage}: {why} (the run's metrics.json and {} say so)", report.report.display())
 }
 
 /// Training rays the prior is surveyed along before the surface is configured (under a

@@ -108,6 +108,21 @@ impl Page {
         Page { head, body }
     }
 
+    /// The stages that failed their check (`status` in `metrics.json`), first on the page.
+    pub fn failures(&mut self, metrics: &serde_json::Value) {
+        let Some(status) = metrics.get("status").and_then(|s| s.as_object()) else { return };
+        let failed: Vec<(&String, &str)> =
+            status.iter().filter_map(|(stage, v)| Some((stage, v.as_str()?.strip_prefix("failed: ")?))).collect();
+        if failed.is_empty() {
+            return;
+        }
+        self.body.push_str("<section id=\"failure\" class=\"failure\"><h2>The run stopped</h2>");
+        for (stage, why) in failed {
+            let _ = write!(self.body, "<p><b>{}</b>: {}</p>", escape(stage), escape(why));
+        }
+        self.body.push_str("</section>");
+    }
+
     /// The headline figures in one line.
     pub fn headline(&mut self, metrics: &serde_json::Value) {
         let get = |p: &str| metrics.pointer(p).and_then(|v| v.as_f64());

@@ -172,6 +172,7 @@ pub fn write(run: &Path, opts: &Options) -> Result<PathBuf> {
         }),
     };
     let mut page = html::Page::new(&opts.title, STYLE);
+    page.failures(&metrics);
     page.headline(&metrics);
     let (mesh, counts) = mesh_payload(&surf_dir.join("mesh.ply"), opts)?;
     page.viewer(&mesh, counts, VIEWER_JS);
@@ -184,7 +185,7 @@ pub fn write(run: &Path, opts: &Options) -> Result<PathBuf> {
         plot::chart(
             "Prior: loss",
             "loss",
-            &[series(&plog, "loss", "total"), series(&plog, "l1", "L1"), series(&plog, "tv", "TV")],
+            &[series(&plog, "loss", "total"), series(&plog, "l1", "L1"), series(&plog, "free_space", "free space")],
             true,
         ),
         plot::chart("Surface: loss terms", "loss", &surface_term_series(&slog), true),
