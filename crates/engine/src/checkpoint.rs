@@ -1,11 +1,11 @@
-//! Named f32 tensors with string metadata in the safetensors layout (an 8-byte
-//! little-endian header length, a JSON header `{name: {dtype, shape, data_offsets}, …,
-//! "__metadata__": {…}}` padded to 8 bytes, then the raw little-endian data), so
-//! checkpoints and frozen priors open in any safetensors reader. Writes are atomic
-//! (temporary file, then rename); reads check every offset against the file size.
+//! Named f32 tensors with string metadata in the safetensors format, read and written by
+//! the `safetensors` crate (which checks the header, every offset and size against the
+//! file), so checkpoints and frozen priors open in any safetensors reader. Writes are
+//! atomic (temporary file, then rename).
 
-use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use safetensors::tensor::TensorView;
+use safetensors::{Dtype, SafeTensors};
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
@@ -28,13 +28,6 @@ pub struct Tensor {
 pub struct Tensors {
     pub tensors: BTreeMap<String, Tensor>,
     pub metadata: BTreeMap<String, String>,
-}
-
-#[derive(Serialize, Deserialize)]
-struct Entry {
-    dtype: String,
-    shape: Vec<usize>,
-    data_offsets: [usize; 2],
 }
 
 /// What a training run has done so far, kept in its checkpoints so that a resumed run
@@ -139,75 +132,49 @@ impl Tensors {
         Ok(&t.data)
     }
 
-    pub fn to_bytes(&self) -> Vec<u8> {
-        let mut header = serde_json::Map::new();
-        let mut offset = 0;
-        for (name, t) in &self.tensors {
-            let len = t.data.len() * 4;
-            let e = Entry { dtype: "F32".into(), shape: t.shape.clone(), data_offsets: [offset, offset + len] };
-            header.insert(name.clone(), serde_json::to_value(e).expect("entries serialise"));
-            offset += len;
-        }
-        if !self.metadata.is_empty() {
-            header.insert("__metadata__".into(), serde_json::to_value(&self.metadata).expect("strings serialise"));
-        }
-        let mut h = serde_json::to_vec(&header).expect("the header serialises");
-        while !h.len().is_multiple_of(8) {
-            h.push(b' ');
-        }
-        let mut out = Vec::with_capacity(8 + h.len() + offset);
-        out.extend_from_slice(&(h.len() as u64).to_le_bytes());
-        out.extend_from_slice(&h);
-        for t in self.tensors.values() {
-            for v in &t.data {
-                out.extend_from_slice(&v.to_le_bytes());
-            }
-        }
-        out
+    /// The tensors (F32, little-endian) and the metadata in the safetensors format.
+    pub fn to_bytes(&self) -> Result<Vec<u8>, safetensors::SafeTensorError> {
+        let bytes: Vec<(&String, &Tensor, Vec<u8>)> = self
+            .tensors
+            .iter()
+            .map(|(name, t)| (name, t, t.data.iter().flat_map(|v| v.to_le_bytes()).collect()))
+            .collect();
+        let views = bytes
+            .iter()
+            .map(|(name, t, b)| Ok((name.as_str(), TensorView::new(Dtype::F32, t.shape.clone(), b)?)))
+            .collect::<Result<Vec<_>, safetensors::SafeTensorError>>()?;
+        let metadata = (!self.metadata.is_empty())
+            .then(|| self.metadata.iter().map(|(k, v)| (k.clone(), v.clone())).collect::<HashMap<_, _>>());
+        safetensors::serialize(views, metadata)
     }
 
+    /// Reads the safetensors format (the `safetensors` crate checks the header, the offsets
+    /// and the sizes); only F32 tensors are taken.
     pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Self, CheckpointError> {
         let bad = |msg: String| CheckpointError::Invalid { path: path.into(), msg };
-        if bytes.len() < 8 {
-            return Err(bad("shorter than its 8-byte header length (truncated)".into()));
-        }
-        let hlen = u64::from_le_bytes(bytes[..8].try_into().expect("8 bytes")) as usize;
-        let body_start = 8usize
-            .checked_add(hlen)
-            .filter(|e| *e <= bytes.len())
-            .ok_or_else(|| bad("header runs past the end of the file (truncated)".into()))?;
-        let header: serde_json::Map<String, serde_json::Value> =
-            serde_json::from_slice(&bytes[8..body_start]).map_err(|e| bad(format!("header is not JSON: {e}")))?;
-        let body = &bytes[body_start..];
+        let st = SafeTensors::deserialize(bytes)
+            .map_err(|e| bad(format!("not a readable safetensors file (truncated?): {e}")))?;
+        let (_, meta) = SafeTensors::read_metadata(bytes).map_err(|e| bad(format!("bad header: {e}")))?;
         let mut out = Tensors::default();
-        for (name, v) in header {
-            if name == "__metadata__" {
-                out.metadata = serde_json::from_value(v).map_err(|e| bad(format!("bad metadata: {e}")))?;
-                continue;
+        if let Some(m) = meta.metadata() {
+            out.metadata = m.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+        }
+        for (name, view) in st.iter() {
+            if view.dtype() != Dtype::F32 {
+                return Err(bad(format!("tensor '{name}' has dtype {:?}, only F32 is supported", view.dtype())));
             }
-            let e: Entry = serde_json::from_value(v).map_err(|e| bad(format!("bad entry '{name}': {e}")))?;
-            if e.dtype != "F32" {
-                return Err(bad(format!("tensor '{name}' has dtype {}, only F32 is supported", e.dtype)));
-            }
-            let [a, b] = e.data_offsets;
-            let n: usize = e.shape.iter().product();
-            if a > b || b > body.len() || b - a != n * 4 {
-                return Err(bad(format!(
-                    "tensor '{name}' has offsets {a}..{b} for shape {:?} in {} data bytes (truncated?)",
-                    e.shape,
-                    body.len()
-                )));
-            }
-            let data = body[a..b].chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes"))).collect();
-            out.tensors.insert(name, Tensor { shape: e.shape, data });
+            let data = view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            out.tensors.insert(name.to_string(), Tensor { shape: view.shape().to_vec(), data });
         }
         Ok(out)
     }
 
     /// Writes atomically: a temporary file beside `path`, then a rename.
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
-        geom::write_atomic(path, &self.to_bytes())
-            .map_err(|source| CheckpointError::Io { path: path.into(), cause: source })
+        let bytes = self
+            .to_bytes()
+            .map_err(|e| CheckpointError::Invalid { path: path.into(), msg: format!("cannot be written: {e}") })?;
+        geom::write_atomic(path, &bytes).map_err(|source| CheckpointError::Io { path: path.into(), cause: source })
     }
 
     pub fn load(path: &Path) -> Result<Self, CheckpointError> {
