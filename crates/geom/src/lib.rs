@@ -20,6 +20,7 @@
 pub mod aabb;
 pub mod bvh;
 pub mod camera;
+pub mod memory;
 pub mod mesh;
 pub mod normalize;
 pub mod obj;
@@ -30,6 +31,7 @@ pub mod ray;
 pub use aabb::Aabb;
 pub use bvh::{Bvh, Hit};
 pub use camera::{Distortion, Intrinsics};
+pub use memory::{memory_budget, MemoryBudget};
 pub use mesh::{label, TriMesh};
 pub use normalize::Normalization;
 pub use ply::MeshIoError;
