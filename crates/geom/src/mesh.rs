@@ -31,6 +31,11 @@ pub mod label {
     }
 }
 
+/// The largest coordinate magnitude [`TriMesh::validate`] accepts. Beyond it neighbouring
+/// `f32` values are 64 units or more apart and squared distances soon overflow: such a
+/// mesh is a unit or export error, not a surface.
+pub const MAX_COORDINATE: f32 = 1e9;
+
 /// An indexed triangle mesh. Faces are counter-clockwise seen from the side their normal
 /// points to.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -105,7 +110,8 @@ impl TriMesh {
         merge(&mut self.face_labels, &other.face_labels, was_empty);
     }
 
-    /// Checks indices and finiteness; returns a description of the first problem.
+    /// Checks indices, finiteness and the size of the coordinates (at most
+    /// [`MAX_COORDINATE`]); returns a description of the first problem.
     pub fn validate(&self) -> Result<(), String> {
         let n = self.vertices.len() as u32;
         if let Some((i, f)) = self.faces.iter().enumerate().find(|(_, f)| f.iter().any(|&v| v >= n)) {
@@ -113,6 +119,14 @@ impl TriMesh {
         }
         if let Some(i) = self.vertices.iter().position(|v| v.iter().any(|c| !c.is_finite())) {
             return Err(format!("vertex {i} is not finite"));
+        }
+        if let Some(i) = self.vertices.iter().position(|v| v.iter().any(|c| c.abs() > MAX_COORDINATE)) {
+            let show = |c: f32| if c.abs() >= 1e6 { format!("{c:e}") } else { format!("{c}") };
+            let [x, y, z] = self.vertices[i].map(show);
+            return Err(format!(
+                "vertex {i} is at ({x}, {y}, {z}), beyond ±{MAX_COORDINATE:e}: no mesh in any unit is that large \
+                 (single-precision coordinates there are 64 units or more apart); check the file's units and export"
+            ));
         }
         let check = |len: Option<usize>, want: usize, what: &str| match len {
             Some(l) if l != want => Err(format!("{what} has {l} entries, expected {want}")),
@@ -122,5 +136,32 @@ impl TriMesh {
         check(self.colors.as_ref().map(|v| v.len()), self.vertices.len(), "vertex colours")?;
         check(self.face_labels.as_ref().map(|v| v.len()), self.faces.len(), "face labels")?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn triangle(scale: f32) -> TriMesh {
+        TriMesh {
+            vertices: vec![[0.0, 0.0, 0.0], [scale, 0.0, 0.0], [0.0, scale, 0.0]],
+            faces: vec![[0, 1, 2]],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn validate_refuses_absurd_and_non_finite_coordinates() {
+        assert!(triangle(1e6).validate().is_ok());
+        for scale in [1e20, 1e30, -1e10] {
+            let e = triangle(scale).validate().unwrap_err();
+            assert!(e.contains("vertex 1") && e.contains("beyond"), "{e}");
+        }
+        let e = triangle(f32::NAN).validate().unwrap_err();
+        assert!(e.contains("not finite"), "{e}");
+        let mut m = triangle(1.0);
+        m.faces[0][2] = 3;
+        assert!(m.validate().unwrap_err().contains("refers to vertex"));
     }
 }
