@@ -572,3 +572,48 @@ fn tsdf_fuses_metric_depth_and_refuses_a_scene_without_it() {
     assert!(!o.status.success() && !out2.exists());
     assert!(stderr(&o).contains("no frame has a metric depth"), "{}", stderr(&o));
 }
+
+// ---- Hostile input: each case refused before any work, naming the file or flag. ----
+
+/// An ASCII PLY holding one triangle with its corners at `scale` along each axis.
+fn triangle_ply(path: &Path, scale: &str) {
+    let text = format!(
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n\
+         element face 1\nproperty list uchar int vertex_indices\nend_header\n\
+         {scale} 0 0\n0 {scale} 0\n0 0 {scale}\n3 0 1 2\n"
+    );
+    std::fs::write(path, text).unwrap();
+}
+
+/// `nerfprior synth room` at the issue's tiny size (12 views of 64 × 48).
+fn tiny_room(dir: &Path) -> PathBuf {
+    let out = dir.join("tiny");
+    let o = synth(&out, "room", 12, 64, 48);
+    assert!(o.status.success(), "{}", stderr(&o));
+    out
+}
+
+fn assert_refused(o: &Output, code: i32, needles: &[&str]) {
+    let e = stderr(o);
+    assert_eq!(o.status.code(), Some(code), "{e}");
+    assert!(!e.contains("panicked"), "{e}");
+    for n in needles {
+        assert!(e.contains(n), "the message should say '{n}': {e}");
+    }
+}
+
+#[test]
+fn eval_refuses_a_ground_truth_at_absurd_coordinates() {
+    let dir = tempfile::tempdir().unwrap();
+    let pred = dir.path().join("pred.ply");
+    triangle_ply(&pred, "1");
+    for scale in ["1e20", "1e30"] {
+        let gt = dir.path().join(format!("gt-{scale}.ply"));
+        triangle_ply(&gt, scale);
+        let out = dir.path().join("m.json");
+        let args = ["eval", "--mesh", pred.to_str().unwrap(), "--gt", gt.to_str().unwrap(), "--protocol", "dtu-like"];
+        let o = nerfprior(&[&args[..], &["--out", out.to_str().unwrap()]].concat());
+        assert_refused(&o, 1, &[&format!("gt-{scale}.ply"), "beyond"]);
+        assert!(!out.exists(), "nothing written");
+    }
+}

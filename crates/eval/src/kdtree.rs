@@ -81,12 +81,12 @@ impl KdTree {
         self.entries.is_empty()
     }
 
-    /// The nearest point to `q`, `None` for an empty tree.
+    /// The nearest point to `q`, `None` for an empty tree. The answer is always a point of
+    /// the tree, even where every squared distance overflows to infinity (points ~1e19
+    /// apart) or the query is not finite: its distance is then infinite or NaN.
     pub fn nearest(&self, q: [f32; 3]) -> Option<Neighbor> {
-        if self.entries.is_empty() {
-            return None;
-        }
-        let mut best = (f32::INFINITY, u32::MAX);
+        let first = self.entries.first()?;
+        let mut best = (dist2(&first.p, &q), first.index);
         self.search(0, self.entries.len(), &q, &mut best);
         Some(Neighbor { index: best.1, distance: best.0.sqrt() })
     }
@@ -112,8 +112,7 @@ impl KdTree {
     fn search(&self, lo: usize, hi: usize, q: &[f32; 3], best: &mut (f32, u32)) {
         if hi - lo <= LEAF {
             for e in &self.entries[lo..hi] {
-                let d = [e.p[0] - q[0], e.p[1] - q[1], e.p[2] - q[2]];
-                let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                let d2 = dist2(&e.p, q);
                 if d2 < best.0 {
                     *best = (d2, e.index);
                 }
@@ -123,8 +122,7 @@ impl KdTree {
         let mid = lo + (hi - lo) / 2;
         let axis = self.axes[mid] as usize;
         let m = &self.entries[mid];
-        let d = [m.p[0] - q[0], m.p[1] - q[1], m.p[2] - q[2]];
-        let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        let d2 = dist2(&m.p, q);
         if d2 < best.0 {
             *best = (d2, m.index);
         }
@@ -143,6 +141,11 @@ impl KdTree {
             }
         }
     }
+}
+
+fn dist2(p: &[f32; 3], q: &[f32; 3]) -> f32 {
+    let d = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
+    d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
 }
 
 fn build_node(entries: &mut [Entry], axes: &mut [u8]) {
@@ -245,6 +248,22 @@ mod tests {
             let p = pts[n.index as usize];
             let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
             assert!((d - n.distance).abs() <= 1e-6);
+        }
+    }
+
+    /// Points ~1e20 apart: every squared distance overflows f32 to infinity, and no
+    /// candidate is "nearer" than the starting infinity. The answer is still a point of the
+    /// tree (it used to be index u32::MAX, an out-of-bounds index for the caller).
+    #[test]
+    fn overflowing_distances_still_name_a_point() {
+        let pts = vec![[1e20, 0.0, 0.0], [-1e20, 1e20, 0.0], [0.0, -1e20, 1e20]];
+        let tree = KdTree::build(&pts);
+        for q in [[0.0, 0.0, 0.0], [-1e20, -1e20, -1e20], [f32::NAN, 0.0, 0.0]] {
+            let n = tree.nearest(q).unwrap();
+            assert!((n.index as usize) < pts.len(), "{q:?}: {n:?}");
+        }
+        for n in tree.nearest_many(&[[3e20, 3e20, 3e20], [0.0, 0.0, 0.0]]) {
+            assert!((n.index as usize) < pts.len(), "{n:?}");
         }
     }
 

@@ -319,11 +319,16 @@ pub(crate) fn compare(pred: &PointSet, gt: &PointSet, spec: &CompareSpec) -> Met
     let all = |_: usize| true;
     let (accuracy, acc_kept, _) = capped_mean(&acc_nn, all, spec.cap);
     let (completeness, comp_kept, _) = capped_mean(&comp_nn, all, spec.cap);
-    let nc_acc: f64 =
-        acc_nn.par_iter().enumerate().map(|(i, n)| dot_abs(&pred.normals[i], &gt.normals[n.index as usize])).sum();
-    let nc_comp: f64 =
-        comp_nn.par_iter().enumerate().map(|(i, n)| dot_abs(&gt.normals[i], &pred.normals[n.index as usize])).sum();
-    let normal_consistency = 0.5 * nc_acc / acc_nn.len() as f64 + 0.5 * nc_comp / comp_nn.len() as f64;
+    // A query without a neighbour (an empty tree: no finite point on the other side) adds
+    // nothing rather than indexing out of bounds.
+    let nc = |nn: &[Neighbor], from: &PointSet, to: &PointSet| -> f64 {
+        nn.par_iter()
+            .enumerate()
+            .filter_map(|(i, n)| Some(dot_abs(from.normals.get(i)?, to.normals.get(n.index as usize)?)))
+            .sum()
+    };
+    let (nc_acc, nc_comp) = (nc(&acc_nn, pred, gt), nc(&comp_nn, gt, pred));
+    let normal_consistency = 0.5 * nc_acc / acc_nn.len().max(1) as f64 + 0.5 * nc_comp / comp_nn.len().max(1) as f64;
 
     let pr = |t: f64,
               sel_pred: &(dyn Fn(usize) -> bool + Sync),
@@ -382,13 +387,17 @@ pub(crate) fn compare(pred: &PointSet, gt: &PointSet, spec: &CompareSpec) -> Met
         let per_label = acc_nn
             .par_iter()
             .enumerate()
-            .filter(|(_, x)| label::is_structure(labels[x.index as usize]) && x.distance as f64 <= near)
-            .map(|(i, x)| {
-                let (p, q, n) = (&pred.points[i], &gt.points[x.index as usize], &gt.normals[x.index as usize]);
+            .filter_map(|(i, x)| {
+                let j = x.index as usize;
+                let l = *labels.get(j).filter(|&&l| label::is_structure(l))?;
+                if !(x.distance as f64 <= near) {
+                    return None;
+                }
+                let (p, q, n) = (pred.points.get(i)?, gt.points.get(j)?, gt.normals.get(j)?);
                 let along: f64 = (0..3).map(|a| (p[a] as f64 - q[a] as f64) * n[a] as f64).sum();
                 let mut acc = [(0.0f64, 0.0f64, 0usize); label::OBJECT as usize];
-                acc[labels[x.index as usize] as usize] = ((x.distance as f64).powi(2), along, 1);
-                acc
+                acc[l as usize] = ((x.distance as f64).powi(2), along, 1);
+                Some(acc)
             })
             .reduce(
                 || [(0.0, 0.0, 0); label::OBJECT as usize],
@@ -416,7 +425,7 @@ pub(crate) fn compare(pred: &PointSet, gt: &PointSet, spec: &CompareSpec) -> Met
         let gt_obj = |i: usize| labels[i] == label::OBJECT;
         let n_gt_obj = (0..labels.len()).into_par_iter().filter(|&i| gt_obj(i)).count();
         if n_gt_obj > 0 {
-            let pred_obj = |i: usize| labels[acc_nn[i].index as usize] == label::OBJECT;
+            let pred_obj = |i: usize| labels.get(acc_nn[i].index as usize) == Some(&label::OBJECT);
             let n_pred_obj = (0..acc_nn.len()).into_par_iter().filter(|&i| pred_obj(i)).count();
             let (p, r, f) = pr(spec.threshold, &pred_obj, &gt_obj, n_pred_obj, n_gt_obj);
             m.objects_precision = Some(p);
@@ -467,6 +476,23 @@ mod tests {
         assert!((m.fscore_2cm.unwrap() - 0.4).abs() < 1e-12);
         assert!((m.normal_consistency - 1.0).abs() < 1e-12);
         assert!(m.objects_fscore.is_none());
+    }
+
+    /// Coordinates about 1e20 overflow every squared distance in f32; points that are not
+    /// finite are left out of the k-d trees. Neither is a panic (it was an index out of
+    /// bounds): the figures are what they can be, infinite distances and no matches.
+    #[test]
+    fn far_and_non_finite_points_do_not_panic() {
+        let labels = Some(vec![label::WALL, label::OBJECT]);
+        let gt = set(vec![[1e20, 0.0, 0.0], [0.0, 1e20, 0.0]], labels);
+        let pred = set(vec![[-1e20, 0.0, 0.0], [0.0, 0.0, -1e20]], None);
+        let m = compare(&pred, &gt, &spec(false));
+        assert_eq!((m.precision, m.recall), (0.0, 0.0));
+        assert!(m.accuracy.is_infinite(), "{}", m.accuracy);
+        let gt = set(vec![[f32::NAN, 0.0, 0.0]], Some(vec![label::OBJECT]));
+        let pred = set(vec![[0.0, 0.0, 0.0]], None);
+        let m = compare(&pred, &gt, &spec(false));
+        assert_eq!(m.precision, 0.0);
     }
 
     #[test]
