@@ -49,6 +49,8 @@ impl Grid {
 pub enum MeshError {
     #[error("grid needs at least 2 points per axis and a box with positive size (got {res:?} over {min:?}..{max:?})")]
     BadGrid { res: [usize; 3], min: [f64; 3], max: [f64; 3] },
+    #[error("a grid of {res:?} points has more points than marching cubes can number (at most 2^59)")]
+    GridTooLarge { res: [usize; 3] },
     #[error("the field returned {0} non-finite values (NaN or infinity); the model is broken")]
     NonFinite(usize),
     #[error("block size must be at least 1")]
@@ -96,11 +98,21 @@ where
     if opts.block == 0 {
         return Err(MeshError::BadBlock);
     }
+    // Keys number grid points ×3 (edges) and cells ×16 (triangles): they must fit a u64.
+    let points = [rx, ry, rz].iter().try_fold(1u64, |acc, &r| acc.checked_mul(r as u64));
+    if points.is_none_or(|p| p > 1 << 59) {
+        return Err(MeshError::GridTooLarge { res: grid.res });
+    }
     let b = opts.block;
     let nb = [(rx - 1).div_ceil(b), (ry - 1).div_ceil(b), (rz - 1).div_ceil(b)];
-    let blocks: Vec<[usize; 3]> =
-        (0..nb[2]).flat_map(|z| (0..nb[1]).flat_map(move |y| (0..nb[0]).map(move |x| [x, y, z]))).collect();
-    let parts: Vec<BlockOut> = blocks.par_iter().map(|&bi| run_block(grid, opts, bi, &field)).collect();
+    // Blocks are numbered, not listed, and only those with triangles (or bad values) are
+    // kept: memory follows the output, not the grid (a list of every block of a
+    // 100 000-point grid alone is gigabytes).
+    let parts: Vec<BlockOut> = (0..nb[0] * nb[1] * nb[2])
+        .into_par_iter()
+        .map(|i| run_block(grid, opts, [i % nb[0], i / nb[0] % nb[1], i / (nb[0] * nb[1])], &field))
+        .filter(|p| p.non_finite > 0 || !p.tris.is_empty())
+        .collect();
     let non_finite: usize = parts.iter().map(|p| p.non_finite).sum();
     if non_finite > 0 {
         return Err(MeshError::NonFinite(non_finite));
@@ -183,6 +195,33 @@ where
         }
     }
     out
+}
+
+/// Peak bytes per output triangle of [`extract`] and of writing its mesh: the blocks'
+/// keyed triangles (32 B) and vertices (24 B, about one per two triangles) while they are
+/// gathered and sorted, the gathered copies and their growth, the final faces (12 B) and
+/// vertices, vertex colours and the PLY buffer, with some room for the vector growth.
+pub const BYTES_PER_FACE: u64 = 128;
+
+/// The pilot resolution [`faces_at`] scales from.
+pub const PILOT_RESOLUTION: usize = 64;
+
+/// The number of triangles at `res` points per side estimated from `pilot_faces`
+/// triangles at `pilot_res`: a surface's triangle count grows with the square of the
+/// resolution (its area in cells). Rounded up; at least `pilot_faces`.
+pub fn faces_at(res: usize, pilot_res: usize, pilot_faces: usize) -> u64 {
+    let ratio = (res.max(2) - 1) as f64 / (pilot_res.max(2) - 1) as f64;
+    let faces = (pilot_faces as f64 * ratio * ratio).ceil();
+    if faces >= u64::MAX as f64 {
+        u64::MAX
+    } else {
+        (faces as u64).max(pilot_faces as u64)
+    }
+}
+
+/// Peak bytes of extracting and writing a mesh of `faces` triangles; `None` beyond `u64`.
+pub fn output_bytes(faces: u64) -> Option<u64> {
+    faces.checked_mul(BYTES_PER_FACE)
 }
 
 /// Keeps the connected pieces (faces joined through shared vertices) with at least

@@ -127,3 +127,30 @@ fn clustering_meets_a_face_budget_and_keeps_the_shape() {
     // Within budget already: unchanged.
     assert_eq!(mesh::simplify::to_face_budget(&m, full), m);
 }
+
+/// The triangle count scales with the square of the resolution, so a coarse pilot
+/// extraction predicts a fine one's size (what `nerfprior mesh` checks against the memory
+/// budget before it starts).
+#[test]
+fn a_pilot_extraction_predicts_the_output_size() {
+    let at = |n: usize| {
+        let grid = Grid::over([-1.013; 3], [0.991, 1.007, 0.987], n);
+        extract(&grid, Options::default(), |p, v| v.iter_mut().zip(p).for_each(|(o, q)| *o = torus(*q))).unwrap()
+    };
+    let pilot = at(mesh::PILOT_RESOLUTION).faces.len();
+    let fine = at(160).faces.len() as f64;
+    let predicted = mesh::faces_at(160, mesh::PILOT_RESOLUTION, pilot) as f64;
+    assert!((predicted / fine - 1.0).abs() < 0.1, "predicted {predicted} faces, extracted {fine}");
+    assert_eq!(mesh::output_bytes(1000), Some(1000 * mesh::BYTES_PER_FACE));
+    assert_eq!(mesh::output_bytes(u64::MAX), None);
+    assert_eq!(mesh::faces_at(usize::MAX, 64, 1000), u64::MAX);
+}
+
+/// A grid whose points cannot be numbered is refused at once; it used to list every
+/// block first (2^42 of them here: an abort for want of memory).
+#[test]
+fn a_grid_too_large_to_number_is_refused_before_any_work() {
+    let grid = Grid { min: [0.0; 3], max: [1.0; 3], res: [1 << 20; 3] };
+    let err = extract(&grid, Options::default(), |_, v| v.fill(1.0)).unwrap_err();
+    assert!(err.to_string().contains("more points than marching cubes can number"), "{err}");
+}
