@@ -617,3 +617,37 @@ fn eval_refuses_a_ground_truth_at_absurd_coordinates() {
         assert!(!out.exists(), "nothing written");
     }
 }
+
+/// A surface run of a few steps on the tiny room, for the commands that read one.
+fn tiny_surface(dir: &Path, data: &Path) -> PathBuf {
+    let run = dir.join("surf");
+    let o = nerfprior(&["surface", data.to_str().unwrap(), "--out", run.to_str().unwrap(), "--iters", "5"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    run
+}
+
+#[test]
+fn mesh_refuses_a_resolution_beyond_the_memory_budget() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    let run = tiny_surface(dir.path(), &data);
+    let out = dir.path().join("big.ply");
+    let start = std::time::Instant::now();
+    let o = nerfprior(&["mesh", run.to_str().unwrap(), "--res", "100000", "--out", out.to_str().unwrap()]);
+    assert_refused(&o, 1, &["--res 100000", "would need", "memory budget of", "NERFPRIOR_MEMORY_BUDGET"]);
+    assert!(start.elapsed().as_secs() < 60, "refused before the work");
+    assert!(!out.exists());
+    // The budget comes from the environment where it is set; a bad value is named.
+    let with_budget = |budget: &str| {
+        Command::new(env!("CARGO_BIN_EXE_nerfprior"))
+            .args(["mesh", run.to_str().unwrap(), "--res", "200", "--out", out.to_str().unwrap()])
+            .env("NERFPRIOR_MEMORY_BUDGET", budget)
+            .output()
+            .unwrap()
+    };
+    assert_refused(&with_budget("1M"), 1, &["--res 200", "1.0 MiB (set by NERFPRIOR_MEMORY_BUDGET)"]);
+    assert_refused(&with_budget("plenty"), 1, &["NERFPRIOR_MEMORY_BUDGET=plenty"]);
+    assert!(!out.exists());
+    let o = with_budget("4G");
+    assert!(o.status.success() && out.is_file(), "{}", stderr(&o));
+}

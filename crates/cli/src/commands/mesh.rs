@@ -28,9 +28,24 @@ pub fn run(args: MeshArgs) -> Result<()> {
         (0.0..=1.0).contains(&min_piece),
         "--min-piece {min_piece}: a fraction of the largest piece's faces, in [0, 1]"
     );
+    let budget = geom::MemoryBudget::get().map_err(anyhow::Error::msg)?;
     let model = dir.join("model.safetensors");
     let (field, norm) = surface::load_model(&model).with_context(|| format!("loading {}", model.display()))?;
     let t = std::time::Instant::now();
+    if res > mesh::PILOT_RESOLUTION {
+        // The output's size from a coarse extraction: triangles grow with res².
+        let pilot = surface::extract_mesh(&field, &norm, mesh::PILOT_RESOLUTION, false)?.faces.len();
+        let faces = mesh::faces_at(res, mesh::PILOT_RESOLUTION, pilot);
+        budget
+            .check(
+                &format!(
+                    "--res {res}: the mesh (about {faces} triangles, from {pilot} at --res {})",
+                    mesh::PILOT_RESOLUTION
+                ),
+                mesh::output_bytes(faces),
+            )
+            .map_err(anyhow::Error::msg)?;
+    }
     let mut m = surface::extract_mesh(&field, &norm, res, colors)?;
     if min_piece > 0.0 {
         let (clean, removed) = mesh::remove_small_components(&m, min_piece);
