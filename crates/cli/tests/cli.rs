@@ -651,3 +651,20 @@ fn mesh_refuses_a_resolution_beyond_the_memory_budget() {
     let o = with_budget("4G");
     assert!(o.status.success() && out.is_file(), "{}", stderr(&o));
 }
+
+/// `nerfprior ARGS` with the memory budget set, so a limit does not depend on the machine.
+fn nerfprior_with_budget(args: &[&str], budget: &str) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_nerfprior"))
+        .args(args)
+        .env("NERFPRIOR_MEMORY_BUDGET", budget)
+        .output()
+        .expect("running nerfprior")
+}
+
+#[test]
+fn survey_refuses_more_rays_than_the_memory_budget_holds() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().to_str().unwrap();
+    let o = nerfprior_with_budget(&["survey", d, "--prior", d, "--rays", "1000000000"], "8G");
+    assert_refused(&o, 1, &["--rays 1000000000", "would need 59.6 GiB", "budget of 8.0 GiB"]);
+}

@@ -175,6 +175,16 @@ impl std::fmt::Display for Survey {
     }
 }
 
+/// Bytes [`survey`] holds per ray at its peak: the ray's segment, its opacity profile and
+/// its rise.
+pub const BYTES_PER_RAY: u64 =
+    (std::mem::size_of::<Segment>() + std::mem::size_of::<OpacityProfile>() + std::mem::size_of::<f32>()) as u64;
+
+/// Peak bytes of a survey along `rays` rays; `None` beyond `u64`.
+pub fn bytes_for_rays(rays: usize) -> Option<u64> {
+    (rays as u64).checked_mul(BYTES_PER_RAY)
+}
+
 /// Asks `prior` along `rays` random training rays of `scene` (the held-out views excluded),
 /// mapped into the prior's frame by the normalisation stored with it (so the answer does
 /// not depend on how the scene was loaded). `None` when the scene has no training view.

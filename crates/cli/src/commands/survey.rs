@@ -29,6 +29,9 @@ pub fn run(args: SurveyArgs) -> Result<()> {
     if args.rays == 0 {
         anyhow::bail!("--rays must be at least 1");
     }
+    geom::MemoryBudget::get()
+        .and_then(|b| b.check(&format!("--rays {}", args.rays), prior::survey::bytes_for_rays(args.rays)))
+        .map_err(anyhow::Error::msg)?;
     let path = &args.data;
     let scene =
         data::load(path, &data::LoadOptions { decode: false, downscale: args.downscale, ..Default::default() })?;
