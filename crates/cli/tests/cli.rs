@@ -668,3 +668,21 @@ fn survey_refuses_more_rays_than_the_memory_budget_holds() {
     let o = nerfprior_with_budget(&["survey", d, "--prior", d, "--rays", "1000000000"], "8G");
     assert_refused(&o, 1, &["--rays 1000000000", "would need 59.6 GiB", "budget of 8.0 GiB"]);
 }
+
+#[test]
+fn synth_refuses_empty_and_oversized_scenes() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("scene");
+    let o = out.to_str().unwrap();
+    for (args, needles) in [
+        (vec!["--views", "0"], vec!["--views 0", "at least one view"]),
+        (vec!["--width", "0"], vec!["--width 0", "at least one pixel"]),
+        (vec!["--height", "0"], vec!["--height 0", "at least one pixel"]),
+        (vec!["--width", "100000", "--height", "100000"], vec!["--width 100000 --height 100000", "would need"]),
+        (vec!["--views", "1", "--width", "70000", "--height", "2"], vec!["--width 70000", "at most 65535"]),
+    ] {
+        let o = nerfprior_with_budget(&[&["synth", "room", "--out", o][..], &args].concat(), "8G");
+        assert_refused(&o, 1, &needles);
+        assert!(!out.exists(), "{args:?}: nothing written");
+    }
+}

@@ -116,6 +116,18 @@ impl SynthConfig {
     }
 }
 
+/// Peak bytes per pixel of each view while a scene is generated and written: the render
+/// (RGB 3, depth 4, normal 12, face id 4), the mask (1) and the decoded scene's copies
+/// (RGB 3, 16-bit depth 2, encoded normal 3, mask 1), with room for the encoders.
+pub const BYTES_PER_PIXEL: u64 = 40;
+
+impl SynthConfig {
+    /// Peak bytes of generating and writing this scene; `None` beyond `u64`.
+    pub fn memory_bytes(&self) -> Option<u64> {
+        geom::memory::checked_product(&[self.views as u64, self.width as u64, self.height as u64, BYTES_PER_PIXEL])
+    }
+}
+
 impl Default for SynthConfig {
     fn default() -> Self {
         Self::room()

@@ -76,8 +76,27 @@ fn config(args: &SynthArgs) -> synth::SynthConfig {
     cfg
 }
 
+/// The largest image side the loaders read back (transforms.json's `w` and `h`).
+const MAX_SIDE: u32 = 65535;
+
 pub fn run(args: SynthArgs) -> Result<()> {
     let mut cfg = config(&args);
+    anyhow::ensure!(cfg.views >= 1, "--views {}: a scene needs at least one view", cfg.views);
+    for (flag, v) in [("--width", cfg.width), ("--height", cfg.height)] {
+        anyhow::ensure!(v >= 1, "{flag} {v}: an image needs at least one pixel each way");
+    }
+    geom::MemoryBudget::get()
+        .and_then(|b| {
+            let what = format!("--views {} --width {} --height {}", cfg.views, cfg.width, cfg.height);
+            b.check(&format!("{what}: the rendered views"), cfg.memory_bytes())
+        })
+        .map_err(anyhow::Error::msg)?;
+    for (flag, v) in [("--width", cfg.width), ("--height", cfg.height)] {
+        anyhow::ensure!(
+            v <= MAX_SIDE,
+            "{flag} {v}: an image side is at most {MAX_SIDE} pixels (the largest the loaders read)"
+        );
+    }
     match (args.elevation, args.kind) {
         (Some(_), SynthKind::Room) => {
             anyhow::bail!("--elevation places the object scene's cameras: the room's are inside it")
