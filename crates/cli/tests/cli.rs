@@ -686,3 +686,20 @@ fn synth_refuses_empty_and_oversized_scenes() {
         assert!(!out.exists(), "{args:?}: nothing written");
     }
 }
+
+#[test]
+fn bench_refuses_zero_threads_and_scales_that_are_not_positive() {
+    for (args, needle) in [
+        (vec!["--threads", "0"], "--threads 0"),
+        (vec!["--threads", "100000"], "--threads 100000"),
+        (vec!["--scale", "0"], "--scale 0"),
+        (vec!["--scale=-1"], "--scale -1"),
+        (vec!["--scale", "NaN"], "--scale NaN"),
+        (vec!["--scale", "inf"], "--scale inf"),
+        (vec!["--scale", "1e6"], "would need"),
+    ] {
+        let o = nerfprior_with_budget(&[&["bench", "engine", "--json"][..], &args].concat(), "8G");
+        assert_refused(&o, 1, &[needle]);
+        assert!(o.stdout.is_empty(), "{args:?}: nothing measured");
+    }
+}
