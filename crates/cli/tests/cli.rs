@@ -703,3 +703,33 @@ fn bench_refuses_zero_threads_and_scales_that_are_not_positive() {
         assert!(o.stdout.is_empty(), "{args:?}: nothing measured");
     }
 }
+
+#[test]
+fn inspect_refuses_a_decompression_bomb_in_cameras_npz() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    let npz = data.join("monosdf/cameras.npz");
+    let arrays = data::npy::read_npz(&npz).unwrap();
+    // The same arrays, deflated, with 256 MiB of zeros after world_mat_0's matrix: a
+    // file of a few hundred kilobytes that inflates to a quarter of a gigabyte.
+    let mut cursor = std::io::Cursor::new(Vec::new());
+    let mut zip = zip::ZipWriter::new(&mut cursor);
+    let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+    for (name, a) in &arrays {
+        zip.start_file(format!("{name}.npy"), opts).unwrap();
+        zip.write_all(&data::npy::to_npy_bytes(a)).unwrap();
+        if name == "world_mat_0" {
+            let zeros = vec![0u8; 1 << 20];
+            (0..256).for_each(|_| zip.write_all(&zeros).unwrap());
+        }
+    }
+    zip.finish().unwrap();
+    std::fs::write(&npz, cursor.into_inner()).unwrap();
+    assert!(std::fs::metadata(&npz).unwrap().len() < 4 << 20);
+    let o = nerfprior(&["inspect", data.join("monosdf").to_str().unwrap()]);
+    assert_refused(&o, 1, &["cameras.npz", "world_mat_0.npy", "header describes"]);
+    // Within a budget smaller than what the entry declares, the budget refuses it first.
+    let o = nerfprior_with_budget(&["inspect", data.join("monosdf").to_str().unwrap()], "64M");
+    assert_refused(&o, 1, &["cameras.npz", "world_mat_0.npy", "would need 256.0 MiB", "64.0 MiB"]);
+}

@@ -103,43 +103,71 @@ fn parse_header_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
     Some(header[start..].trim_start())
 }
 
-/// Parses one `.npy` file from bytes; `path` is only used in error messages.
-pub fn parse_npy(bytes: &[u8], path: &Path) -> Result<NpyArray> {
-    let bad = |msg: &str| DataError::invalid(path, format!("not a valid .npy file: {msg}"));
-    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
-        return Err(bad("missing the \\x93NUMPY magic (truncated or not an .npy file)"));
+/// What an `.npy` header says: the element type, the shape and where the data start.
+#[derive(Debug, Clone, PartialEq)]
+struct Header {
+    /// `f`, `u` or `i`.
+    kind: char,
+    /// Bytes per element.
+    size: usize,
+    shape: Vec<usize>,
+    /// Offset of the data: magic, version, header length and header.
+    data_start: usize,
+}
+
+impl Header {
+    /// Bytes of the data (elements × element size), `None` where that overflows.
+    fn data_bytes(&self) -> Option<usize> {
+        self.shape.iter().try_fold(self.size, |acc, &d| acc.checked_mul(d))
     }
-    let major = bytes[6];
-    let (hlen, hstart) = match major {
-        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 => {
-            if bytes.len() < 12 {
-                return Err(bad("truncated header"));
-            }
-            (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)
-        }
-        v => return Err(bad(&format!("unsupported format version {v}"))),
-    };
-    let header = bytes.get(hstart..hstart + hlen).ok_or_else(|| bad("truncated header"))?;
-    let header = std::str::from_utf8(header).map_err(|_| bad("header is not text"))?;
-    let descr = parse_header_value(header, "descr").ok_or_else(|| bad("header has no 'descr'"))?;
+
+    /// Bytes of the whole file (header and data), `None` where that overflows.
+    fn file_bytes(&self) -> Option<usize> {
+        self.data_bytes()?.checked_add(self.data_start)
+    }
+}
+
+/// The longest header read (numpy's are a few hundred bytes; version 2 allows 4 GiB).
+const MAX_HEADER: usize = 1 << 20;
+
+/// Bytes before the header text: magic (6), version (2) and the header's length (2 in
+/// version 1, 4 in versions 2 and 3); `None` for bytes that do not start an `.npy` file.
+fn preamble(bytes: &[u8]) -> std::result::Result<(usize, usize), String> {
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err("missing the \\x93NUMPY magic (truncated or not an .npy file)".into());
+    }
+    match bytes[6] {
+        1 => Ok((u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10)),
+        2 | 3 if bytes.len() >= 12 => Ok((u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)),
+        2 | 3 => Err("truncated header".into()),
+        v => Err(format!("unsupported format version {v}")),
+    }
+}
+
+/// Parses the header at the start of `bytes` (which must hold all of it).
+fn parse_header(bytes: &[u8]) -> std::result::Result<Header, String> {
+    let (hlen, hstart) = preamble(bytes)?;
+    if hlen > MAX_HEADER {
+        return Err(format!("a header of {hlen} bytes (numpy writes a few hundred)"));
+    }
+    let header = bytes.get(hstart..hstart + hlen).ok_or("truncated header")?;
+    let header = std::str::from_utf8(header).map_err(|_| "header is not text")?;
+    let descr = parse_header_value(header, "descr").ok_or("header has no 'descr'")?;
     let descr = descr.trim_start_matches('\'');
-    let descr = &descr[..descr.find('\'').ok_or_else(|| bad("malformed 'descr'"))?];
+    let descr = &descr[..descr.find('\'').ok_or("malformed 'descr'")?];
     let fortran = parse_header_value(header, "fortran_order").map(|v| v.starts_with("True")).unwrap_or(false);
     if fortran {
-        return Err(bad("Fortran-ordered arrays are not supported; save with np.ascontiguousarray"));
+        return Err("Fortran-ordered arrays are not supported; save with np.ascontiguousarray".into());
     }
-    let shape_s = parse_header_value(header, "shape").ok_or_else(|| bad("header has no 'shape'"))?;
-    let shape_s = shape_s.strip_prefix('(').ok_or_else(|| bad("malformed 'shape'"))?;
-    let shape_s = &shape_s[..shape_s.find(')').ok_or_else(|| bad("malformed 'shape'"))?];
+    let shape_s = parse_header_value(header, "shape").ok_or("header has no 'shape'")?;
+    let shape_s = shape_s.strip_prefix('(').ok_or("malformed 'shape'")?;
+    let shape_s = &shape_s[..shape_s.find(')').ok_or("malformed 'shape'")?];
     let shape: Vec<usize> = shape_s
         .split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
-        .map(|s| s.parse::<usize>().map_err(|_| bad("malformed 'shape'")))
-        .collect::<Result<_>>()?;
-    let n: usize = shape.iter().product();
-    let body = &bytes[hstart + hlen..];
+        .map(|s| s.parse::<usize>().map_err(|_| "malformed 'shape'"))
+        .collect::<std::result::Result<_, _>>()?;
     let (kind, size) = match descr {
         "<f4" | "=f4" => ('f', 4),
         "<f8" | "=f8" => ('f', 8),
@@ -148,28 +176,50 @@ pub fn parse_npy(bytes: &[u8], path: &Path) -> Result<NpyArray> {
         "<i4" => ('i', 4),
         "<i8" => ('i', 8),
         other => {
-            return Err(bad(&format!(
-            "unsupported dtype '{other}' (use float32, float64, uint8, bool, uint16, int32 or int64, little-endian)"
-        )))
+            return Err(format!(
+                "unsupported dtype '{other}' (use float32, float64, uint8, bool, uint16, int32 or int64, little-endian)"
+            ))
         }
     };
-    if body.len() < n * size {
-        return Err(bad(&format!("truncated data: shape {shape:?} needs {} bytes, file has {}", n * size, body.len())));
+    Ok(Header { kind, size, shape, data_start: hstart + hlen })
+}
+
+/// Parses one `.npy` file from bytes; `path` is only used in error messages.
+pub fn parse_npy(bytes: &[u8], path: &Path) -> Result<NpyArray> {
+    let bad = |msg: &str| DataError::invalid(path, format!("not a valid .npy file: {msg}"));
+    let h = parse_header(bytes).map_err(|m| bad(&m))?;
+    let need = h.data_bytes().ok_or_else(|| {
+        bad(&format!("shape {} of {}-byte elements is larger than any memory", shape_text(&h.shape), h.size))
+    })?;
+    let body = &bytes[h.data_start..];
+    if body.len() < need {
+        return Err(bad(&format!("truncated data: shape {:?} needs {need} bytes, file has {}", h.shape, body.len())));
     }
-    let body = &body[..n * size];
-    let data = match (kind, size) {
-        ('f', 4) => NpyData::F32(body.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect()),
-        ('f', 8) => NpyData::F64(body.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect()),
+    let body = &body[..need];
+    let data = match (h.kind, h.size) {
+        ('f', 4) => NpyData::F32(body.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()),
+        ('f', 8) => NpyData::F64(body.chunks_exact(8).map(|c| f64::from_le_bytes(eight(c))).collect()),
         ('u', 1) => NpyData::U8(body.to_vec()),
-        ('u', 2) => {
-            NpyData::I64(body.chunks_exact(2).map(|c| u16::from_le_bytes(c.try_into().unwrap()) as i64).collect())
-        }
+        ('u', 2) => NpyData::I64(body.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]]) as i64).collect()),
         ('i', 4) => {
-            NpyData::I64(body.chunks_exact(4).map(|c| i32::from_le_bytes(c.try_into().unwrap()) as i64).collect())
+            NpyData::I64(body.chunks_exact(4).map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]]) as i64).collect())
         }
-        _ => NpyData::I64(body.chunks_exact(8).map(|c| i64::from_le_bytes(c.try_into().unwrap())).collect()),
+        _ => NpyData::I64(body.chunks_exact(8).map(|c| i64::from_le_bytes(eight(c))).collect()),
     };
-    Ok(NpyArray { shape, data })
+    Ok(NpyArray { shape: h.shape, data })
+}
+
+/// A shape as numpy prints it: `(4, 4)`, `(3,)`.
+fn shape_text(shape: &[usize]) -> String {
+    match shape {
+        [n] => format!("({n},)"),
+        _ => format!("({})", shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")),
+    }
+}
+
+/// The first eight bytes of a chunk of eight.
+fn eight(c: &[u8]) -> [u8; 8] {
+    [c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]
 }
 
 /// Serialises an array as a version 1.0 `.npy` file.
@@ -198,33 +248,86 @@ pub fn to_npy_bytes(a: &NpyArray) -> Vec<u8> {
     out
 }
 
+/// Reads an `.npy` file, refusing one larger than the memory budget before reading it.
 pub fn read_npy_file(path: &Path) -> Result<NpyArray> {
+    let len = std::fs::metadata(path).map_err(|e| DataError::io(path, e))?.len();
+    budget(path)?.check("reading this array", Some(len)).map_err(|m| DataError::invalid(path, m))?;
     parse_npy(&crate::error::read_file(path)?, path)
+}
+
+fn budget(path: &Path) -> Result<geom::MemoryBudget> {
+    geom::MemoryBudget::get().map_err(|m| DataError::invalid(path, m))
 }
 
 pub fn write_npy_file(path: &Path, a: &NpyArray) -> Result<()> {
     crate::error::write_file(path, &to_npy_bytes(a))
 }
 
-/// Reads every array of an `.npz` archive (stored or deflated), keyed by name without `.npy`.
+/// Reads every array of an `.npz` archive (stored or deflated), keyed by name without
+/// `.npy`, within the memory budget ([`read_npz_within`]).
 pub fn read_npz(path: &Path) -> Result<BTreeMap<String, NpyArray>> {
+    read_npz_within(path, &budget(path)?)
+}
+
+/// [`read_npz`] within `budget`. A member is never inflated beyond what its own header
+/// describes: one whose zip entry declares more (a decompression bomb, or data after the
+/// array), whose header describes more than the budget (with what is read before it), or
+/// which inflates to more than its header describes whatever its entry declares, is refused
+/// naming the archive and the member.
+pub fn read_npz_within(path: &Path, budget: &geom::MemoryBudget) -> Result<BTreeMap<String, NpyArray>> {
     let bytes = crate::error::read_file(path)?;
     let mut zip = zip::ZipArchive::new(std::io::Cursor::new(bytes))
         .map_err(|e| DataError::invalid(path, format!("not a valid .npz (zip) archive: {e}")))?;
     let mut out = BTreeMap::new();
+    let mut total: u64 = 0;
     for i in 0..zip.len() {
         let mut entry =
             zip.by_index(i).map_err(|e| DataError::invalid(path, format!("corrupt .npz entry {i}: {e}")))?;
-        let name = entry
-            .name()
-            .map_err(|e| DataError::invalid(path, format!("corrupt .npz entry {i}: {e}")))?
-            .trim_end_matches(".npy")
-            .to_string();
-        let mut buf = Vec::with_capacity(entry.size() as usize);
-        entry
-            .read_to_end(&mut buf)
-            .map_err(|e| DataError::invalid(path, format!("corrupt .npz entry '{name}': {e}")))?;
-        let arr = parse_npy(&buf, &path.join(format!("{name}.npy")))?;
+        let file_name =
+            entry.name().map_err(|e| DataError::invalid(path, format!("corrupt .npz entry {i}: {e}")))?.to_string();
+        let name = file_name.trim_end_matches(".npy").to_string();
+        let member = path.join(&file_name);
+        let bad = |msg: String| DataError::invalid(path, format!("member '{file_name}': {msg}"));
+        let corrupt = |e: std::io::Error| bad(format!("corrupt: {e}"));
+        let declared = entry.size();
+        budget.check(&format!("inflating it ({declared} bytes declared)"), total.checked_add(declared)).map_err(bad)?;
+        // The header first, read to its own length (bounded), then exactly the data it describes.
+        let mut buf = Vec::new();
+        (&mut entry).take(12).read_to_end(&mut buf).map_err(corrupt)?;
+        let (hlen, hstart) = preamble(&buf).map_err(|m| bad(format!("not a valid .npy file: {m}")))?;
+        if hlen > MAX_HEADER {
+            return Err(bad(format!("not a valid .npy file: a header of {hlen} bytes (numpy writes a few hundred)")));
+        }
+        let rest = (hstart + hlen).saturating_sub(buf.len()) as u64;
+        (&mut entry).take(rest).read_to_end(&mut buf).map_err(corrupt)?;
+        let header = parse_header(&buf).map_err(|m| bad(format!("not a valid .npy file: {m}")))?;
+        let need = header.file_bytes().map(|n| n as u64);
+        budget
+            .check(
+                &format!("its shape {} of {}-byte elements", shape_text(&header.shape), header.size),
+                need.and_then(|n| total.checked_add(n)),
+            )
+            .map_err(bad)?;
+        let need = need.unwrap_or(u64::MAX);
+        if declared > need {
+            return Err(bad(format!(
+                "declares {declared} bytes inflated but its header describes {need} (an array of shape {}): \
+                 not an array numpy wrote (a decompression bomb or a damaged archive)",
+                shape_text(&header.shape)
+            )));
+        }
+        buf.reserve_exact((need as usize).saturating_sub(buf.len()));
+        let more = need.saturating_sub(buf.len() as u64);
+        // One byte more than the header describes tells an entry that inflates past it.
+        (&mut entry).take(more + 1).read_to_end(&mut buf).map_err(corrupt)?;
+        if buf.len() as u64 > need {
+            return Err(bad(format!(
+                "inflates to more than the {need} bytes its header describes (an array of shape {})",
+                shape_text(&header.shape)
+            )));
+        }
+        let arr = parse_npy(&buf, &member)?;
+        total += buf.len() as u64;
         out.insert(name, arr);
     }
     Ok(out)
@@ -258,6 +361,91 @@ mod tests {
         assert_eq!((bytes.len() - 24) % 64, 0, "data must start on a 64-byte boundary");
         let err = parse_npy(&bytes[..bytes.len() - 3], Path::new("x.npy")).unwrap_err();
         assert!(err.to_string().contains("truncated"), "{err}");
+    }
+
+    /// An `.npz` with one deflated member holding `npy` followed by `extra` zero bytes.
+    fn deflated_npz(path: &Path, npy: &[u8], extra: usize) {
+        let mut cursor = std::io::Cursor::new(Vec::new());
+        let mut zip = zip::ZipWriter::new(&mut cursor);
+        let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+        zip.start_file("world_mat_0.npy", opts).unwrap();
+        zip.write_all(npy).unwrap();
+        let zeros = vec![0u8; 1 << 20];
+        for _ in 0..extra / zeros.len() {
+            zip.write_all(&zeros).unwrap();
+        }
+        zip.finish().unwrap();
+        std::fs::write(path, cursor.into_inner()).unwrap();
+    }
+
+    fn budget(bytes: u64) -> geom::MemoryBudget {
+        geom::MemoryBudget { bytes, source: geom::memory::BudgetSource::Environment }
+    }
+
+    /// A 4×4 matrix followed by 64 MiB of zeros (a few hundred kilobytes deflated): the
+    /// member is refused from its declared size before it is inflated.
+    #[test]
+    fn a_member_larger_than_its_header_is_refused_before_inflating() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("cameras.npz");
+        let m = to_npy_bytes(&NpyArray::f64(vec![4, 4], vec![0.0; 16]));
+        deflated_npz(&p, &m, 64 << 20);
+        assert!(std::fs::metadata(&p).unwrap().len() < 1 << 20);
+        let e = read_npz_within(&p, &budget(8 << 30)).unwrap_err().to_string();
+        assert!(e.contains("cameras.npz") && e.contains("world_mat_0.npy") && e.contains("header describes"), "{e}");
+        // Within a budget smaller than what it declares, the budget is what refuses it.
+        let e = read_npz_within(&p, &budget(1 << 20)).unwrap_err().to_string();
+        assert!(e.contains("would need 64.0 MiB") && e.contains("budget of 1.0 MiB"), "{e}");
+    }
+
+    /// An entry whose zip headers understate its inflated size (what a bomb written by
+    /// hand does) is read no further than its array's header describes.
+    #[test]
+    fn an_entry_that_understates_its_size_is_read_no_further_than_its_header() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("cameras.npz");
+        let m = to_npy_bytes(&NpyArray::f64(vec![4, 4], vec![0.0; 16]));
+        deflated_npz(&p, &m, 64 << 20);
+        let mut bytes = std::fs::read(&p).unwrap();
+        let need = (m.len() as u32).to_le_bytes();
+        let find = |b: &[u8], sig: &[u8]| b.windows(4).position(|w| w == sig).unwrap();
+        let local = find(&bytes, b"PK\x03\x04");
+        bytes[local + 22..local + 26].copy_from_slice(&need);
+        let central = find(&bytes, b"PK\x01\x02");
+        bytes[central + 24..central + 28].copy_from_slice(&need);
+        std::fs::write(&p, &bytes).unwrap();
+        // Either the zip reader stops at the declared size (and the checksum fails) or
+        // the extra bytes are found: an error naming the member, not 64 MiB inflated.
+        let e = read_npz_within(&p, &budget(8 << 30)).unwrap_err().to_string();
+        assert!(e.contains("world_mat_0.npy"), "{e}");
+    }
+
+    /// A header whose shape needs more than the budget (or more than any memory) is
+    /// refused from the header alone.
+    #[test]
+    fn a_header_describing_more_than_the_budget_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("cameras.npz");
+        let mut header = to_npy_bytes(&NpyArray::f64(vec![4, 4], vec![0.0; 16]));
+        let text = String::from_utf8_lossy(&header[10..]).replace("(4, 4)", "(100000, 100000, 100)");
+        header.truncate(10);
+        header.extend(text.as_bytes());
+        deflated_npz(&p, &header, 0);
+        let e = read_npz_within(&p, &budget(8 << 30)).unwrap_err().to_string();
+        assert!(e.contains("(100000, 100000, 100)") && e.contains("would need 7.3 TiB"), "{e}");
+        let huge =
+            String::from_utf8_lossy(&header[10..]).replace("(100000, 100000, 100)", "(4294967296, 4294967296, 16)");
+        let mut h2 = header[..10].to_vec();
+        h2.extend(huge.as_bytes());
+        let e = parse_npy(&h2, Path::new("x.npy")).unwrap_err().to_string();
+        assert!(e.contains("larger than any memory"), "{e}");
+        deflated_npz(&p, &h2, 0);
+        let e = read_npz_within(&p, &budget(8 << 30)).unwrap_err().to_string();
+        assert!(e.contains("more than 16 EiB"), "{e}");
+        // An array that fits is read.
+        let small = dir.path().join("small.npz");
+        deflated_npz(&small, &to_npy_bytes(&NpyArray::f64(vec![4, 4], vec![1.0; 16])), 0);
+        assert_eq!(read_npz_within(&small, &budget(1 << 20)).unwrap()["world_mat_0"].len(), 16);
     }
 
     #[test]
