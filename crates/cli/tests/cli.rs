@@ -733,3 +733,24 @@ fn inspect_refuses_a_decompression_bomb_in_cameras_npz() {
     let o = nerfprior_with_budget(&["inspect", data.join("monosdf").to_str().unwrap()], "64M");
     assert_refused(&o, 1, &["cameras.npz", "world_mat_0.npy", "would need 256.0 MiB", "64.0 MiB"]);
 }
+
+/// `--downscale 3` on 64 × 48 images bins the 63 × 48 pixels of whole blocks from the
+/// top-left corner: the intrinsics scale by exactly 1/3 (they were scaled by the size
+/// ratios 21/64 and 16/48: fx 14.996 and fy 15.234 where both are 15.234, cx 10.5 where
+/// 32/3 is right).
+#[test]
+fn downscale_by_a_factor_that_does_not_divide_the_size_scales_the_intrinsics_by_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    let full = json(&nerfprior(&["inspect", data.to_str().unwrap(), "--json"]));
+    let third = json(&nerfprior(&["inspect", data.to_str().unwrap(), "--json", "--downscale", "3"]));
+    let (k, k3) = (&full["intrinsics"], &third["intrinsics"]);
+    let get = |k: &serde_json::Value, key: &str| k[key].as_f64().unwrap();
+    assert_eq!((get(k, "cx"), get(k, "cy"), get(k, "fx")), (32.0, 24.0, get(k, "fy")));
+    assert_eq!((third["width"].as_u64(), third["height"].as_u64()), (Some(21), Some(16)));
+    assert_eq!(get(k3, "fx"), get(k, "fx") / 3.0);
+    assert_eq!(get(k3, "fy"), get(k, "fy") / 3.0);
+    assert_eq!(get(k3, "fx"), get(k3, "fy"));
+    assert_eq!(get(k3, "cx"), 32.0 / 3.0);
+    assert_eq!(get(k3, "cy"), 8.0);
+}

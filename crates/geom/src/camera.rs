@@ -133,25 +133,25 @@ impl Intrinsics {
         Ok(())
     }
 
-    /// The same camera for an image resampled by `1/factor` in each direction
-    /// (e.g. `factor = 2` halves the resolution). The image size is rounded down as
-    /// image resizing does, and the focal lengths and principal point are scaled by the
-    /// exact ratio of the new to the old size, so pixel centres keep their meaning.
+    /// The same camera for an image binned by `factor` in each direction (e.g.
+    /// `factor = 2` halves the resolution), as the loaders bin it: each new pixel is the
+    /// mean of a `factor × factor` block counted from the top-left corner, and the pixels
+    /// beyond the last whole block are dropped (the size is rounded down). New pixel `j`
+    /// covers old pixels `[j·f, (j+1)·f)`, so its centre `j + 0.5` is the old position
+    /// `(j + 0.5)·f`: every pixel coordinate is divided by exactly `factor`, and so are the
+    /// focal lengths and the principal point, whatever is cropped at the right and bottom.
     pub fn downscaled(&self, factor: u32) -> Self {
         if factor <= 1 {
             return *self;
         }
-        let width = (self.width / factor).max(1);
-        let height = (self.height / factor).max(1);
-        let sx = width as f64 / self.width as f64;
-        let sy = height as f64 / self.height as f64;
+        let f = factor as f64;
         Intrinsics {
-            fx: self.fx * sx,
-            fy: self.fy * sy,
-            cx: self.cx * sx,
-            cy: self.cy * sy,
-            width,
-            height,
+            fx: self.fx / f,
+            fy: self.fy / f,
+            cx: self.cx / f,
+            cy: self.cy / f,
+            width: (self.width / factor).max(1),
+            height: (self.height / factor).max(1),
             distortion: self.distortion,
         }
     }
@@ -226,6 +226,23 @@ mod tests {
         let a = k.pixel_to_camera(DVec2::new(800.0, 800.0));
         let b = h.pixel_to_camera(DVec2::new(400.0, 400.0));
         assert!((a - b).length() < 1e-12);
+    }
+
+    /// A factor that does not divide the size: 64 × 48 by 3 keeps the 63 × 48 pixels of
+    /// 21 × 16 whole blocks from the top-left corner. Pixel coordinates, focal lengths and
+    /// the principal point all scale by exactly 1/3 (they were scaled by the size ratio,
+    /// 21/64 across and 16/48 down: fx 14.77 where 15 is right, cx 10.5 where 32/3 is).
+    #[test]
+    fn downscale_by_a_factor_that_does_not_divide_the_size() {
+        let k = Intrinsics::pinhole(45.0, 45.0, 32.0, 24.0, 64, 48);
+        let h = k.downscaled(3);
+        assert_eq!((h.width, h.height), (21, 16));
+        assert_eq!((h.fx, h.fy, h.cx, h.cy), (15.0, 15.0, 32.0 / 3.0, 8.0));
+        // The centre of binned pixel (20, 15) is the centre of old block [60, 63) × [45, 48),
+        // old position (61.5, 46.5): the same ray.
+        let a = k.pixel_to_camera(DVec2::new(61.5, 46.5));
+        let b = h.pixel_to_camera(DVec2::new(20.5, 15.5));
+        assert!((a - b).length() < 1e-12, "{a} vs {b}");
     }
 
     #[test]
