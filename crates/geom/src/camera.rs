@@ -87,6 +87,11 @@ impl Distortion {
     }
 }
 
+/// The most [`Intrinsics::check_plausible`] lets a distortion scale the distance from the
+/// principal point at the image border, either way. Strong wide-angle lenses in OpenCV's
+/// model stay within about 1.5 (a fisheye is another model).
+pub const MAX_DISTORTION_SCALE: f64 = 4.0;
+
 /// Pinhole intrinsics of one image, in pixels, with the image size they belong to.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Intrinsics {
@@ -129,6 +134,66 @@ impl Intrinsics {
         }
         if !self.distortion.is_finite() {
             return Err("distortion coefficients are not finite".to_string());
+        }
+        Ok(())
+    }
+
+    /// Checks what [`Intrinsics::validate`] cannot, what no real camera has: a principal
+    /// point outside the image, and a distortion beyond what a lens does within it. Along
+    /// the image border, every pixel must be reached by a ray (the undistortion converges),
+    /// the distortion may scale the distance from the principal point by at most
+    /// [`MAX_DISTORTION_SCALE`] either way, and the radial profile must not fold back
+    /// (two rays onto one pixel) anywhere out to the border. Returns the first problem.
+    pub fn check_plausible(&self) -> Result<(), String> {
+        let (w, h) = (self.width as f64, self.height as f64);
+        if !(0.0..=w).contains(&self.cx) || !(0.0..=h).contains(&self.cy) {
+            return Err(format!(
+                "the principal point (cx, cy) = ({}, {}) lies outside the {}×{} image",
+                self.cx, self.cy, self.width, self.height
+            ));
+        }
+        let d = &self.distortion;
+        if d.is_none() {
+            return Ok(());
+        }
+        let coeffs = format!("k1 {} k2 {} p1 {} p2 {} k3 {}", d.k1, d.k2, d.p1, d.p2, d.k3);
+        let beyond = |what: String| Err(format!("the distortion ({coeffs}) is beyond what a lens does: {what}"));
+        // Border pixels: 16 steps along each side, corners included.
+        let steps = 16;
+        let border = (0..=steps).flat_map(|i| {
+            let t = i as f64 / steps as f64;
+            [(t * w, 0.0), (t * w, h), (0.0, t * h), (w, t * h)]
+        });
+        let mut r_max: f64 = 0.0;
+        for (u, v) in border {
+            let pd = DVec2::new((u - self.cx) / self.fx, (v - self.cy) / self.fy);
+            let p = d.undistort(pd);
+            let back = d.distort(p);
+            if !p.is_finite() || (back - pd).length() > 1e-6 * pd.length().max(1.0) {
+                return beyond(format!("no ray reaches pixel ({u}, {v})"));
+            }
+            let (rd, r) = (pd.length(), p.length());
+            if rd > 1e-9 && r > 1e-12 {
+                let scale = rd / r;
+                if !(1.0 / MAX_DISTORTION_SCALE..=MAX_DISTORTION_SCALE).contains(&scale) {
+                    return beyond(format!(
+                        "it scales the distance from the principal point by {scale:.3} at pixel ({u}, {v}) \
+                         (a lens: between 1/{MAX_DISTORTION_SCALE} and {MAX_DISTORTION_SCALE})"
+                    ));
+                }
+            }
+            r_max = r_max.max(r);
+        }
+        // d/dr of r·(1 + k1 r² + k2 r⁴ + k3 r⁶) must stay positive out to the border.
+        for i in 1..=64 {
+            let r2 = (r_max * i as f64 / 64.0).powi(2);
+            if 1.0 + r2 * (3.0 * d.k1 + r2 * (5.0 * d.k2 + r2 * 7.0 * d.k3)) <= 0.0 {
+                return beyond(format!(
+                    "its radial profile folds back within the image (at {:.3} of the focal length from the \
+                     principal point), so two rays would reach one pixel",
+                    r2.sqrt()
+                ));
+            }
         }
         Ok(())
     }
@@ -226,6 +291,41 @@ mod tests {
         let a = k.pixel_to_camera(DVec2::new(800.0, 800.0));
         let b = h.pixel_to_camera(DVec2::new(400.0, 400.0));
         assert!((a - b).length() < 1e-12);
+    }
+
+    #[test]
+    fn implausible_principal_points_and_distortions_are_refused() {
+        let k = Intrinsics::pinhole(45.7, 45.7, 32.0, 24.0, 64, 48);
+        assert!(k.check_plausible().is_ok());
+        let e = Intrinsics { cx: -5000.0, ..k }.check_plausible().unwrap_err();
+        assert!(e.contains("principal point") && e.contains("-5000") && e.contains("64×48"), "{e}");
+        assert!(Intrinsics { cy: 49.0, ..k }.check_plausible().is_err());
+        // Real lenses: a strong wide-angle and a mild one, with tangential terms.
+        for d in [
+            Distortion { k1: -0.28, k2: 0.07, p1: 1e-3, p2: -5e-4, k3: 0.0 },
+            Distortion { k1: 0.05, k2: -0.01, p1: 2e-4, p2: 1e-4, k3: 0.0 },
+        ] {
+            let mut k = Intrinsics::pinhole(500.0, 510.0, 320.5, 240.25, 640, 480);
+            k.distortion = d;
+            assert!(k.check_plausible().is_ok(), "{d:?}: {:?}", k.check_plausible());
+        }
+        for (d, what) in [
+            (Distortion { k1: 1e6, ..Distortion::NONE }, "scales the distance"),
+            (Distortion { k1: -1e6, ..Distortion::NONE }, "no ray reaches"),
+            (Distortion { k1: -0.9, ..Distortion::NONE }, "no ray reaches"),
+        ] {
+            let e = Intrinsics { distortion: d, ..k }.check_plausible().unwrap_err();
+            assert!(e.contains("beyond what a lens does") && e.contains(what), "{d:?}: {e}");
+        }
+        // r(1 − 2r² + 1.5r⁴) falls between r = 0.49 and 0.75: every border pixel of this
+        // image (0.85 to 1.2 focal lengths out) is reached beyond the fold, whose inside
+        // would be seen twice.
+        let folded = Intrinsics {
+            distortion: Distortion { k1: -2.0, k2: 1.5, ..Distortion::NONE },
+            ..Intrinsics::pinhole(37.65, 37.65, 32.0, 32.0, 64, 64)
+        };
+        let e = folded.check_plausible().unwrap_err();
+        assert!(e.contains("folds back"), "{e}");
     }
 
     /// A factor that does not divide the size: 64 × 48 by 3 keeps the 63 × 48 pixels of
