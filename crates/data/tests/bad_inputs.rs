@@ -174,3 +174,26 @@ fn truncated_npy_cue() {
     std::fs::write(&p, &bytes[..bytes.len() - 10]).unwrap();
     assert_names(&load_err(d.path()), "000001_depth.npy", "truncated");
 }
+
+#[test]
+fn principal_point_outside_the_image() {
+    let d = valid_dataset();
+    edit_json(d.path(), |v| v["frames"][0]["cx"] = (-5000.0).into());
+    assert_names(&load_err(d.path()), "transforms.json", "(cx, cy) = (-5000, 7.8) lies outside the 24×16 image");
+}
+
+#[test]
+fn distortion_beyond_what_a_lens_does() {
+    let d = valid_dataset();
+    edit_json(d.path(), |v| v["frames"][1]["k1"] = 1e6.into());
+    assert_names(&load_err(d.path()), "transforms.json", "k1 1000000");
+    assert_names(&load_err(d.path()), "frame 0001", "beyond what a lens does");
+    // COLMAP's OPENCV model.
+    let dir = tempfile::tempdir().unwrap();
+    data::formats::colmap::write(&small_scene(3, 24, 16), dir.path()).unwrap();
+    let cameras = dir.path().join("sparse/0/cameras.txt");
+    std::fs::write(&cameras, "1 OPENCV 24 16 40 41 12.3 7.8 1000000 0 0 0\n").unwrap();
+    assert_names(&load_err(dir.path()), "cameras.txt", "beyond what a lens does");
+    std::fs::write(&cameras, "1 OPENCV 24 16 40 41 12.3 7.8 -0.05 0.01 0.001 0\n").unwrap();
+    assert!(data::load(dir.path(), &LoadOptions::default()).is_ok(), "a real lens is read");
+}

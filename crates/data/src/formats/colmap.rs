@@ -403,6 +403,7 @@ fn camera_intrinsics(model: &str, p: &[f64], width: u32, height: u32) -> std::re
     };
     let k = Intrinsics { fx, fy, cx, cy, width, height, distortion };
     k.validate().map_err(|e| format!("bad intrinsics: {e}"))?;
+    k.check_plausible()?;
     Ok(k)
 }
 

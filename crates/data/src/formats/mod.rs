@@ -112,9 +112,13 @@ pub fn pose_from_c2w(m: glam::DMat4, convention: geom::Convention, path: &Path, 
     geom::Pose::from_c2w(m, convention).map_err(|e| DataError::invalid(path, format!("frame {frame}: {e}")))
 }
 
-/// Checks intrinsics, naming the file and frame.
+/// Checks intrinsics, naming the file and frame: numbers that are valid at all
+/// ([`geom::Intrinsics::validate`]) and that a real camera can have
+/// ([`geom::Intrinsics::check_plausible`]: the principal point inside the image, a
+/// distortion a lens can have).
 pub fn check_intrinsics(k: &geom::Intrinsics, path: &Path, frame: &str) -> Result<()> {
-    k.validate().map_err(|e| DataError::invalid(path, format!("frame {frame}: bad intrinsics: {e}")))
+    k.validate().map_err(|e| DataError::invalid(path, format!("frame {frame}: bad intrinsics: {e}")))?;
+    k.check_plausible().map_err(|e| DataError::invalid(path, format!("frame {frame}: {e}")))
 }
 
 /// Sorted list of the entries of a folder, naming it on failure.

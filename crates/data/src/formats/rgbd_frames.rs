@@ -369,7 +369,11 @@ mod tests {
         std::fs::write(tmp.path().join(INTRINSICS_FILE), "585 0 320\n0 585 240\n").unwrap();
         let err = read(tmp.path()).expect_err("short K").to_string();
         assert!(err.contains("camera-intrinsics.txt") && err.contains("found 6"), "{err}");
+        // The 640 × 480 camera of 7-Scenes does not fit these 32 × 24 images.
         std::fs::write(tmp.path().join(INTRINSICS_FILE), "585 0 320\n0 585 240\n0 0 1\n").unwrap();
+        let err = read(tmp.path()).expect_err("principal point outside").to_string();
+        assert!(err.contains("camera-intrinsics.txt") && err.contains("outside the 32×24 image"), "{err}");
+        std::fs::write(tmp.path().join(INTRINSICS_FILE), "29 0 16\n0 29 12\n0 0 1\n").unwrap();
         let pose = tmp.path().join("rgbd-frames").join("frame-000007.pose.txt");
         std::fs::write(&pose, "1 0 0 0\n0 1 0 0\n0 0 1 x\n0 0 0 1\n").unwrap();
         let err = read(tmp.path()).expect_err("bad number").to_string();
