@@ -197,3 +197,36 @@ fn distortion_beyond_what_a_lens_does() {
     std::fs::write(&cameras, "1 OPENCV 24 16 40 41 12.3 7.8 -0.05 0.01 0.001 0\n").unwrap();
     assert!(data::load(dir.path(), &LoadOptions::default()).is_ok(), "a real lens is read");
 }
+
+#[test]
+fn aabb_scale_absurd_for_the_cameras() {
+    let d = valid_dataset();
+    edit_json(d.path(), |v| v["aabb_scale"] = 1e30.into());
+    assert_names(&load_err(d.path()), "transforms.json", "'aabb_scale' = 1000000000000000000000000000000");
+    assert_names(&load_err(d.path()), "transforms.json", "instant-ngp takes 1 to 128");
+    edit_json(d.path(), |v| v["aabb_scale"] = 1e-30.into());
+    assert_names(&load_err(d.path()), "transforms.json", "absurdly small for cameras");
+    edit_json(d.path(), |v| v["aabb_scale"] = 16.into());
+    let s = data::load(d.path(), &LoadOptions::default()).unwrap();
+    assert_eq!(s.aabb_scale, Some(16.0));
+}
+
+#[test]
+fn camera_models_the_loader_does_not_implement() {
+    for (model, whose) in [("OPENCV_FISHEYE", "the file"), ("EQUIRECTANGULAR", "the file"), ("FOV", "frame 2")] {
+        let d = valid_dataset();
+        edit_json(d.path(), |v| {
+            if whose == "the file" {
+                v["camera_model"] = model.into();
+            } else {
+                v["frames"][2]["camera_model"] = model.into();
+            }
+        });
+        let e = load_err(d.path());
+        assert_names(&e, "transforms.json", &format!("{whose}: 'camera_model' {model} is not supported"));
+        assert!(e.contains("PINHOLE, SIMPLE_PINHOLE, OPENCV"), "{e}");
+    }
+    let d = valid_dataset();
+    edit_json(d.path(), |v| v["camera_model"] = "OPENCV".into());
+    assert!(data::load(d.path(), &LoadOptions::default()).is_ok());
+}

@@ -22,6 +22,17 @@ use std::path::{Path, PathBuf};
 /// The largest image side a frame's `w` / `h` may declare.
 const MAX_IMAGE_SIDE: f64 = 65535.0;
 
+/// The largest `aabb_scale` instant-ngp renders (its cascades end there).
+const MAX_AABB_SCALE: f64 = 128.0;
+
+/// How far the declared box's half-size may fall below, or rise above, the cameras' median
+/// distance from its centre before it is refused as absurd for them.
+const BOX_TO_CAMERAS: f64 = 1e3;
+
+/// The camera models of nerfstudio's `camera_model` this loader implements: pinhole with
+/// OpenCV's radial-tangential distortion (`k1 k2 p1 p2`, `k3`) or none.
+const CAMERA_MODELS: [&str; 3] = ["PINHOLE", "SIMPLE_PINHOLE", "OPENCV"];
+
 /// The split files of a folder, in the order they are read.
 const SPLIT_FILES: [(&str, Split); 4] = [
     ("transforms.json", Split::Train),
@@ -113,6 +124,14 @@ fn ngp_box(top: &Map<String, Value>, aabb_scale: f64, json_path: &Path) -> Resul
             [a[0], a[1], a[2]]
         }
     };
+    if aabb_scale > MAX_AABB_SCALE {
+        return Err(DataError::invalid(
+            json_path,
+            format!(
+                "'aabb_scale' = {aabb_scale}: instant-ngp takes 1 to {MAX_AABB_SCALE} (a power of two) and caps it there"
+            ),
+        ));
+    }
     let finite_offset = offset.iter().all(|v| v.is_finite());
     if !(scale.is_finite() && scale > 0.0 && aabb_scale.is_finite() && aabb_scale > 0.0 && finite_offset) {
         return Err(DataError::invalid(
@@ -122,6 +141,59 @@ fn ngp_box(top: &Map<String, Value>, aabb_scale: f64, json_path: &Path) -> Resul
     }
     let center = (glam::DVec3::splat(0.5) - glam::DVec3::from_array(offset)) / scale;
     Ok(geom::Aabb::from_center_half(center, glam::DVec3::splat(0.5 * aabb_scale / scale)))
+}
+
+/// Refuses a nerfstudio `camera_model` other than those this loader implements, by name:
+/// reading a fisheye's coefficients as OpenCV's would give wrong rays without a word.
+fn check_camera_model(model: Option<&Value>, json_path: &Path, whose: &str) -> Result<()> {
+    let name = match model {
+        None | Some(Value::Null) => return Ok(()),
+        Some(Value::String(s)) => s.as_str(),
+        Some(other) => {
+            return Err(DataError::invalid(json_path, format!("{whose}: 'camera_model' must be a name, found {other}")))
+        }
+    };
+    if CAMERA_MODELS.contains(&name) {
+        return Ok(());
+    }
+    let why = if name.contains("FISHEYE") || name == "EQUIRECTANGULAR" {
+        " (its coefficients are not OpenCV's radial-tangential ones, and reading them as such gives wrong rays)"
+    } else {
+        ""
+    };
+    Err(DataError::invalid(
+        json_path,
+        format!(
+            "{whose}: 'camera_model' {name} is not supported{why}; this loader reads {}: undistort the images \
+             to a pinhole camera first (e.g. `colmap image_undistorter`)",
+            CAMERA_MODELS.join(", ")
+        ),
+    ))
+}
+
+/// Refuses a declared box (instant-ngp's `aabb_scale` cube) absurdly small or large for the
+/// cameras: its half-size against their median distance from its centre.
+fn check_declared_box(scene: &Scene, json_path: &Path) -> Result<()> {
+    let (Some(b), Some(s)) = (scene.declared_bounds, scene.aabb_scale) else { return Ok(()) };
+    let mut dist: Vec<f64> = scene.frames.iter().map(|f| (f.pose.center() - b.center()).length()).collect();
+    if dist.is_empty() {
+        return Ok(());
+    }
+    dist.sort_by(|a, b| a.total_cmp(b));
+    let median = dist[dist.len() / 2];
+    let half = 0.5 * b.extent().max_element();
+    if median > 0.0 && (half * BOX_TO_CAMERAS < median || half > BOX_TO_CAMERAS * median) {
+        let size = if half < median { "small" } else { "large" };
+        return Err(DataError::invalid(
+            json_path,
+            format!(
+                "'aabb_scale' = {s} declares a box {:e} wide, absurdly {size} for cameras a median {median:.3} \
+                 from its centre (more than {BOX_TO_CAMERAS} times off)",
+                2.0 * half
+            ),
+        ));
+    }
+    Ok(())
 }
 
 fn read_file(json_path: &Path, split: Split, scene: &mut Scene) -> Result<()> {
@@ -140,9 +212,11 @@ fn read_file(json_path: &Path, split: Split, scene: &mut Scene) -> Result<()> {
         scene.declared_bounds = Some(ngp_box(top, s, json_path)?);
     }
     let depth_scale = top.get("integer_depth_scale").and_then(Value::as_f64);
+    check_camera_model(top.get("camera_model"), json_path, "the file")?;
     for (i, fv) in frames.iter().enumerate() {
         let f =
             fv.as_object().ok_or_else(|| DataError::invalid(json_path, format!("frame {i} is not a JSON object")))?;
+        check_camera_model(f.get("camera_model"), json_path, &format!("frame {i}"))?;
         let file_path = f
             .get("file_path")
             .and_then(Value::as_str)
@@ -241,8 +315,15 @@ pub fn read(path: &Path) -> Result<Scene> {
         return Err(DataError::invalid(path, "no transforms*.json found"));
     }
     let mut scene = Scene::empty(Format::TransformsJson, path.to_path_buf(), Convention::OpenGl);
+    let mut box_file = None;
     for (p, split) in &files {
         read_file(p, *split, &mut scene)?;
+        if box_file.is_none() && scene.aabb_scale.is_some() {
+            box_file = Some(p);
+        }
+    }
+    if let Some(p) = box_file {
+        check_declared_box(&scene, p)?;
     }
     Ok(scene)
 }
