@@ -42,10 +42,15 @@ pub fn read_file(path: &Path) -> Result<Vec<u8>> {
     std::fs::read(path).map_err(|e| DataError::io(path, e))
 }
 
-/// Reads a whole text file, naming it in the error.
+/// Reads a whole text file, naming it in the error. A UTF-8 byte-order mark at the start
+/// (what some Windows editors write) is dropped, so parsers see the text itself.
 pub fn read_text(path: &Path) -> Result<String> {
     let bytes = read_file(path)?;
-    String::from_utf8(bytes).map_err(|_| DataError::invalid(path, "file is not valid UTF-8 text"))
+    let mut text = String::from_utf8(bytes).map_err(|_| DataError::invalid(path, "file is not valid UTF-8 text"))?;
+    if text.starts_with('\u{feff}') {
+        text.drain(..'\u{feff}'.len_utf8());
+    }
+    Ok(text)
 }
 
 /// Creates a folder and its parents, naming it in the error.

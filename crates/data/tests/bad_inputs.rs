@@ -230,3 +230,12 @@ fn camera_models_the_loader_does_not_implement() {
     edit_json(d.path(), |v| v["camera_model"] = "OPENCV".into());
     assert!(data::load(d.path(), &LoadOptions::default()).is_ok());
 }
+
+#[test]
+fn a_byte_order_mark_before_the_json_is_accepted() {
+    let d = valid_dataset();
+    let p = d.path().join("transforms.json");
+    let text = std::fs::read_to_string(&p).unwrap();
+    std::fs::write(&p, format!("\u{feff}{text}")).unwrap();
+    assert_eq!(data::load(d.path(), &LoadOptions::default()).unwrap().frames.len(), 3);
+}
