@@ -239,3 +239,22 @@ fn a_byte_order_mark_before_the_json_is_accepted() {
     std::fs::write(&p, format!("\u{feff}{text}")).unwrap();
     assert_eq!(data::load(d.path(), &LoadOptions::default()).unwrap().frames.len(), 3);
 }
+
+#[test]
+fn scale_mats_that_differ_between_frames() {
+    let d = valid_monosdf();
+    let p = d.path().join("cameras.npz");
+    let mut arrays: Vec<(String, data::npy::NpyArray)> = data::npy::read_npz(&p).unwrap().into_iter().collect();
+    for (name, a) in &mut arrays {
+        if name == "scale_mat_2" {
+            let mut v = a.to_f64();
+            v[0] *= 1.5;
+            *a = data::npy::NpyArray::f64(a.shape.clone(), v);
+        }
+    }
+    data::npy::write_npz(&p, &arrays).unwrap();
+    assert_names(&load_err(d.path()), "cameras.npz", "scale_mat_2 differs from scale_mat_0");
+    // The same matrix for every frame is read.
+    let d = valid_monosdf();
+    assert!(data::load(d.path(), &LoadOptions::default()).is_ok());
+}

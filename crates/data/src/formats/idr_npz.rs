@@ -116,6 +116,37 @@ fn cue_beside(image: &Path, suffix: &str) -> Option<PathBuf> {
     p.is_file().then_some(p)
 }
 
+/// Every `scale_mat_i` must equal `scale_mat_0`: the scene has one normalisation, taken from
+/// `scale_mat_0` (IDR, NeuS and MonoSDF write the same matrix for every frame). A frame
+/// whose matrix differs would be put in another world frame; it is refused, not ignored.
+fn check_scale_mats(arrays: &std::collections::BTreeMap<String, NpyArray>, n: usize, npz_path: &Path) -> Result<()> {
+    let first = match arrays.get("scale_mat_0") {
+        Some(s) => Some(s.to_mat4(npz_path, "scale_mat_0")?),
+        None => None,
+    };
+    for i in 1..n {
+        let key = format!("scale_mat_{i}");
+        let Some(a) = arrays.get(&key) else { continue };
+        let m = a.to_mat4(npz_path, &key)?;
+        let Some(m0) = first else {
+            return Err(DataError::invalid(npz_path, format!("{key} is given but scale_mat_0 is not")));
+        };
+        let (x, x0) = (m.to_cols_array(), m0.to_cols_array());
+        let size = x0.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let diff = x.iter().zip(&x0).fold(0.0f64, |a, (u, v)| a.max((u - v).abs()));
+        if !(diff <= 1e-9 * size.max(1.0)) {
+            return Err(DataError::invalid(
+                npz_path,
+                format!(
+                    "{key} differs from scale_mat_0 (by up to {diff:e}): this loader normalises every frame by \
+                     scale_mat_0, so frame {i} would be put in another world frame; write one scale_mat for all"
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 pub fn read(path: &Path) -> Result<Scene> {
     let npz_path = cameras_file(path).ok_or_else(|| DataError::invalid(path, "no cameras.npz found"))?;
     let dir = npz_path.parent().unwrap_or(Path::new(".")).to_path_buf();
@@ -149,6 +180,7 @@ pub fn read(path: &Path) -> Result<Scene> {
         scene.normalization_source =
             format!("{} scale_mat_0", npz_path.file_name().unwrap_or_default().to_string_lossy());
     }
+    check_scale_mats(&arrays, n, &npz_path)?;
     let depth_world_per_unit = 1.0 / scene.normalization.scale;
     let mask_dir = dir.join("mask");
     let mask_files = if mask_dir.is_dir() { list_dir(&mask_dir)? } else { Vec::new() };
