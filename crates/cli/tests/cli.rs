@@ -754,3 +754,21 @@ fn downscale_by_a_factor_that_does_not_divide_the_size_scales_the_intrinsics_by_
     assert_eq!(get(k3, "cx"), 32.0 / 3.0);
     assert_eq!(get(k3, "cy"), 8.0);
 }
+
+#[test]
+fn inspect_warns_about_depth_of_another_size_and_depth_without_a_pixel() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    std::fs::write(data.join("depth/0003.png"), data::image::depth_to_png(32, 24, &vec![2000u16; 32 * 24])).unwrap();
+    std::fs::write(data.join("depth/0005.png"), data::image::depth_to_png(64, 48, &vec![0u16; 64 * 48])).unwrap();
+    // At the files' sizes, whatever the downscale.
+    let v = json(&nerfprior(&["inspect", data.to_str().unwrap(), "--json", "--downscale", "2"]));
+    let w = v["warnings"].as_array().unwrap().iter().map(|w| w.as_str().unwrap()).collect::<Vec<_>>().join("\n");
+    assert!(w.contains("0003.png: depth map is 32×24 but the image of frame 0003 is 64×48"), "{w}");
+    assert!(w.contains("0005.png of frame 0005 has no valid pixel"), "{w}");
+    // Training refuses the one of the wrong size, naming it, before any work.
+    let out = dir.path().join("prior");
+    let o = nerfprior(&["prior", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--downscale", "2"]);
+    assert_refused(&o, 1, &["0003.png", "depth map is 32×24 but the image of frame 0003 is 64×48"]);
+    assert!(!out.exists());
+}

@@ -260,6 +260,44 @@ fn subsample<T: Copy>(src: &[T], w: u32, h: u32, f: u32) -> (Vec<T>, u32, u32) {
     (out, nw, nh)
 }
 
+/// Why an 8-bit depth PNG is refused.
+const EIGHT_BIT_DEPTH: &str = "depth image is 8-bit, but depth PNGs hold 16-bit integers (millimetres in 7-Scenes and \
+     Neural RGB-D, 0 = missing): 8 bits hold at most 255 of them, so this is a preview or a converted copy, not the \
+     depth; use the sensor's 16-bit files";
+
+/// The refusal of a depth PNG that is not single-channel 16-bit.
+fn depth_color_error(path: &Path, color: image::ColorType) -> DataError {
+    match color {
+        image::ColorType::L8 => DataError::invalid(path, EIGHT_BIT_DEPTH),
+        other => DataError::invalid(path, format!("depth image must be single-channel 16-bit, found {other:?}")),
+    }
+}
+
+/// Size of a depth file from its header alone (a PNG's size, an `.npy`'s (H, W) shape),
+/// refusing a PNG that is not single-channel 16-bit.
+pub fn depth_size(src: &DepthSource) -> Result<(u32, u32)> {
+    use image::ImageDecoder;
+    let path = &src.path;
+    match src.encoding {
+        DepthEncoding::Png16 { .. } => {
+            let header_err = |e: image::ImageError| DataError::invalid(path, format!("cannot read image header: {e}"));
+            let reader = image::ImageReader::open(path)
+                .map_err(|e| DataError::io(path, e))?
+                .with_guessed_format()
+                .map_err(|e| DataError::io(path, e))?;
+            let decoder = reader.into_decoder().map_err(header_err)?;
+            match decoder.color_type() {
+                image::ColorType::L16 => Ok(decoder.dimensions()),
+                other => Err(depth_color_error(path, other)),
+            }
+        }
+        DepthEncoding::Npy { .. } => {
+            let (h, w) = npy::image_shape(&npy::read_npy_shape(path)?, path, 1)?;
+            Ok((w, h))
+        }
+    }
+}
+
 /// Reads a depth file and converts it to a [`DepthMap`], downscaled by `factor`.
 pub fn load_depth(src: &DepthSource, factor: u32) -> Result<DepthMap> {
     let path = &src.path;
@@ -269,13 +307,7 @@ pub fn load_depth(src: &DepthSource, factor: u32) -> Result<DepthMap> {
             let (w, h) = (img.width(), img.height());
             let luma = match img {
                 image::DynamicImage::ImageLuma16(b) => b.into_raw(),
-                image::DynamicImage::ImageLuma8(b) => b.into_raw().into_iter().map(|v| v as u16).collect(),
-                other => {
-                    return Err(DataError::invalid(
-                        path,
-                        format!("depth image must be single-channel 16-bit, found {:?}", other.color()),
-                    ))
-                }
+                other => return Err(depth_color_error(path, other.color())),
             };
             let (mut data, nw, nh) = subsample(&luma, w, h, factor);
             // 65535 is the "no reading" value of Kinect-style sensors (7-Scenes), not a depth.

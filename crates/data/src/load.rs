@@ -49,6 +49,7 @@ pub fn finish(scene: &mut Scene, opts: &LoadOptions) -> Result<()> {
         }
     }
     check_image_sizes(scene)?;
+    check_depth_files(scene, opts.decode)?;
     if opts.downscale == 0 {
         return Err(DataError::invalid(&scene.source, "the downscale factor must be at least 1 (1 = full resolution)"));
     }
@@ -69,9 +70,13 @@ pub fn finish(scene: &mut Scene, opts: &LoadOptions) -> Result<()> {
     scene.background = opts.background;
     if opts.decode {
         decode(scene, factor)?;
+        let empty: Vec<usize> = (0..scene.frames.len())
+            .filter(|&i| scene.depths.get(i).and_then(|d| d.as_ref()).is_some_and(|d| d.data.iter().all(|&v| v == 0)))
+            .collect();
+        warn_empty_depth(scene, &empty);
     }
     if scene.normalization_source.is_empty() {
-        let (bounds, kind, how) = estimate_bounds(scene, factor)?;
+        let (bounds, kind, how) = estimate_bounds(scene, factor, !opts.decode)?;
         scene.bounds = bounds;
         scene.kind = kind;
         scene.normalization = Normalization::fit_box(&bounds, 0.1);
@@ -121,6 +126,61 @@ fn check_image_sizes(scene: &mut Scene) -> Result<()> {
         scene.warnings.push(format!("images have different sizes: {}", list.join(", ")));
     }
     Ok(())
+}
+
+/// One warning for many of a kind: the item itself when there is one, else how many, the
+/// first few and how many more, so 20 000 duplicate frames are one line, not 19 999.
+pub(crate) fn summarize(warnings: &mut Vec<String>, items: Vec<String>, what: &str) {
+    const EXAMPLES: usize = 3;
+    match items.len() {
+        0 => {}
+        1 => warnings.extend(items),
+        n => {
+            let shown = items[..n.min(EXAMPLES)].join("; ");
+            let more = if n > EXAMPLES { format!("; and {} more", n - EXAMPLES) } else { String::new() };
+            warnings.push(format!("{n} {what}: {shown}{more}"));
+        }
+    }
+}
+
+/// Reads the header of every depth file: a PNG must be single-channel 16-bit, and a depth
+/// map must have its image's size. A size that differs is an error naming the file at the
+/// files' sizes when the pixels are to be used (`strict`), else a warning (`inspect`);
+/// such a depth map is left out of the bounds.
+fn check_depth_files(scene: &mut Scene, strict: bool) -> Result<()> {
+    let sizes: Vec<Option<Result<(u32, u32)>>> =
+        scene.frames.par_iter().map(|f| f.depth.as_ref().map(crate::image::depth_size)).collect();
+    let mut differ = Vec::new();
+    for (f, size) in scene.frames.iter().zip(sizes) {
+        let (Some(src), Some(size)) = (&f.depth, size) else { continue };
+        let (w, h) = size?;
+        let k = &f.intrinsics;
+        if (w, h) != (k.width, k.height) {
+            let msg = format!("depth map is {w}×{h} but the image of frame {} is {}×{}", f.name, k.width, k.height);
+            if strict {
+                return Err(DataError::invalid(&src.path, msg));
+            }
+            differ.push(format!("{}: {msg}", src.path.display()));
+        }
+    }
+    summarize(&mut scene.warnings, differ, "depth maps differ in size from their images (left out of the bounds)");
+    Ok(())
+}
+
+/// Warns about the depth maps of `frames` without a single valid pixel (every value 0).
+fn warn_empty_depth(scene: &mut Scene, frames: &[usize]) {
+    let items = frames
+        .iter()
+        .filter_map(|&i| {
+            let f = &scene.frames[i];
+            Some(format!(
+                "depth map {} of frame {} has no valid pixel (every value is 0, missing)",
+                f.depth.as_ref()?.path.display(),
+                f.name
+            ))
+        })
+        .collect();
+    summarize(&mut scene.warnings, items, "depth maps have no valid pixel");
 }
 
 /// Decodes every image and cue in parallel.
@@ -219,14 +279,16 @@ pub fn quantile_box(points: &[DVec3], lo: f64, hi: f64) -> Aabb {
     Aabb::new(DVec3::new(x0, y0, z0), DVec3::new(x1, y1, z1))
 }
 
-/// World points from the metric depth of up to 24 frames, every 4th pixel.
-fn depth_points(scene: &Scene, factor: u32) -> Result<Vec<DVec3>> {
+/// World points from the metric depth of up to 24 frames, every 4th pixel, and the frames
+/// among them whose depth map has no valid pixel. Depth maps of another size than their
+/// image are left out.
+fn depth_points(scene: &Scene, factor: u32) -> Result<(Vec<DVec3>, Vec<usize>)> {
     let with_depth: Vec<usize> = (0..scene.frames.len())
         .filter(|&i| scene.frames[i].depth.as_ref().is_some_and(|d| d.kind == DepthKind::Metric))
         .collect();
     let step = with_depth.len().div_ceil(24).max(1);
     let chosen: Vec<usize> = with_depth.into_iter().step_by(step).collect();
-    let per_frame: Vec<Result<Vec<DVec3>>> = chosen
+    let per_frame: Vec<Result<(Vec<DVec3>, bool)>> = chosen
         .par_iter()
         .map(|&i| {
             let f = &scene.frames[i];
@@ -239,23 +301,31 @@ fn depth_points(scene: &Scene, factor: u32) -> Result<Vec<DVec3>> {
                 }
             };
             let k = &f.intrinsics;
+            let empty = d.data.iter().all(|&v| v == 0);
             let mut pts = Vec::new();
-            for row in (0..d.height.min(k.height)).step_by(4) {
-                for col in (0..d.width.min(k.width)).step_by(4) {
+            if (d.width, d.height) != (k.width, k.height) {
+                return Ok((pts, empty));
+            }
+            for row in (0..d.height).step_by(4) {
+                for col in (0..d.width).step_by(4) {
                     if let Some(z) = d.get(col, row) {
                         let ray = geom::pixel_center_ray(k, &f.pose, col, row);
                         pts.push(ray.at_depth(z));
                     }
                 }
             }
-            Ok(pts)
+            Ok((pts, empty))
         })
         .collect();
-    let mut all = Vec::new();
-    for p in per_frame {
-        all.extend(p?);
+    let (mut all, mut empty) = (Vec::new(), Vec::new());
+    for (&i, p) in chosen.iter().zip(per_frame) {
+        let (pts, no_pixel) = p?;
+        all.extend(pts);
+        if no_pixel {
+            empty.push(i);
+        }
     }
-    Ok(all)
+    Ok((all, empty))
 }
 
 /// Least-squares point closest to every camera's optical axis, and whether it lies in front
@@ -291,9 +361,15 @@ fn kind_from_cameras(scene: &Scene, bounds: &Aabb) -> SceneKind {
     }
 }
 
-fn estimate_bounds(scene: &Scene, factor: u32) -> Result<(Aabb, SceneKind, String)> {
+/// The bounds, the kind and how the bounds were found; `warn_empty` adds a warning for the
+/// depth maps read here that have no valid pixel (when the pixels were not decoded, these
+/// are the only ones read).
+fn estimate_bounds(scene: &mut Scene, factor: u32, warn_empty: bool) -> Result<(Aabb, SceneKind, String)> {
     let centers = scene.camera_centers();
-    let dp = depth_points(scene, factor)?;
+    let (dp, empty) = depth_points(scene, factor)?;
+    if warn_empty {
+        warn_empty_depth(scene, &empty);
+    }
     let (mut bounds, how) = if dp.len() >= 100 {
         // Quantiles drop sensor outliers; the 2 % pad gives back the rarely seen extremes
         // (a ceiling seen in few views).

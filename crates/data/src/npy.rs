@@ -59,21 +59,7 @@ impl NpyArray {
     /// The (H, W) of an image-like array of shape (H, W), (1, H, W) or (H, W, 1) when
     /// `channels == 1`, or (H, W, C) / (C, H, W) for `channels = C`.
     pub fn image_shape(&self, path: &Path, channels: usize) -> Result<(u32, u32)> {
-        let s = self.shape.as_slice();
-        let hw = match (s, channels) {
-            ([h, w], 1) => Some((*h, *w)),
-            ([1, h, w], 1) | ([h, w, 1], 1) => Some((*h, *w)),
-            ([c, h, w], n) | ([h, w, c], n) if *c == n => Some((*h, *w)),
-            _ => None,
-        };
-        match hw {
-            Some((h, w)) if h > 0 && w > 0 => Ok((h as u32, w as u32)),
-            Some(_) => Err(DataError::invalid(path, format!("array has zero size (shape {s:?})"))),
-            None => Err(DataError::invalid(
-                path,
-                format!("expected an image-shaped array with {channels} channel(s), found shape {s:?}"),
-            )),
-        }
+        image_shape(&self.shape, path, channels)
     }
 
     /// A 4×4 matrix (row-major in the file) as glam's column-major `DMat4`.
@@ -94,6 +80,28 @@ impl NpyArray {
             rows[3] = [0.0, 0.0, 0.0, 1.0];
         }
         Ok(glam::DMat4::from_cols_array_2d(&rows).transpose())
+    }
+}
+
+/// [`NpyArray::image_shape`] of a shape (as [`read_npy_shape`] gives it).
+pub fn image_shape(shape: &[usize], path: &Path, channels: usize) -> Result<(u32, u32)> {
+    let s = shape;
+    let hw = match (s, channels) {
+        ([h, w], 1) => Some((*h, *w)),
+        ([1, h, w], 1) | ([h, w, 1], 1) => Some((*h, *w)),
+        ([c, h, w], n) | ([h, w, c], n) if *c == n => Some((*h, *w)),
+        _ => None,
+    };
+    match hw {
+        Some((h, w)) if h > 0 && w > 0 => match (u32::try_from(h), u32::try_from(w)) {
+            (Ok(h), Ok(w)) => Ok((h, w)),
+            _ => Err(DataError::invalid(path, format!("array of shape {s:?} is larger than any image"))),
+        },
+        Some(_) => Err(DataError::invalid(path, format!("array has zero size (shape {s:?})"))),
+        None => Err(DataError::invalid(
+            path,
+            format!("expected an image-shaped array with {channels} channel(s), found shape {s:?}"),
+        )),
     }
 }
 
@@ -246,6 +254,15 @@ pub fn to_npy_bytes(a: &NpyArray) -> Vec<u8> {
     out.extend_from_slice(header.as_bytes());
     out.extend_from_slice(&body);
     out
+}
+
+/// The shape of an `.npy` file, from its header alone.
+pub fn read_npy_shape(path: &Path) -> Result<Vec<usize>> {
+    let mut head = Vec::new();
+    let file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+    file.take((MAX_HEADER + 12) as u64).read_to_end(&mut head).map_err(|e| DataError::io(path, e))?;
+    let h = parse_header(&head).map_err(|m| DataError::invalid(path, format!("not a valid .npy file: {m}")))?;
+    Ok(h.shape)
 }
 
 /// Reads an `.npy` file, refusing one larger than the memory budget before reading it.

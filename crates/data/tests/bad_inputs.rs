@@ -258,3 +258,46 @@ fn scale_mats_that_differ_between_frames() {
     let d = valid_monosdf();
     assert!(data::load(d.path(), &LoadOptions::default()).is_ok());
 }
+
+/// Replaces a depth PNG by an 8-bit one of the same size (a preview saved in its place).
+fn write_8bit_png(path: &Path) {
+    let (w, h) = data::image::image_size(path).unwrap();
+    image::save_buffer(path, &vec![100u8; (w * h) as usize], w, h, image::ExtendedColorType::L8).unwrap();
+}
+
+#[test]
+fn eight_bit_depth_pngs_in_the_rgbd_loaders() {
+    // 7-Scenes frames.
+    let d = tempfile::tempdir().unwrap();
+    data::formats::rgbd_frames::write(&small_scene(3, 24, 16), d.path()).unwrap();
+    let depth = d.path().join("rgbd-frames/frame-000001.depth.png");
+    assert!(depth.is_file());
+    write_8bit_png(&depth);
+    assert_names(&load_err(d.path()), "frame-000001.depth.png", "depth image is 8-bit");
+    // Refused by inspect too, which does not decode the pixels.
+    let inspect = LoadOptions { decode: false, ..Default::default() };
+    let e = data::load(d.path(), &inspect).unwrap_err().to_string();
+    assert_names(&e, "frame-000001.depth.png", "16-bit integers (millimetres");
+    // Neural RGB-D (one focal length, the principal point at the centre).
+    let d = tempfile::tempdir().unwrap();
+    let mut scene = small_scene(3, 24, 16);
+    scene.frames.iter_mut().for_each(|f| f.intrinsics = geom::Intrinsics::pinhole(40.0, 40.0, 12.0, 8.0, 24, 16));
+    data::formats::neural_rgbd::write(&scene, d.path()).unwrap();
+    write_8bit_png(&d.path().join("depth/depth2.png"));
+    assert_names(&load_err(d.path()), "depth2.png", "depth image is 8-bit");
+}
+
+#[test]
+fn depth_map_of_another_size_than_its_image_is_named_at_the_files_sizes() {
+    let d = valid_dataset();
+    let p = d.path().join("depth/0001.png");
+    std::fs::write(&p, data::image::depth_to_png(12, 8, &vec![2000u16; 96])).unwrap();
+    // Refused where the pixels are used, at the files' sizes even when downscaled.
+    for k in [1, 2] {
+        let e = match data::load(d.path(), &LoadOptions { downscale: k, ..Default::default() }) {
+            Ok(_) => panic!("a depth map of the wrong size must be refused"),
+            Err(e) => e.to_string(),
+        };
+        assert_names(&e, "0001.png", "depth map is 12×8 but the image of frame 0001 is 24×16");
+    }
+}
