@@ -772,3 +772,31 @@ fn inspect_warns_about_depth_of_another_size_and_depth_without_a_pixel() {
     assert_refused(&o, 1, &["0003.png", "depth map is 32×24 but the image of frame 0003 is 64×48"]);
     assert!(!out.exists());
 }
+
+/// The tiny room's transforms.json, edited.
+fn edit_transforms(data: &Path, f: impl FnOnce(&mut serde_json::Value)) {
+    let p = data.join("transforms.json");
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    f(&mut v);
+    std::fs::write(&p, serde_json::to_string(&v).unwrap()).unwrap();
+}
+
+#[test]
+fn an_image_path_that_is_a_folder_or_a_link_loop_is_named_as_such() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    std::fs::create_dir(data.join("rgb/folder.png")).unwrap();
+    std::os::unix::fs::symlink("loop-b.png", data.join("rgb/loop-a.png")).unwrap();
+    std::os::unix::fs::symlink("loop-a.png", data.join("rgb/loop-b.png")).unwrap();
+    std::os::unix::fs::symlink("gone.png", data.join("rgb/dangling.png")).unwrap();
+    for (file, what) in [
+        ("rgb/folder.png", "is a folder, not an image file"),
+        ("rgb/loop-a.png", "is a symbolic link in a loop"),
+        ("rgb/dangling.png", "gone.png, which does not exist"),
+        ("rgb/none.png", "image of frame none not found"),
+    ] {
+        edit_transforms(&data, |v| v["frames"][3]["file_path"] = file.into());
+        let o = nerfprior(&["inspect", data.to_str().unwrap()]);
+        assert_refused(&o, 1, &[file, what]);
+    }
+}

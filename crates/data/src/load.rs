@@ -42,10 +42,7 @@ pub fn finish(scene: &mut Scene, opts: &LoadOptions) -> Result<()> {
     }
     for f in &scene.frames {
         if !f.image_path.is_file() {
-            return Err(DataError::io(
-                &f.image_path,
-                std::io::Error::new(std::io::ErrorKind::NotFound, format!("image of frame {} not found", f.name)),
-            ));
+            return Err(not_an_image_file(f));
         }
     }
     check_image_sizes(scene)?;
@@ -126,6 +123,45 @@ fn check_image_sizes(scene: &mut Scene) -> Result<()> {
         scene.warnings.push(format!("images have different sizes: {}", list.join(", ")));
     }
     Ok(())
+}
+
+/// The error for a frame whose image path is not a readable file, saying what it is: a
+/// folder, a symbolic link that leads nowhere or in a loop, something else, or nothing.
+fn not_an_image_file(f: &Frame) -> DataError {
+    let p = &f.image_path;
+    let invalid = |what: String| DataError::invalid(p, format!("the image of frame {} {what}", f.name));
+    match std::fs::metadata(p) {
+        Ok(m) if m.is_dir() => invalid("is a folder, not an image file".into()),
+        Ok(_) => invalid("is not a regular file (a device, socket or pipe), not an image file".into()),
+        Err(e) => match std::fs::symlink_metadata(p) {
+            Ok(m) if m.file_type().is_symlink() => invalid(describe_broken_link(p, &e)),
+            _ if e.kind() == std::io::ErrorKind::NotFound => DataError::io(
+                p,
+                std::io::Error::new(std::io::ErrorKind::NotFound, format!("image of frame {} not found", f.name)),
+            ),
+            _ => DataError::io(p, e),
+        },
+    }
+}
+
+/// What is wrong with a symbolic link that cannot be followed: a loop (followed link by
+/// link, up to 40 of them, as the system does) or a target that does not exist.
+fn describe_broken_link(link: &Path, err: &std::io::Error) -> String {
+    let mut seen = std::collections::HashSet::new();
+    let mut at = link.to_path_buf();
+    for _ in 0..40 {
+        if !seen.insert(at.clone()) {
+            return "is a symbolic link in a loop (following it leads back to it), not an image file".into();
+        }
+        match std::fs::read_link(&at) {
+            Ok(target) => at = at.parent().unwrap_or(Path::new("")).join(target),
+            Err(_) if std::fs::symlink_metadata(&at).is_err() => {
+                return format!("is a symbolic link to {}, which does not exist", at.display());
+            }
+            Err(_) => break,
+        }
+    }
+    format!("is a symbolic link that cannot be followed: {err}")
 }
 
 /// One warning for many of a kind: the item itself when there is one, else how many, the
