@@ -800,3 +800,13 @@ fn an_image_path_that_is_a_folder_or_a_link_loop_is_named_as_such() {
         assert_refused(&o, 1, &[file, what]);
     }
 }
+
+#[test]
+fn a_byte_order_mark_before_transforms_json_is_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    let p = data.join("transforms.json");
+    let text = std::fs::read_to_string(&p).unwrap();
+    std::fs::write(&p, format!("\u{feff}{text}")).unwrap();
+    assert_eq!(json(&nerfprior(&["inspect", data.to_str().unwrap(), "--json"]))["frames"], 12);
+}
