@@ -810,3 +810,13 @@ fn a_byte_order_mark_before_transforms_json_is_read() {
     std::fs::write(&p, format!("\u{feff}{text}")).unwrap();
     assert_eq!(json(&nerfprior(&["inspect", data.to_str().unwrap(), "--json"]))["frames"], 12);
 }
+
+#[test]
+fn holding_out_every_frame_is_called_what_it_is() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    let v = json(&nerfprior(&["inspect", data.to_str().unwrap(), "--json", "--holdout-every", "1"]));
+    let w = v["warnings"].to_string();
+    assert!(w.contains("all 12 frames are held out") && w.contains("--holdout-every 1"), "{w}");
+    assert!(!w.contains("test split"), "{w}");
+}

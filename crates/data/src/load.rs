@@ -92,10 +92,15 @@ pub fn finish(scene: &mut Scene, opts: &LoadOptions) -> Result<()> {
         Vec::new()
     };
     if scene.heldout.len() == scene.frames.len() {
-        scene.warnings.push(format!(
-            "all {} frames are held out (the dataset's test split): no frame is left to train on",
-            scene.frames.len()
-        ));
+        let why = if scene.frames.iter().any(|f| f.split == Split::Test) {
+            "the dataset's test split holds them all".to_string()
+        } else {
+            let k = opts.holdout_every;
+            format!("holding out one frame in every {k} (--holdout-every {k}) takes them all")
+        };
+        scene
+            .warnings
+            .push(format!("all {} frames are held out ({why}): no frame is left to train on", scene.frames.len()));
     }
     warn_about_cameras(scene);
     Ok(())
