@@ -820,3 +820,19 @@ fn holding_out_every_frame_is_called_what_it_is() {
     assert!(w.contains("all 12 frames are held out") && w.contains("--holdout-every 1"), "{w}");
     assert!(!w.contains("test split"), "{w}");
 }
+
+#[test]
+fn twenty_thousand_duplicate_frames_are_one_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    edit_transforms(&data, |v| {
+        let first = v["frames"][0].clone();
+        v["frames"] = serde_json::Value::Array(vec![first; 20_000]);
+    });
+    let o = nerfprior(&["inspect", data.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    let warnings: Vec<&str> = out.lines().filter(|l| l.starts_with("warning")).collect();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("19999 frames repeat another") && warnings[0].contains("and 19996 more"), "{out}");
+}

@@ -471,14 +471,19 @@ fn warn_about_cameras(scene: &mut Scene) {
         );
         let dist: Vec<f64> = centers.iter().map(|c| (*c - mid).length()).collect();
         let typical = median(dist.clone()).max(1e-9);
-        for (f, d) in scene.frames.iter().zip(&dist) {
-            if *d > 5.0 * typical {
-                scene.warnings.push(format!(
+        let far = scene
+            .frames
+            .iter()
+            .zip(&dist)
+            .filter(|(_, d)| **d > 5.0 * typical)
+            .map(|(f, d)| {
+                format!(
                     "camera of frame {} is far outside the others ({:.3} from their median centre, typical {:.3})",
                     f.name, d, typical
-                ));
-            }
-        }
+                )
+            })
+            .collect();
+        summarize(&mut scene.warnings, far, "cameras are far outside the others");
     }
     let mut seen_paths = std::collections::HashMap::new();
     let mut dupes = Vec::new();
@@ -501,5 +506,5 @@ fn warn_about_cameras(scene: &mut Scene) {
             dupes.push(format!("frames {} and {} have identical poses", a.name, b.name));
         }
     }
-    scene.warnings.extend(dupes);
+    summarize(&mut scene.warnings, dupes, "frames repeat another (the same image or an identical pose)");
 }
