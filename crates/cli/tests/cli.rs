@@ -836,3 +836,56 @@ fn twenty_thousand_duplicate_frames_are_one_warning() {
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     assert!(warnings[0].contains("19999 frames repeat another") && warnings[0].contains("and 19996 more"), "{out}");
 }
+
+#[test]
+fn view_refuses_meshes_with_nothing_to_draw() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    let header = |v: usize, f: usize| {
+        format!(
+            "ply\nformat ascii 1.0\nelement vertex {v}\nproperty float x\nproperty float y\nproperty float z\n\
+             element face {f}\nproperty list uchar int vertex_indices\nend_header\n"
+        )
+    };
+    let cases = [
+        ("empty.ply", header(0, 0), "no faces"),
+        ("faceless.ply", format!("{}0 0 0\n1 0 0\n0 1 0\n", header(3, 0)), "no faces"),
+        ("nan.ply", format!("{}nan 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", header(3, 1)), "not finite"),
+        ("far.ply", format!("{}1e30 0 0\n0 1e30 0\n0 0 1e30\n3 0 1 2\n", header(3, 1)), "beyond"),
+        ("nothing.obj", "# no vertices\n".to_string(), "no faces"),
+    ];
+    let out = dir.path().join("views");
+    for (name, text, what) in cases {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        let o = nerfprior(&[
+            "view",
+            p.to_str().unwrap(),
+            "--scene",
+            data.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_refused(&o, 1, &[name, what]);
+        // The same as the reference of --error-to.
+        let gt = data.join("mesh_gt.ply");
+        let args = ["view", gt.to_str().unwrap(), "--scene", data.to_str().unwrap(), "--out", out.to_str().unwrap()];
+        let o = nerfprior(&[&args[..], &["--error-to", p.to_str().unwrap()]].concat());
+        assert_refused(&o, 1, &[name, what]);
+        assert!(!out.exists(), "{name}: nothing written");
+    }
+    // A frame the scene does not have is refused before any picture is written.
+    let gt = data.join("mesh_gt.ply");
+    let o = nerfprior(&[
+        "view",
+        gt.to_str().unwrap(),
+        "--scene",
+        data.to_str().unwrap(),
+        "--frames",
+        "0,99",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_refused(&o, 1, &["--frames", "frame 99", "12 frames"]);
+    assert!(!out.exists());
+}

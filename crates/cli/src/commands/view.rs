@@ -30,14 +30,13 @@ pub struct ViewArgs {
 
 pub fn run(args: ViewArgs) -> Result<()> {
     let ViewArgs { mesh: mesh_path, scene: scene_path, frames, colors, error_to, error_scale, out } = args;
-    let mut m = geom::read_mesh(&mesh_path)?;
+    let mut m = read_drawable(&mesh_path, "to picture")?;
     anyhow::ensure!(
         error_scale.is_finite() && error_scale > 0.0,
         "--error-scale must be a positive distance (got {error_scale})"
     );
     if let Some(gt_path) = &error_to {
-        let gt = geom::read_mesh(gt_path)?;
-        anyhow::ensure!(!gt.faces.is_empty(), "{}: the mesh has no faces to measure against", gt_path.display());
+        let gt = read_drawable(gt_path, "to measure against")?;
         // Reference samples about scale/20 apart.
         let density = 400.0 / (error_scale * error_scale);
         m.colors = Some(eval::view::error_colors(&m, &gt, error_scale, density));
@@ -47,16 +46,29 @@ pub fn run(args: ViewArgs) -> Result<()> {
         );
     }
     let scene = data::load(&scene_path, &data::LoadOptions { decode: false, ..Default::default() })?;
+    let frames = if frames.is_empty() { scene.heldout.clone() } else { frames };
+    // Every frame asked for exists before the first picture is written.
+    if let Some(i) = frames.iter().find(|&&i| i >= scene.frames.len()) {
+        anyhow::bail!("--frames: frame {i}: the scene has {} frames", scene.frames.len());
+    }
     let bvh = geom::Bvh::build(&m);
     geom::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let frames = if frames.is_empty() { scene.heldout.clone() } else { frames };
     let shading = if colors || error_to.is_some() { eval::view::Shading::Colors } else { eval::view::Shading::Normals };
     for i in frames {
-        let f =
-            scene.frames.get(i).with_context(|| format!("frame {i}: the scene has {} frames", scene.frames.len()))?;
+        let f = &scene.frames[i];
         let p = out.join(format!("{}_mesh.png", f.name));
         pipeline::write_mesh_view(&m, &bvh, f, shading, &p)?;
         println!("{}", p.display());
     }
     Ok(())
+}
+
+/// A mesh file with something to draw: triangles, every vertex finite and of a sensible
+/// size ([`geom::TriMesh::validate`]); an empty, face-less, NaN or 1e30 mesh would picture
+/// as blank images.
+fn read_drawable(path: &std::path::Path, what: &str) -> Result<geom::TriMesh> {
+    let m = geom::read_mesh(path)?;
+    m.validate().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    anyhow::ensure!(!m.faces.is_empty(), "{}: the mesh has no faces {what}", path.display());
+    Ok(m)
 }
