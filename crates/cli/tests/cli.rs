@@ -889,3 +889,12 @@ fn view_refuses_meshes_with_nothing_to_draw() {
     assert_refused(&o, 1, &["--frames", "frame 99", "12 frames"]);
     assert!(!out.exists());
 }
+
+#[test]
+fn report_refuses_a_folder_that_holds_no_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    let o = nerfprior(&["report", data.to_str().unwrap()]);
+    assert_refused(&o, 1, &["tiny", "not a run folder", "prior/", "surface/"]);
+    assert!(!data.join("report.html").exists(), "nothing written into the dataset");
+}

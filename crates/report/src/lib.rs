@@ -162,6 +162,18 @@ pub fn write(run: &Path, opts: &Options) -> Result<PathBuf> {
     if !run.is_dir() {
         anyhow::bail!("{}: not a run folder", run.display());
     }
+    // A run has begun once a stage has written its configuration; any other folder (a
+    // dataset, a home folder) is not given a report.html.
+    let begun = ["prior", "surface"]
+        .iter()
+        .any(|stage| ["config.toml", "metrics.json"].iter().any(|f| run.join(stage).join(f).is_file()));
+    if !begun {
+        anyhow::bail!(
+            "{}: not a run folder: it holds neither prior/ nor surface/ with a config.toml or metrics.json \
+             (the --out of reconstruct or demo)",
+            run.display()
+        );
+    }
     let prior_dir = run.join("prior");
     let surf_dir = run.join("surface");
     let metrics = match read_json(&run.join("metrics.json"))? {

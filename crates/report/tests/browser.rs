@@ -51,6 +51,7 @@ fn tiny_run(dir: &Path) {
             })
             .collect();
         std::fs::write(dir.join(stage).join("log.jsonl"), log + "{\"step\":210,\"lo").unwrap();
+        std::fs::write(dir.join(stage).join("config.toml"), "").unwrap();
         // a line cut by a kill
     }
     let mut img = data::image::Image8::new(32, 24);
@@ -159,8 +160,15 @@ fn report_draws_the_mesh_and_shows_the_metrics_in_chromium() {
 }
 
 #[test]
-fn empty_and_missing_run_folders() {
+fn empty_partial_and_missing_run_folders() {
     let tmp = tempfile::tempdir().unwrap();
+    // A folder without a run in it is refused and left as it was.
+    let err = report::write(tmp.path(), &report::Options::default()).unwrap_err();
+    assert!(format!("{err:#}").contains("not a run folder"), "{err:#}");
+    assert!(!tmp.path().join("report.html").exists());
+    // A run that has only begun (the prior's configuration written) has a page.
+    std::fs::create_dir(tmp.path().join("prior")).unwrap();
+    std::fs::write(tmp.path().join("prior/config.toml"), "").unwrap();
     let page = report::write(tmp.path(), &report::Options::default()).unwrap();
     let html = std::fs::read_to_string(page).unwrap();
     assert!(html.contains("No mesh yet"));
