@@ -600,3 +600,329 @@ fn tsdf_fuses_metric_depth_and_refuses_a_scene_without_it() {
     assert!(!o.status.success() && !out2.exists());
     assert!(stderr(&o).contains("no frame has a metric depth"), "{}", stderr(&o));
 }
+
+// ---- Hostile input: each case refused before any work, naming the file or flag. ----
+
+/// An ASCII PLY holding one triangle with its corners at `scale` along each axis.
+fn triangle_ply(path: &Path, scale: &str) {
+    let text = format!(
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n\
+         element face 1\nproperty list uchar int vertex_indices\nend_header\n\
+         {scale} 0 0\n0 {scale} 0\n0 0 {scale}\n3 0 1 2\n"
+    );
+    std::fs::write(path, text).unwrap();
+}
+
+/// `nerfprior synth room` at the issue's tiny size (12 views of 64 × 48).
+fn tiny_room(dir: &Path) -> PathBuf {
+    let out = dir.join("tiny");
+    let o = synth(&out, "room", 12, 64, 48);
+    assert!(o.status.success(), "{}", stderr(&o));
+    out
+}
+
+fn assert_refused(o: &Output, code: i32, needles: &[&str]) {
+    let e = stderr(o);
+    assert_eq!(o.status.code(), Some(code), "{e}");
+    assert!(!e.contains("panicked"), "{e}");
+    for n in needles {
+        assert!(e.contains(n), "the message should say '{n}': {e}");
+    }
+}
+
+#[test]
+fn eval_refuses_a_ground_truth_at_absurd_coordinates() {
+    let dir = tempfile::tempdir().unwrap();
+    let pred = dir.path().join("pred.ply");
+    triangle_ply(&pred, "1");
+    for scale in ["1e20", "1e30"] {
+        let gt = dir.path().join(format!("gt-{scale}.ply"));
+        triangle_ply(&gt, scale);
+        let out = dir.path().join("m.json");
+        let args = ["eval", "--mesh", pred.to_str().unwrap(), "--gt", gt.to_str().unwrap(), "--protocol", "dtu-like"];
+        let o = nerfprior(&[&args[..], &["--out", out.to_str().unwrap()]].concat());
+        assert_refused(&o, 1, &[&format!("gt-{scale}.ply"), "beyond"]);
+        assert!(!out.exists(), "nothing written");
+    }
+}
+
+/// A surface run of a few steps on the tiny room, for the commands that read one.
+fn tiny_surface(dir: &Path, data: &Path) -> PathBuf {
+    let run = dir.join("surf");
+    let o = nerfprior(&["surface", data.to_str().unwrap(), "--out", run.to_str().unwrap(), "--iters", "5"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    run
+}
+
+#[test]
+fn mesh_refuses_a_resolution_beyond_the_memory_budget() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    let run = tiny_surface(dir.path(), &data);
+    let out = dir.path().join("big.ply");
+    let start = std::time::Instant::now();
+    let o = nerfprior(&["mesh", run.to_str().unwrap(), "--res", "100000", "--out", out.to_str().unwrap()]);
+    assert_refused(&o, 1, &["--res 100000", "would need", "memory budget of", "NERFPRIOR_MEMORY_BUDGET"]);
+    assert!(start.elapsed().as_secs() < 60, "refused before the work");
+    assert!(!out.exists());
+    // The budget comes from the environment where it is set; a bad value is named.
+    let with_budget = |budget: &str| {
+        Command::new(env!("CARGO_BIN_EXE_nerfprior"))
+            .args(["mesh", run.to_str().unwrap(), "--res", "200", "--out", out.to_str().unwrap()])
+            .env("NERFPRIOR_MEMORY_BUDGET", budget)
+            .output()
+            .unwrap()
+    };
+    assert_refused(&with_budget("1M"), 1, &["--res 200", "1.0 MiB (set by NERFPRIOR_MEMORY_BUDGET)"]);
+    assert_refused(&with_budget("plenty"), 1, &["NERFPRIOR_MEMORY_BUDGET=plenty"]);
+    assert!(!out.exists());
+    let o = with_budget("4G");
+    assert!(o.status.success() && out.is_file(), "{}", stderr(&o));
+}
+
+/// `nerfprior ARGS` with the memory budget set, so a limit does not depend on the machine.
+fn nerfprior_with_budget(args: &[&str], budget: &str) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_nerfprior"))
+        .args(args)
+        .env("NERFPRIOR_MEMORY_BUDGET", budget)
+        .output()
+        .expect("running nerfprior")
+}
+
+#[test]
+fn survey_refuses_more_rays_than_the_memory_budget_holds() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().to_str().unwrap();
+    let o = nerfprior_with_budget(&["survey", d, "--prior", d, "--rays", "1000000000"], "8G");
+    assert_refused(&o, 1, &["--rays 1000000000", "would need 59.6 GiB", "budget of 8.0 GiB"]);
+}
+
+#[test]
+fn synth_refuses_empty_and_oversized_scenes() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("scene");
+    let o = out.to_str().unwrap();
+    for (args, needles) in [
+        (vec!["--views", "0"], vec!["--views 0", "at least one view"]),
+        (vec!["--width", "0"], vec!["--width 0", "at least one pixel"]),
+        (vec!["--height", "0"], vec!["--height 0", "at least one pixel"]),
+        (vec!["--width", "100000", "--height", "100000"], vec!["--width 100000 --height 100000", "would need"]),
+        (vec!["--views", "1", "--width", "70000", "--height", "2"], vec!["--width 70000", "at most 65535"]),
+    ] {
+        let o = nerfprior_with_budget(&[&["synth", "room", "--out", o][..], &args].concat(), "8G");
+        assert_refused(&o, 1, &needles);
+        assert!(!out.exists(), "{args:?}: nothing written");
+    }
+}
+
+#[test]
+fn bench_refuses_zero_threads_and_scales_that_are_not_positive() {
+    for (args, needle) in [
+        (vec!["--threads", "0"], "--threads 0"),
+        (vec!["--threads", "100000"], "--threads 100000"),
+        (vec!["--scale", "0"], "--scale 0"),
+        (vec!["--scale=-1"], "--scale -1"),
+        (vec!["--scale", "NaN"], "--scale NaN"),
+        (vec!["--scale", "inf"], "--scale inf"),
+        (vec!["--scale", "1e6"], "would need"),
+    ] {
+        let o = nerfprior_with_budget(&[&["bench", "engine", "--json"][..], &args].concat(), "8G");
+        assert_refused(&o, 1, &[needle]);
+        assert!(o.stdout.is_empty(), "{args:?}: nothing measured");
+    }
+}
+
+#[test]
+fn inspect_refuses_a_decompression_bomb_in_cameras_npz() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    let npz = data.join("monosdf/cameras.npz");
+    let arrays = data::npy::read_npz(&npz).unwrap();
+    // The same arrays, deflated, with 256 MiB of zeros after world_mat_0's matrix: a
+    // file of a few hundred kilobytes that inflates to a quarter of a gigabyte.
+    let mut cursor = std::io::Cursor::new(Vec::new());
+    let mut zip = zip::ZipWriter::new(&mut cursor);
+    let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+    for (name, a) in &arrays {
+        zip.start_file(format!("{name}.npy"), opts).unwrap();
+        zip.write_all(&data::npy::to_npy_bytes(a)).unwrap();
+        if name == "world_mat_0" {
+            let zeros = vec![0u8; 1 << 20];
+            (0..256).for_each(|_| zip.write_all(&zeros).unwrap());
+        }
+    }
+    zip.finish().unwrap();
+    std::fs::write(&npz, cursor.into_inner()).unwrap();
+    assert!(std::fs::metadata(&npz).unwrap().len() < 4 << 20);
+    let o = nerfprior(&["inspect", data.join("monosdf").to_str().unwrap()]);
+    assert_refused(&o, 1, &["cameras.npz", "world_mat_0.npy", "header describes"]);
+    // Within a budget smaller than what the entry declares, the budget refuses it first.
+    let o = nerfprior_with_budget(&["inspect", data.join("monosdf").to_str().unwrap()], "64M");
+    assert_refused(&o, 1, &["cameras.npz", "world_mat_0.npy", "would need 256.0 MiB", "64.0 MiB"]);
+}
+
+/// `--downscale 3` on 64 × 48 images bins the 63 × 48 pixels of whole blocks from the
+/// top-left corner: the intrinsics scale by exactly 1/3 (they were scaled by the size
+/// ratios 21/64 and 16/48: fx 14.996 and fy 15.234 where both are 15.234, cx 10.5 where
+/// 32/3 is right).
+#[test]
+fn downscale_by_a_factor_that_does_not_divide_the_size_scales_the_intrinsics_by_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    let full = json(&nerfprior(&["inspect", data.to_str().unwrap(), "--json"]));
+    let third = json(&nerfprior(&["inspect", data.to_str().unwrap(), "--json", "--downscale", "3"]));
+    let (k, k3) = (&full["intrinsics"], &third["intrinsics"]);
+    let get = |k: &serde_json::Value, key: &str| k[key].as_f64().unwrap();
+    assert_eq!((get(k, "cx"), get(k, "cy"), get(k, "fx")), (32.0, 24.0, get(k, "fy")));
+    assert_eq!((third["width"].as_u64(), third["height"].as_u64()), (Some(21), Some(16)));
+    assert_eq!(get(k3, "fx"), get(k, "fx") / 3.0);
+    assert_eq!(get(k3, "fy"), get(k, "fy") / 3.0);
+    assert_eq!(get(k3, "fx"), get(k3, "fy"));
+    assert_eq!(get(k3, "cx"), 32.0 / 3.0);
+    assert_eq!(get(k3, "cy"), 8.0);
+}
+
+#[test]
+fn inspect_warns_about_depth_of_another_size_and_depth_without_a_pixel() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    std::fs::write(data.join("depth/0003.png"), data::image::depth_to_png(32, 24, &vec![2000u16; 32 * 24])).unwrap();
+    std::fs::write(data.join("depth/0005.png"), data::image::depth_to_png(64, 48, &vec![0u16; 64 * 48])).unwrap();
+    // At the files' sizes, whatever the downscale.
+    let v = json(&nerfprior(&["inspect", data.to_str().unwrap(), "--json", "--downscale", "2"]));
+    let w = v["warnings"].as_array().unwrap().iter().map(|w| w.as_str().unwrap()).collect::<Vec<_>>().join("\n");
+    assert!(w.contains("0003.png: depth map is 32×24 but the image of frame 0003 is 64×48"), "{w}");
+    assert!(w.contains("0005.png of frame 0005 has no valid pixel"), "{w}");
+    // Training refuses the one of the wrong size, naming it, before any work.
+    let out = dir.path().join("prior");
+    let o = nerfprior(&["prior", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--downscale", "2"]);
+    assert_refused(&o, 1, &["0003.png", "depth map is 32×24 but the image of frame 0003 is 64×48"]);
+    assert!(!out.exists());
+}
+
+/// The tiny room's transforms.json, edited.
+fn edit_transforms(data: &Path, f: impl FnOnce(&mut serde_json::Value)) {
+    let p = data.join("transforms.json");
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    f(&mut v);
+    std::fs::write(&p, serde_json::to_string(&v).unwrap()).unwrap();
+}
+
+#[test]
+fn an_image_path_that_is_a_folder_or_a_link_loop_is_named_as_such() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    std::fs::create_dir(data.join("rgb/folder.png")).unwrap();
+    std::os::unix::fs::symlink("loop-b.png", data.join("rgb/loop-a.png")).unwrap();
+    std::os::unix::fs::symlink("loop-a.png", data.join("rgb/loop-b.png")).unwrap();
+    std::os::unix::fs::symlink("gone.png", data.join("rgb/dangling.png")).unwrap();
+    for (file, what) in [
+        ("rgb/folder.png", "is a folder, not an image file"),
+        ("rgb/loop-a.png", "is a symbolic link in a loop"),
+        ("rgb/dangling.png", "gone.png, which does not exist"),
+        ("rgb/none.png", "image of frame none not found"),
+    ] {
+        edit_transforms(&data, |v| v["frames"][3]["file_path"] = file.into());
+        let o = nerfprior(&["inspect", data.to_str().unwrap()]);
+        assert_refused(&o, 1, &[file, what]);
+    }
+}
+
+#[test]
+fn a_byte_order_mark_before_transforms_json_is_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    let p = data.join("transforms.json");
+    let text = std::fs::read_to_string(&p).unwrap();
+    std::fs::write(&p, format!("\u{feff}{text}")).unwrap();
+    assert_eq!(json(&nerfprior(&["inspect", data.to_str().unwrap(), "--json"]))["frames"], 12);
+}
+
+#[test]
+fn holding_out_every_frame_is_called_what_it_is() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    let v = json(&nerfprior(&["inspect", data.to_str().unwrap(), "--json", "--holdout-every", "1"]));
+    let w = v["warnings"].to_string();
+    assert!(w.contains("all 12 frames are held out") && w.contains("--holdout-every 1"), "{w}");
+    assert!(!w.contains("test split"), "{w}");
+}
+
+#[test]
+fn twenty_thousand_duplicate_frames_are_one_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    edit_transforms(&data, |v| {
+        let first = v["frames"][0].clone();
+        v["frames"] = serde_json::Value::Array(vec![first; 20_000]);
+    });
+    let o = nerfprior(&["inspect", data.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    let warnings: Vec<&str> = out.lines().filter(|l| l.starts_with("warning")).collect();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("19999 frames repeat another") && warnings[0].contains("and 19996 more"), "{out}");
+}
+
+#[test]
+fn view_refuses_meshes_with_nothing_to_draw() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    let header = |v: usize, f: usize| {
+        format!(
+            "ply\nformat ascii 1.0\nelement vertex {v}\nproperty float x\nproperty float y\nproperty float z\n\
+             element face {f}\nproperty list uchar int vertex_indices\nend_header\n"
+        )
+    };
+    let cases = [
+        ("empty.ply", header(0, 0), "no faces"),
+        ("faceless.ply", format!("{}0 0 0\n1 0 0\n0 1 0\n", header(3, 0)), "no faces"),
+        ("nan.ply", format!("{}nan 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", header(3, 1)), "not finite"),
+        ("far.ply", format!("{}1e30 0 0\n0 1e30 0\n0 0 1e30\n3 0 1 2\n", header(3, 1)), "beyond"),
+        ("nothing.obj", "# no vertices\n".to_string(), "no faces"),
+    ];
+    let out = dir.path().join("views");
+    for (name, text, what) in cases {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        let o = nerfprior(&[
+            "view",
+            p.to_str().unwrap(),
+            "--scene",
+            data.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_refused(&o, 1, &[name, what]);
+        // The same as the reference of --error-to.
+        let gt = data.join("mesh_gt.ply");
+        let args = ["view", gt.to_str().unwrap(), "--scene", data.to_str().unwrap(), "--out", out.to_str().unwrap()];
+        let o = nerfprior(&[&args[..], &["--error-to", p.to_str().unwrap()]].concat());
+        assert_refused(&o, 1, &[name, what]);
+        assert!(!out.exists(), "{name}: nothing written");
+    }
+    // A frame the scene does not have is refused before any picture is written.
+    let gt = data.join("mesh_gt.ply");
+    let o = nerfprior(&[
+        "view",
+        gt.to_str().unwrap(),
+        "--scene",
+        data.to_str().unwrap(),
+        "--frames",
+        "0,99",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_refused(&o, 1, &["--frames", "frame 99", "12 frames"]);
+    assert!(!out.exists());
+}
+
+#[test]
+fn report_refuses_a_folder_that_holds_no_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    let o = nerfprior(&["report", data.to_str().unwrap()]);
+    assert_refused(&o, 1, &["tiny", "not a run folder", "prior/", "surface/"]);
+    assert!(!data.join("report.html").exists(), "nothing written into the dataset");
+}
