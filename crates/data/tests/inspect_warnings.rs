@@ -60,7 +60,7 @@ fn depth_of_another_size_and_empty_depth_are_warned_about() {
     let dir = tempfile::tempdir().unwrap();
     data::formats::transforms_json::write(&small_scene(6, 24, 16), dir.path()).unwrap();
     // Frame 1: a depth map of half the size; frame 2: no valid pixel at all.
-    std::fs::write(dir.path().join("depth/0001.png"), data::image::depth_to_png(12, 8, &vec![2000u16; 96])).unwrap();
+    std::fs::write(dir.path().join("depth/0001.png"), data::image::depth_to_png(12, 8, &[2000u16; 96])).unwrap();
     std::fs::write(dir.path().join("depth/0002.png"), data::image::depth_to_png(24, 16, &vec![0u16; 384])).unwrap();
     for downscale in [1, 2] {
         let opts = LoadOptions { decode: false, downscale, ..Default::default() };
