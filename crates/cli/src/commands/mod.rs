@@ -129,6 +129,36 @@ impl From<Quality> for pipeline::Quality {
     }
 }
 
+/// Refuses held-out views smaller than the window of the SSIM the prior reports on them
+/// (11 × 11), before any training: they would train fully and then fail. Names the frame's
+/// image and the largest `--downscale` that keeps the window.
+pub fn check_heldout_size(scene: &data::Scene, downscale: u32) -> Result<()> {
+    let window = render::losses::SSIM_WINDOW as u32;
+    for &i in &scene.heldout {
+        let f = &scene.frames[i];
+        let k = &f.intrinsics;
+        if k.width >= window && k.height >= window {
+            continue;
+        }
+        let (w, h) = data::image::image_size(&f.image_path)?;
+        let most = w.min(h) / window;
+        let fix = if most >= 1 {
+            format!("use --downscale {most} or less")
+        } else {
+            format!("the images themselves are smaller than {window}×{window}; use larger ones")
+        };
+        anyhow::bail!(
+            "{}: held-out frame {} is {}×{} at --downscale {downscale} ({w}×{h} in the file), smaller than the \
+             {window}×{window} window of the SSIM the prior reports on the held-out views; {fix}",
+            f.image_path.display(),
+            f.name,
+            k.width,
+            k.height
+        );
+    }
+    Ok(())
+}
+
 /// The frozen prior of a run folder (its prior.safetensors) or of the file itself.
 pub fn load_prior(path: &Path) -> Result<::prior::Prior> {
     let file = if path.is_dir() { path.join("prior.safetensors") } else { path.to_path_buf() };

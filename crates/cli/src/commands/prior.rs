@@ -26,6 +26,7 @@ pub struct PriorArgs {
 pub fn run(args: PriorArgs) -> Result<()> {
     let StageData { data: path, downscale, seed } = args.stage;
     let scene = data::load(&path, &data::LoadOptions { downscale, ..Default::default() })?;
+    super::check_heldout_size(&scene, downscale)?;
     let preset = args.preset.or_scene(&scene).prior();
     let mut config = match &args.config {
         Some(f) => read_prior_config(f)?,
