@@ -898,3 +898,43 @@ fn report_refuses_a_folder_that_holds_no_run() {
     assert_refused(&o, 1, &["tiny", "not a run folder", "prior/", "surface/"]);
     assert!(!data.join("report.html").exists(), "nothing written into the dataset");
 }
+
+/// What `reconstruct` will need is checked before the prior trains: each of these used to
+/// train both stages (or the prior fully) and only then fail.
+#[test]
+fn reconstruct_checks_its_inputs_before_any_training() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = tiny_room(dir.path());
+    let d = data.to_str().unwrap();
+    let empty = dir.path().join("empty.ply");
+    std::fs::write(
+        &empty,
+        "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\n\
+         element face 0\nproperty list uchar int vertex_indices\nend_header\n",
+    )
+    .unwrap();
+    let missing = dir.path().join("missing.ply");
+    let out = dir.path().join("run");
+    let run = out.to_str().unwrap();
+    let small = ["--prior-iters", "5", "--surface-iters", "5"];
+    for (args, needles) in [
+        (vec!["--gt", missing.to_str().unwrap()], vec!["--gt", "missing.ply"]),
+        (vec!["--gt", empty.to_str().unwrap()], vec!["--gt", "empty.ply", "no faces"]),
+        (vec!["--mesh-res", "0"], vec!["--mesh-res 0", "at least 8"]),
+        (vec!["--downscale", "5"], vec!["0000.png", "12×9 at --downscale 5", "11×11", "--downscale 4 or less"]),
+    ] {
+        let start = std::time::Instant::now();
+        let o = nerfprior(&[&["reconstruct", d, "--out", run][..], &small, &args].concat());
+        assert_refused(&o, 1, &needles);
+        assert!(start.elapsed().as_secs() < 30, "{args:?}: refused before the work");
+        assert!(!out.exists(), "{args:?}: nothing trained or written");
+    }
+    // The prior alone checks the image size too; 1 × 1 images have no downscale to suggest.
+    let o = nerfprior(&["prior", d, "--out", run, "--iters", "5", "--downscale", "5"]);
+    assert_refused(&o, 1, &["0000.png", "11×11", "--downscale 4 or less"]);
+    let dots = dir.path().join("dots");
+    assert!(synth(&dots, "room", 3, 1, 1).status.success());
+    let o = nerfprior(&["prior", dots.to_str().unwrap(), "--out", run, "--iters", "5"]);
+    assert_refused(&o, 1, &["0000.png", "smaller than 11×11"]);
+    assert!(!out.exists());
+}

@@ -1,7 +1,7 @@
 //! `nerfprior reconstruct`: prior, surface, mesh and evaluation of a dataset, resumable.
 
-use super::{read_prior_config, read_surface_config, PresetArg, Quality, StageData};
-use anyhow::Result;
+use super::{check_heldout_size, read_prior_config, read_surface_config, PresetArg, Quality, StageData};
+use anyhow::{Context, Result};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -96,8 +96,29 @@ fn options(args: &ReconstructArgs) -> Result<pipeline::Options> {
     Ok(opts)
 }
 
+/// Everything the run will need that can be checked before the prior is trained: the
+/// mesh resolution and both configurations, the ground truth (a mesh with faces, finite and
+/// of a sensible size) and the images (large enough for the held-out metrics). Each of these
+/// used to fail only after both stages had trained.
+fn check_before_training(args: &ReconstructArgs, opts: &pipeline::Options) -> Result<()> {
+    if let Some(n) = args.mesh_res {
+        anyhow::ensure!(n >= 8, "--mesh-res {n}: the mesh needs at least 8 grid points along the box's longest side");
+    }
+    opts.prior.validate().map_err(|e| anyhow::anyhow!("the prior's configuration: {e}"))?;
+    opts.surface.validate().map_err(|e| anyhow::anyhow!("the surface's configuration: {e}"))?;
+    if let Some(gt) = &opts.gt {
+        let m = geom::read_mesh(gt).context("--gt")?;
+        m.validate().map_err(|e| anyhow::anyhow!("--gt {}: {e}", gt.display()))?;
+        anyhow::ensure!(!m.faces.is_empty(), "--gt {}: the mesh has no faces to evaluate against", gt.display());
+    }
+    let StageData { data, downscale, .. } = &args.stage;
+    let scene = data::load(data, &data::LoadOptions { decode: false, downscale: *downscale, ..Default::default() })?;
+    check_heldout_size(&scene, *downscale)
+}
+
 pub fn run(args: ReconstructArgs) -> Result<()> {
     let opts = options(&args)?;
+    check_before_training(&args, &opts)?;
     let report = pipeline::reconstruct(&args.stage.data, &opts)?;
     println!("{report}");
     Ok(())
