@@ -291,7 +291,7 @@ fn eight_bit_depth_pngs_in_the_rgbd_loaders() {
 fn depth_map_of_another_size_than_its_image_is_named_at_the_files_sizes() {
     let d = valid_dataset();
     let p = d.path().join("depth/0001.png");
-    std::fs::write(&p, data::image::depth_to_png(12, 8, &vec![2000u16; 96])).unwrap();
+    std::fs::write(&p, data::image::depth_to_png(12, 8, &[2000u16; 96])).unwrap();
     // Refused where the pixels are used, at the files' sizes even when downscaled.
     for k in [1, 2] {
         let e = match data::load(d.path(), &LoadOptions { downscale: k, ..Default::default() }) {

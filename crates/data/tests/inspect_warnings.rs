@@ -60,8 +60,8 @@ fn depth_of_another_size_and_empty_depth_are_warned_about() {
     let dir = tempfile::tempdir().unwrap();
     data::formats::transforms_json::write(&small_scene(6, 24, 16), dir.path()).unwrap();
     // Frame 1: a depth map of half the size; frame 2: no valid pixel at all.
-    std::fs::write(dir.path().join("depth/0001.png"), data::image::depth_to_png(12, 8, &vec![2000u16; 96])).unwrap();
-    std::fs::write(dir.path().join("depth/0002.png"), data::image::depth_to_png(24, 16, &vec![0u16; 384])).unwrap();
+    std::fs::write(dir.path().join("depth/0001.png"), data::image::depth_to_png(12, 8, &[2000u16; 96])).unwrap();
+    std::fs::write(dir.path().join("depth/0002.png"), data::image::depth_to_png(24, 16, &[0u16; 384])).unwrap();
     for downscale in [1, 2] {
         let opts = LoadOptions { decode: false, downscale, ..Default::default() };
         let w = Inspection::of(&data::load(dir.path(), &opts).unwrap()).warnings.join("\n");
@@ -69,7 +69,7 @@ fn depth_of_another_size_and_empty_depth_are_warned_about() {
         assert!(w.contains("0002.png of frame 0002 has no valid pixel"), "{downscale}: {w}");
     }
     // Decoded (as training loads it), the empty one is warned about too.
-    std::fs::write(dir.path().join("depth/0001.png"), data::image::depth_to_png(24, 16, &vec![2000u16; 384])).unwrap();
+    std::fs::write(dir.path().join("depth/0001.png"), data::image::depth_to_png(24, 16, &[2000u16; 384])).unwrap();
     let s = data::load(dir.path(), &LoadOptions::default()).unwrap();
     assert!(s.warnings.iter().any(|w| w.contains("0002.png of frame 0002 has no valid pixel")), "{:?}", s.warnings);
 }
