@@ -44,11 +44,17 @@ pub struct MemoryBudget {
 impl MemoryBudget {
     /// The budget of this process: [`ENV_VAR`] when set, else half of the machine's
     /// memory, else [`FALLBACK_BYTES`]. An unreadable value of [`ENV_VAR`] is an error
-    /// naming it, not a silent default.
+    /// naming it, not a silent default. Worked out once per process (loaders ask for it
+    /// per file).
     pub fn get() -> Result<Self, String> {
-        let var = std::env::var(ENV_VAR).ok();
-        let meminfo = std::fs::read_to_string("/proc/meminfo").ok();
-        Self::from_sources(var.as_deref(), meminfo.as_deref())
+        static BUDGET: std::sync::OnceLock<Result<MemoryBudget, String>> = std::sync::OnceLock::new();
+        BUDGET
+            .get_or_init(|| {
+                let var = std::env::var(ENV_VAR).ok();
+                let meminfo = std::fs::read_to_string("/proc/meminfo").ok();
+                Self::from_sources(var.as_deref(), meminfo.as_deref())
+            })
+            .clone()
     }
 
     /// The budget from the variable's value (if set) and the text of `/proc/meminfo` (if
