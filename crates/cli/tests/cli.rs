@@ -781,6 +781,7 @@ fn edit_transforms(data: &Path, f: impl FnOnce(&mut serde_json::Value)) {
     std::fs::write(&p, serde_json::to_string(&v).unwrap()).unwrap();
 }
 
+#[cfg(unix)]
 #[test]
 fn an_image_path_that_is_a_folder_or_a_link_loop_is_named_as_such() {
     let dir = tempfile::tempdir().unwrap();
