@@ -10,22 +10,10 @@ use crate::config::PriorConfig;
 use crate::train::{TrainError, Trainer};
 use data::Scene;
 use serde::Serialize;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-#[derive(Debug, Clone)]
-pub struct RunOptions {
-    pub out: PathBuf,
-    /// The configuration with the layer that set each key (written into `config.toml`).
-    pub config: stage::Layered<PriorConfig>,
-    pub seed: u64,
-    /// Continue from `out/checkpoint.safetensors` when it exists.
-    pub resume: bool,
-    /// Steps between checkpoints.
-    pub checkpoint_every: usize,
-    /// Write PNG renders of the held-out views.
-    pub renders: bool,
-    pub quiet: bool,
-}
+/// A prior run: its folder, configuration, seed and how the loop runs it.
+pub type RunOptions = stage::runner::RunOptions<PriorConfig>;
 
 /// What `metrics.json` holds.
 #[derive(Debug, Clone, Serialize)]
@@ -108,16 +96,7 @@ pub fn run(scene: &Scene, opts: &RunOptions) -> Result<PriorMetrics, TrainError>
     // The trainer checks the configuration and the scene first, so a refused run leaves
     // the output folder as it was (a finished run's config.toml is not overwritten).
     let mut trainer = Trainer::new(scene, opts.config.config.clone(), opts.seed)?;
-    let lo = stage::runner::LoopOptions {
-        name: "prior",
-        out: opts.out.clone(),
-        total: opts.config.config.iterations,
-        resume: opts.resume,
-        checkpoint_every: opts.checkpoint_every,
-        config_toml: opts.config.annotated_toml(),
-        quiet: opts.quiet,
-    };
-    stage::runner::train(&mut trainer, &lo)?;
+    stage::runner::train(&mut trainer, "prior", opts.config.config.iterations, opts)?;
     let prior_path = opts.out.join("prior.safetensors");
     trainer.prior().save(&prior_path)?;
     let metrics = evaluate(scene, &trainer, opts)?;

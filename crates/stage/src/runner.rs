@@ -3,10 +3,13 @@
 //! steps, a checkpoint every so often, a progress line with the rate, the ETA and the
 //! stage's figures, and the run's time ledger across processes.
 //!
-//! A stage implements [`Trainable`]; [`train`] drives it to its last step.
+//! A stage implements [`Trainable`]; [`train`] drives it to its last step with the run's
+//! [`RunOptions`].
 
 use crate::progress::Progress;
+use crate::Layered;
 use engine::checkpoint::RunLedger;
+use serde::de::DeserializeOwned;
 use serde::Serialize;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -47,19 +50,19 @@ pub trait Trainable {
     fn io_error(path: &Path, e: std::io::Error) -> Self::Error;
 }
 
-/// How [`train`] runs a stage.
-pub struct LoopOptions<'a> {
-    /// The stage's name on the progress line ("prior", "surface").
-    pub name: &'a str,
+/// A stage's run: its folder, its configuration and how the loop runs it.
+#[derive(Debug, Clone)]
+pub struct RunOptions<C> {
     pub out: PathBuf,
-    /// Steps of the whole run.
-    pub total: usize,
+    /// The configuration with the layer that set each key (written into `config.toml`).
+    pub config: Layered<C>,
+    pub seed: u64,
     /// Continue from `out/checkpoint.safetensors` when it exists.
     pub resume: bool,
     /// Steps between checkpoints (0: only the last).
     pub checkpoint_every: usize,
-    /// The configuration's text for `config.toml` (with each key's layer).
-    pub config_toml: String,
+    /// Write PNG renders of the held-out views.
+    pub renders: bool,
     pub quiet: bool,
 }
 
@@ -67,23 +70,29 @@ pub struct LoopOptions<'a> {
 /// its log, checkpoints and progress, and writes the last checkpoint. The trainer was
 /// built (and so its configuration and scene checked) before this, so a refused run
 /// leaves the folder as it was.
-pub fn train<T: Trainable>(t: &mut T, o: &LoopOptions) -> Result<(), T::Error> {
+/// `name` is the stage's on the progress line, `total` the run's steps.
+pub fn train<T: Trainable, C: Serialize + DeserializeOwned + Clone>(
+    t: &mut T,
+    name: &str,
+    total: usize,
+    o: &RunOptions<C>,
+) -> Result<(), T::Error> {
     geom::create_dir_all(&o.out).map_err(|e| T::io_error(&o.out, e))?;
     geom::remove_stale_temporaries(&o.out);
     let ckpt = o.out.join("checkpoint.safetensors");
     if o.resume && ckpt.is_file() {
         t.load_checkpoint(&ckpt)?;
         if !o.quiet {
-            eprintln!("{}: resumed from {} at step {}", o.name, ckpt.display(), t.step());
+            eprintln!("{name}: resumed from {} at step {}", ckpt.display(), t.step());
         }
     }
     // Written once the checkpoint (if any) has been accepted, so it always describes it.
     let cfg_path = o.out.join("config.toml");
-    geom::write_atomic(&cfg_path, o.config_toml.as_bytes()).map_err(|e| T::io_error(&cfg_path, e))?;
+    geom::write_atomic(&cfg_path, o.config.annotated_toml().as_bytes()).map_err(|e| T::io_error(&cfg_path, e))?;
     let log_path = o.out.join("log.jsonl");
     let mut log =
         std::fs::OpenOptions::new().create(true).append(true).open(&log_path).map_err(|e| T::io_error(&log_path, e))?;
-    let mut progress = Progress::new(o.name, o.total, t.step(), "rays");
+    let mut progress = Progress::new(name, total, t.step(), "rays");
     if o.quiet {
         progress = progress.quiet();
     }
@@ -93,7 +102,7 @@ pub fn train<T: Trainable>(t: &mut T, o: &LoopOptions) -> Result<(), T::Error> {
     let (mut rays, mut samples, mut psnr) = (0u64, 0u64, before.psnr);
     let ledger_now =
         |rays: u64, samples: u64, psnr: f64| before.continued(start.elapsed().as_secs_f64(), rays, samples, psnr);
-    while t.step() < o.total {
+    while t.step() < total {
         let r = t.train_step()?;
         rays += r.rays;
         samples += r.samples;
@@ -104,11 +113,11 @@ pub fn train<T: Trainable>(t: &mut T, o: &LoopOptions) -> Result<(), T::Error> {
         let mut figures = vec![("PSNR", psnr)];
         figures.extend(r.figures.iter().copied());
         progress.update(step, rays as f64, &figures);
-        if step.is_multiple_of(LOG_EVERY) || step == o.total || r.notable {
+        if step.is_multiple_of(LOG_EVERY) || step == total || r.notable {
             let line = serde_json::to_string(&r.log).unwrap_or_default();
             writeln!(log, "{line}").map_err(|e| T::io_error(&log_path, e))?;
         }
-        if o.checkpoint_every > 0 && step.is_multiple_of(o.checkpoint_every) && step < o.total {
+        if o.checkpoint_every > 0 && step.is_multiple_of(o.checkpoint_every) && step < total {
             t.set_ledger(ledger_now(rays, samples, psnr));
             t.save_checkpoint(&ckpt)?;
         }
@@ -175,23 +184,27 @@ mod tests {
     fn a_run_logs_checkpoints_and_resumes_where_it_stopped() {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("run");
-        let o = LoopOptions {
-            name: "test",
+        #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+        struct Config {
+            iterations: usize,
+        }
+        let o = RunOptions {
             out: out.clone(),
-            total: 60,
+            config: Layered::new(Config { iterations: 60 }),
+            seed: 0,
             resume: true,
             checkpoint_every: 20,
-            config_toml: "iterations = 60  # default\n".into(),
+            renders: false,
             quiet: true,
         };
         // Killed after step 45: the checkpoint holds step 40.
         let mut c = Counter { step: 0, ledger: RunLedger::default(), fail_at: Some(45) };
-        assert_eq!(train(&mut c, &o).unwrap_err(), "stopped at 45");
-        assert_eq!(std::fs::read_to_string(out.join("config.toml")).unwrap(), o.config_toml);
+        assert_eq!(train(&mut c, "test", 60, &o).unwrap_err(), "stopped at 45");
+        assert_eq!(std::fs::read_to_string(out.join("config.toml")).unwrap(), "iterations = 60  # default\n");
         assert_eq!(std::fs::read_to_string(out.join("checkpoint.safetensors")).unwrap(), "40 400 800");
         // Resumed: from step 40, with the ledger of the first 40 steps, to the end.
         let mut c = Counter { step: 0, ledger: RunLedger::default(), fail_at: None };
-        train(&mut c, &o).unwrap();
+        train(&mut c, "test", 60, &o).unwrap();
         assert_eq!(c.step, 60);
         assert_eq!((c.ledger.rays, c.ledger.samples), (600, 1200));
         // Every 25th step, the notable step 3 and the last, from both processes.
@@ -203,7 +216,7 @@ mod tests {
         assert_eq!(steps, [3, 25, 50, 60]);
         // Without resume a fresh run starts over.
         let mut c = Counter { step: 0, ledger: RunLedger::default(), fail_at: None };
-        train(&mut c, &LoopOptions { resume: false, total: 5, ..o }).unwrap();
+        train(&mut c, "test", 5, &RunOptions { resume: false, ..o }).unwrap();
         assert_eq!(std::fs::read_to_string(out.join("checkpoint.safetensors")).unwrap(), "5 50 100");
     }
 }

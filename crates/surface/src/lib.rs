@@ -28,7 +28,7 @@ use data::Scene;
 use engine::checkpoint::Tensors;
 use geom::Normalization;
 use serde::Serialize;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 /// A rendered frame.
@@ -99,17 +99,8 @@ pub fn load_model(path: &Path) -> Result<(SdfField, Normalization), TrainError> 
     Ok((f, norm))
 }
 
-#[derive(Debug, Clone)]
-pub struct RunOptions {
-    pub out: PathBuf,
-    /// The configuration with the layer that set each key (written into `config.toml`).
-    pub config: stage::Layered<SurfaceConfig>,
-    pub seed: u64,
-    pub resume: bool,
-    pub checkpoint_every: usize,
-    pub renders: bool,
-    pub quiet: bool,
-}
+/// A surface run: its folder, configuration, seed and how the loop runs it.
+pub type RunOptions = stage::runner::RunOptions<SurfaceConfig>;
 
 /// What `metrics.json` holds.
 #[derive(Debug, Clone, Serialize)]
@@ -191,16 +182,7 @@ pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Re
             setup.elapsed().as_secs_f64()
         );
     }
-    let lo = stage::runner::LoopOptions {
-        name: "surface",
-        out: opts.out.clone(),
-        total: opts.config.config.iterations,
-        resume: opts.resume,
-        checkpoint_every: opts.checkpoint_every,
-        config_toml: opts.config.annotated_toml(),
-        quiet: opts.quiet,
-    };
-    stage::runner::train(&mut trainer, &lo)?;
+    stage::runner::train(&mut trainer, "surface", opts.config.config.iterations, opts)?;
     let train_seconds = trainer.ledger.train_seconds;
     let model = opts.out.join("model.safetensors");
     save_model(&trainer.field, &scene.normalization, &model)?;
