@@ -50,9 +50,9 @@ pub struct ReconstructArgs {
 
 /// The pipeline's options: the presets (or configuration files), scaled by the quality,
 /// then the cues and counts asked for.
-fn options(args: &ReconstructArgs) -> Result<pipeline::Options> {
-    let StageData { data: path, downscale, seed } = &args.stage;
-    let preset = args.preset.or_load(path, *downscale)?;
+fn options(args: &ReconstructArgs, scene: &data::Scene) -> Result<pipeline::Options> {
+    let StageData { downscale, seed, .. } = &args.stage;
+    let preset = args.preset.or_scene(scene);
     let quality = pipeline::Quality::from(args.quality);
     // Each stage: its preset or file, the quality (not for a file), then the flags.
     let prior = match &args.prior_config {
@@ -113,7 +113,7 @@ fn options(args: &ReconstructArgs) -> Result<pipeline::Options> {
 /// mesh resolution and both configurations, the ground truth (a mesh with faces, finite and
 /// of a sensible size) and the images (large enough for the held-out metrics). Each of these
 /// used to fail only after both stages had trained.
-fn check_before_training(args: &ReconstructArgs, opts: &pipeline::Options) -> Result<()> {
+fn check_before_training(args: &ReconstructArgs, opts: &pipeline::Options, scene: &data::Scene) -> Result<()> {
     if let Some(n) = args.mesh_res {
         anyhow::ensure!(n >= 8, "--mesh-res {n}: the mesh needs at least 8 grid points along the box's longest side");
     }
@@ -124,14 +124,15 @@ fn check_before_training(args: &ReconstructArgs, opts: &pipeline::Options) -> Re
         m.validate().map_err(|e| anyhow::anyhow!("--gt {}: {e}", gt.display()))?;
         anyhow::ensure!(!m.faces.is_empty(), "--gt {}: the mesh has no faces to evaluate against", gt.display());
     }
-    let StageData { data, downscale, .. } = &args.stage;
-    let scene = data::load(data, &data::LoadOptions { decode: false, downscale: *downscale, ..Default::default() })?;
-    check_heldout_size(&scene, *downscale)
+    check_heldout_size(scene, args.stage.downscale)
 }
 
 pub fn run(args: ReconstructArgs) -> Result<()> {
-    let opts = options(&args)?;
-    check_before_training(&args, &opts)?;
+    // The dataset without its images: where the cameras are (the preset) and the image sizes.
+    let StageData { data, downscale, .. } = &args.stage;
+    let scene = data::load(data, &data::LoadOptions { decode: false, downscale: *downscale, ..Default::default() })?;
+    let opts = options(&args, &scene)?;
+    check_before_training(&args, &opts, &scene)?;
     let report = pipeline::reconstruct(&args.stage.data, &opts)?;
     println!("{report}");
     Ok(())

@@ -424,6 +424,7 @@ impl<'a> Trainer<'a> {
         };
         let scene = self.scene();
         let rotation = |k: usize| scene.frames[rays.frames[k] as usize].pose.rotation.as_mat3();
+        let (n_sup, n_occ) = targets.counts();
         let inputs = ChunkInputs {
             field: &self.field,
             rays,
@@ -437,8 +438,8 @@ impl<'a> Trainer<'a> {
             prior: targets,
             lam_sigma: lam.sigma,
             lam_color: lam.color,
-            n_sup: targets.counts().0,
-            n_occ: targets.counts().1,
+            n_sup,
+            n_occ,
             depth_terms: [
                 Some(&sensor as &dyn RayTerm),
                 (mc.depth_weight > 0.0).then_some(&mono_depth as &dyn RayTerm),
