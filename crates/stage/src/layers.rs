@@ -74,7 +74,24 @@ impl<T: Serialize + DeserializeOwned + Clone> Layered<T> {
 
     /// The configuration as TOML with each key's origin as a comment on its line.
     pub fn annotated_toml(&self) -> String {
-        annotated_toml(&self.config, &self.origins)
+        let text = toml::to_string(&self.config).unwrap_or_default();
+        let mut section = String::new();
+        let mut out = String::with_capacity(text.len() * 2);
+        for line in text.lines() {
+            let trimmed = line.trim();
+            if trimmed.starts_with('[') && trimmed.ends_with(']') {
+                section = trimmed.trim_matches(|c| c == '[' || c == ']').to_string();
+                out.push_str(line);
+            } else if let Some((key, _)) = line.split_once(" = ") {
+                let dotted =
+                    if section.is_empty() { key.trim().to_string() } else { format!("{section}.{}", key.trim()) };
+                out.push_str(&format!("{line}  # {}", self.origin(&dotted)));
+            } else {
+                out.push_str(line);
+            }
+            out.push('\n');
+        }
+        out
     }
 }
 
@@ -83,29 +100,6 @@ impl<T: Serialize + DeserializeOwned + Clone> From<T> for Layered<T> {
     fn from(config: T) -> Self {
         Layered::new(config)
     }
-}
-
-/// `config` as TOML with each key's origin (from `origins`, dotted keys; "default" for
-/// the others) as a comment on its line.
-pub fn annotated_toml<T: Serialize>(config: &T, origins: &BTreeMap<String, String>) -> String {
-    let text = toml::to_string(config).unwrap_or_default();
-    let origin = |k: &str| origins.get(k).map(String::as_str).unwrap_or("default");
-    let mut section = String::new();
-    let mut out = String::with_capacity(text.len() * 2);
-    for line in text.lines() {
-        let trimmed = line.trim();
-        if trimmed.starts_with('[') && trimmed.ends_with(']') {
-            section = trimmed.trim_matches(|c| c == '[' || c == ']').to_string();
-            out.push_str(line);
-        } else if let Some((key, _)) = line.split_once(" = ") {
-            let dotted = if section.is_empty() { key.trim().to_string() } else { format!("{section}.{}", key.trim()) };
-            out.push_str(&format!("{line}  # {}", origin(&dotted)));
-        } else {
-            out.push_str(line);
-        }
-        out.push('\n');
-    }
-    out
 }
 
 /// A configuration file's text as a table, with its `base` key (the preset it is an overlay
