@@ -967,3 +967,74 @@ fn reconstruct_checks_its_inputs_before_any_training() {
     assert_refused(&o, 1, &["0000.png", "smaller than 11×11"]);
     assert!(!out.exists());
 }
+
+/// `bench suite` on two tiny members: the scenes are generated RGB-only, every scene is
+/// run and scored, the JSON has the documented keys with the same ones in `mean` and
+/// `worst`, and a second call reads the finished results instead of training again.
+#[test]
+fn bench_suite_runs_every_scene_and_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("suite");
+    let args = [
+        "bench",
+        "suite",
+        "--out",
+        out.to_str().unwrap(),
+        "--scenes",
+        "2",
+        "--views",
+        "10",
+        "--width",
+        "48",
+        "--height",
+        "36",
+        "--prior-iters",
+        "80",
+        "--surface-iters",
+        "40",
+        "--mesh-res",
+        "48",
+        "--json",
+    ];
+    let t = std::time::Instant::now();
+    let first = json(&nerfprior(&args));
+    let first_seconds = t.elapsed().as_secs_f64();
+    let scenes = first["scenes"].as_array().unwrap();
+    let names: Vec<&str> = scenes.iter().map(|s| s["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["00-room", "01-point-loop"]);
+    let keys = [
+        "name",
+        "status",
+        "fscore",
+        "fscore_2cm",
+        "objects_fscore",
+        "structure_rms",
+        "normal_consistency",
+        "heldout_psnr",
+        "seconds",
+    ];
+    for s in scenes {
+        for k in keys {
+            assert!(s.get(k).is_some(), "scene without '{k}': {s}");
+        }
+        let status = s["status"].as_str().unwrap();
+        assert!(status == "ok" || status.starts_with("failed: "), "{status}");
+        if status == "ok" {
+            let f = s["fscore"].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&f), "{s}");
+        }
+        assert!(out.join("scenes").join(s["name"].as_str().unwrap()).join("gt/mesh_gt.ply").is_file());
+    }
+    let agg_keys = |v: &serde_json::Value| v.as_object().unwrap().keys().cloned().collect::<Vec<_>>();
+    assert_eq!(agg_keys(&first["mean"]), agg_keys(&first["worst"]));
+    assert!(agg_keys(&first["mean"]).contains(&"fscore".to_string()));
+    // Resumed: the same figures, read from each scene's bench.json.
+    let t = std::time::Instant::now();
+    let again = json(&nerfprior(&args));
+    assert_eq!(again, first);
+    assert!(t.elapsed().as_secs_f64() < 0.5 * first_seconds, "the second call trained again");
+    // The table names every scene and the aggregate rows.
+    let text = nerfprior(&args[..args.len() - 1]);
+    let table = String::from_utf8_lossy(&text.stdout);
+    assert!(table.contains("01-point-loop") && table.contains("mean") && table.contains("worst"), "{table}");
+}

@@ -25,10 +25,13 @@
 
 pub mod object;
 pub use object::{ObjectMesh, UpAxis};
+pub mod procedural;
+pub use procedural::{CameraPath, Lighting, RoomSpec};
 mod render;
 pub mod rng;
 pub mod room;
 mod shapes;
+pub mod suite;
 pub mod texture;
 
 use data::image::{DepthMap, Image8, Mask, NormalMap};
@@ -148,8 +151,13 @@ pub struct SynthScene {
     pub intrinsics: Intrinsics,
     /// Horizontal field of view in degrees.
     pub fov_x_deg: f64,
-    /// Camera-to-world, OpenCV axes.
+    /// Camera-to-world, OpenCV axes: where the views were rendered from.
     pub poses: Vec<Pose>,
+    /// The poses as a capture records them: `poses` with the spec's pose error (the same
+    /// as `poses` without one). The RGB-only export writes these.
+    pub recorded_poses: Vec<Pose>,
+    /// The procedural room drawn, if it is one.
+    pub spec: Option<procedural::RoomSpec>,
     pub images: Vec<Image8>,
     /// z-depth in metres, row-major, 0 where the pixel-centre ray hits nothing.
     pub depths: Vec<Vec<f32>>,
@@ -186,6 +194,10 @@ pub(crate) struct Layout {
     #[cfg_attr(not(test), allow(dead_code))]
     pub spheres: Vec<(DVec3, f64)>,
     pub poses: Vec<Pose>,
+    /// The poses a capture records, when they differ from the true ones (pose error).
+    pub recorded: Option<Vec<Pose>>,
+    /// Per-view exposure and white-balance gains, when the views differ.
+    pub gains: Option<Vec<texture::Rgb>>,
     pub intrinsics: Intrinsics,
     pub fov_x_deg: f64,
 }
@@ -220,9 +232,27 @@ pub fn generate_object(cfg: &SynthConfig, object: &ObjectMesh) -> SynthScene {
     render_layout(&cfg, layout(&cfg, Some(object)), Some(info))
 }
 
+/// A procedural room ([`procedural`]); `meshes` are the sculptures it may place (none: it
+/// places other furniture instead).
+pub fn generate_procedural(spec: &RoomSpec, meshes: &[ObjectMesh]) -> SynthScene {
+    let cfg = SynthConfig {
+        kind: SceneKindSynth::Room,
+        views: spec.views,
+        width: spec.width,
+        height: spec.height,
+        seed: spec.seed,
+        elevation_deg: object::ELEVATION_DEG,
+    };
+    let mut scene = render_layout(&cfg, procedural::build(spec, meshes), None);
+    scene.spec = Some(spec.clone());
+    scene
+}
+
 fn render_layout(cfg: &SynthConfig, lay: Layout, object: Option<ObjectInfo>) -> SynthScene {
     let k = lay.intrinsics;
-    let renders: Vec<render::ViewRender> = lay.poses.par_iter().map(|p| lay.world.render(&k, p)).collect();
+    let gain = |i: usize| lay.gains.as_ref().map_or([1.0; 3], |g| g[i]);
+    let renders: Vec<render::ViewRender> =
+        lay.poses.par_iter().enumerate().map(|(i, p)| lay.world.render(&k, p, gain(i))).collect();
     let labels = lay.world.mesh.face_labels.clone().unwrap_or_default();
     let foreground = |f: u32| match cfg.kind {
         SceneKindSynth::Room => f != u32::MAX,
@@ -235,6 +265,8 @@ fn render_layout(cfg: &SynthConfig, lay: Layout, object: Option<ObjectInfo>) -> 
         intrinsics: k,
         fov_x_deg: lay.fov_x_deg,
         poses: lay.poses.clone(),
+        recorded_poses: lay.recorded.clone().unwrap_or_else(|| lay.poses.clone()),
+        spec: None,
         images: Vec::with_capacity(renders.len()),
         depths: Vec::with_capacity(renders.len()),
         normals: Vec::with_capacity(renders.len()),
@@ -480,5 +512,7 @@ pub fn write(scene: &SynthScene, dir: &Path) -> Result<SynthSummary, SynthError>
     })
 }
 
+#[cfg(test)]
+mod suite_tests;
 #[cfg(test)]
 mod tests;

@@ -164,8 +164,8 @@ pub(crate) fn build(
     };
 
     let lights = vec![
-        Light { position: DVec3::new(1.8, -1.2, 2.6), size: 0.4, power: [4.0, 3.8, 3.5], samples: 2 },
-        Light { position: DVec3::new(-1.6, 1.4, 1.8), size: 0.4, power: [1.2, 1.3, 1.45], samples: 2 },
+        Light { position: DVec3::new(1.8, -1.2, 2.6), size: 0.4, power: [4.0, 3.8, 3.5], samples: 2, soft: 1.0 },
+        Light { position: DVec3::new(-1.6, 1.4, 1.8), size: 0.4, power: [1.2, 1.3, 1.45], samples: 2, soft: 1.0 },
     ];
     let world = World::new(b, lights, [0.16, 0.16, 0.18], [0.62, 0.65, 0.70]);
 
@@ -176,7 +176,7 @@ pub(crate) fn build(
     let target = DVec3::new(0.0, 0.0, 0.5 * object_box.max.z);
     let intrinsics = Intrinsics::from_fov_x(FOV_X_DEG.to_radians(), width, height);
     let poses = cameras(views, target, elevation_deg, &mut rng);
-    Layout { world, bounds, obstacles, spheres, poses, intrinsics, fov_x_deg: FOV_X_DEG }
+    Layout { world, bounds, obstacles, spheres, poses, recorded: None, gains: None, intrinsics, fov_x_deg: FOV_X_DEG }
 }
 
 /// The composite object; returns the boxes and spheres cameras must keep out of.

@@ -13,8 +13,9 @@ use geom::{label, pixel_center_ray, Bvh, Intrinsics, Pose, Ray, TriMesh};
 use glam::DVec3;
 use rayon::prelude::*;
 
-/// A light: a square of side `size` facing every direction (a sampled area light), with
-/// linear RGB `power` (irradiance at 1 m is `power / 2` with the softened falloff below).
+/// A light: a horizontal square of side `size` facing every direction (a sampled area
+/// light; a point light when `samples` is 1), with linear RGB `power`. Irradiance at
+/// distance d is `power / (soft² + d²)`: inverse-square far away, bounded near the light.
 #[derive(Debug, Clone)]
 pub struct Light {
     pub position: DVec3,
@@ -22,6 +23,8 @@ pub struct Light {
     pub power: Rgb,
     /// Sample points per axis (n² shadow rays per pixel).
     pub samples: u32,
+    /// Softening distance of the falloff (metres).
+    pub soft: f64,
 }
 
 impl Light {
@@ -102,8 +105,9 @@ impl World {
         }
     }
 
-    /// Renders one view.
-    pub fn render(&self, k: &Intrinsics, pose: &Pose) -> ViewRender {
+    /// Renders one view; `gain` scales the linear radiance per channel before encoding (a
+    /// camera's exposure and white balance; 1 for none).
+    pub fn render(&self, k: &Intrinsics, pose: &Pose, gain: Rgb) -> ViewRender {
         let (w, h) = (k.width as usize, k.height as usize);
         let w2c = pose.rotation.transpose();
         let mut rgb = vec![0u8; w * h * 3];
@@ -119,6 +123,7 @@ impl World {
                 for col in 0..w {
                     let ray = pixel_center_ray(k, pose, col as u32, row as u32);
                     let (c, hit) = self.trace(&ray);
+                    let c = [c[0] * gain[0], c[1] * gain[1], c[2] * gain[2]];
                     rgb[col * 3..col * 3 + 3].copy_from_slice(&encode(c));
                     if let Some((t, f, n)) = hit {
                         depth[col] = (t * ray.z_scale) as f32;
@@ -175,8 +180,7 @@ impl World {
                     continue;
                 }
                 lit = true;
-                // Softened inverse square: bright near the light without blowing out.
-                let fall = 1.0 / (1.0 + dist * dist) as f32;
+                let fall = 1.0 / (light.soft * light.soft + dist * dist) as f32;
                 cos_sum += cos_s as f32 * fall;
                 if m.specular > 0.0 {
                     let hv = (l + view).normalize_or_zero();

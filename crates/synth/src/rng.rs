@@ -30,6 +30,13 @@ impl SplitMix64 {
     pub fn jitter(&mut self, s: f64) -> f64 {
         self.range(-s, s)
     }
+
+    /// Standard normal (Box–Muller, one of the pair).
+    pub fn normal(&mut self) -> f64 {
+        let u = 1.0 - self.next_f64();
+        let v = self.next_f64();
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    }
 }
 
 /// The SplitMix64 finaliser: a bijective 64-bit mixer.

@@ -202,14 +202,24 @@ pub(crate) fn build(views: usize, width: u32, height: u32, seed: u64) -> Layout 
     spheres.push((ball_c, ball_r));
 
     let lights = vec![
-        Light { position: DVec3::new(1.7, 1.5, 2.35), size: 0.3, power: [1.9, 1.8, 1.6], samples: 2 },
-        Light { position: DVec3::new(3.6, 2.6, 2.35), size: 0.3, power: [1.6, 1.6, 1.6], samples: 2 },
+        Light { position: DVec3::new(1.7, 1.5, 2.35), size: 0.3, power: [1.9, 1.8, 1.6], samples: 2, soft: 1.0 },
+        Light { position: DVec3::new(3.6, 2.6, 2.35), size: 0.3, power: [1.6, 1.6, 1.6], samples: 2, soft: 1.0 },
     ];
     let world = World::new(b, lights, [0.16, 0.16, 0.18], [0.0, 0.0, 0.0]);
 
     let intrinsics = Intrinsics::from_fov_x(FOV_X_DEG.to_radians(), width, height);
     let poses = cameras(views, &mut rng);
-    Layout { world, bounds: Aabb::new(DVec3::ZERO, SIZE), obstacles, spheres, poses, intrinsics, fov_x_deg: FOV_X_DEG }
+    Layout {
+        world,
+        bounds: Aabb::new(DVec3::ZERO, SIZE),
+        obstacles,
+        spheres,
+        poses,
+        recorded: None,
+        gains: None,
+        intrinsics,
+        fov_x_deg: FOV_X_DEG,
+    }
 }
 
 /// A loop around the middle of the room at standing height. The view mostly looks across

@@ -1,6 +1,8 @@
 //! `nerfprior bench`: benchmarks, each figure beside a reference measured in the same run.
 
-use anyhow::Result;
+use super::Quality;
+use anyhow::{Context, Result};
+use std::path::PathBuf;
 
 #[derive(clap::Args)]
 pub struct BenchArgs {
@@ -22,6 +24,138 @@ enum BenchWhat {
         #[arg(long, default_value_t = 1.0)]
         scale: f64,
     },
+    /// The scene suite: generate it (or take a folder of scenes), reconstruct every scene
+    /// from its photographs alone and score it (neural-rgbd protocol); per scene, mean and
+    /// worst.
+    Suite(SuiteArgs),
+}
+
+/// Which of a member's two layouts the pipeline trains on.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum SuiteLayout {
+    /// MonoSDF's cameras.npz with the scene's own normalisation (the paper's setting).
+    Monosdf,
+    /// transforms.json with poses and intrinsics only (bounds from the photographs).
+    Transforms,
+}
+
+#[derive(clap::Args)]
+struct SuiteArgs {
+    /// Output folder: the generated scenes under scenes/, one run folder per scene.
+    #[arg(long, default_value = "runs/suite")]
+    out: PathBuf,
+    /// Take the scenes in this folder (one member folder each, as `synth suite` writes)
+    /// instead of generating them.
+    #[arg(long)]
+    from: Option<PathBuf>,
+    /// How many members to generate (the first is the built-in room).
+    #[arg(long, default_value_t = 8)]
+    scenes: usize,
+    /// The suite's seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// A folder of OBJ/PLY meshes the procedural rooms may place as sculptures.
+    #[arg(long)]
+    meshes: Option<PathBuf>,
+    #[arg(long, value_enum, default_value_t = SuiteLayout::Monosdf)]
+    layout: SuiteLayout,
+    /// Views, width and height of every generated member in place of its own.
+    #[arg(long)]
+    views: Option<usize>,
+    #[arg(long)]
+    width: Option<u32>,
+    #[arg(long)]
+    height: Option<u32>,
+    #[arg(long, value_enum, default_value_t = Quality::Fast)]
+    quality: Quality,
+    /// Prior iterations of every scene [default: the preset's, scaled by --quality].
+    #[arg(long)]
+    prior_iters: Option<usize>,
+    /// Surface iterations of every scene [default: the preset's, scaled by --quality].
+    #[arg(long)]
+    surface_iters: Option<usize>,
+    /// Marching-cubes resolution of every scene [default: the preset's].
+    #[arg(long)]
+    mesh_res: Option<usize>,
+    /// Print one JSON object {"scenes": [...], "mean": {...}, "worst": {...}}.
+    #[arg(long)]
+    json: bool,
+}
+
+/// The member folders of a suite folder, in name order.
+fn member_folders(dir: &std::path::Path) -> Result<Vec<PathBuf>> {
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("--from {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| synth::suite::MemberPaths::of(p).is_complete())
+        .collect();
+    dirs.sort();
+    anyhow::ensure!(
+        !dirs.is_empty(),
+        "--from {}: no suite members in it (folders with scene.json and gt/mesh_gt.ply, as `nerfprior synth suite` writes)",
+        dir.display()
+    );
+    Ok(dirs)
+}
+
+fn suite(args: SuiteArgs) -> Result<()> {
+    for (flag, v) in [("--prior-iters", args.prior_iters), ("--surface-iters", args.surface_iters)] {
+        anyhow::ensure!(v != Some(0), "{flag} 0: a stage needs at least one iteration");
+    }
+    if let Some(n) = args.mesh_res {
+        anyhow::ensure!(n >= 8, "--mesh-res {n}: the mesh needs at least 8 grid points along the box's longest side");
+    }
+    let dirs = match &args.from {
+        Some(dir) => {
+            anyhow::ensure!(
+                args.views.is_none() && args.width.is_none() && args.height.is_none() && args.meshes.is_none(),
+                "--views, --width, --height and --meshes shape generated scenes; --from takes scenes as they are"
+            );
+            member_folders(dir)?
+        }
+        None => {
+            anyhow::ensure!(args.scenes >= 1, "--scenes {}: a suite needs at least one member", args.scenes);
+            let meshes = args.meshes.as_deref().map(super::synth::read_meshes).transpose()?.unwrap_or_default();
+            let sizes = super::synth::suite_sizes(args.views, args.width, args.height);
+            let members: Vec<_> =
+                synth::suite::members(args.scenes, args.seed).into_iter().map(|m| m.resized(sizes)).collect();
+            super::synth::write_suite(&members, &meshes, &args.out.join("scenes"))?
+        }
+    };
+    let scenes: Vec<pipeline::suite::SuiteScene> = dirs
+        .iter()
+        .map(|d| {
+            let p = synth::suite::MemberPaths::of(d);
+            pipeline::suite::SuiteScene {
+                name: d.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+                data: match args.layout {
+                    SuiteLayout::Monosdf => p.monosdf,
+                    SuiteLayout::Transforms => p.transforms,
+                },
+                gt: p.mesh_gt,
+            }
+        })
+        .collect();
+    let layout = match args.layout {
+        SuiteLayout::Monosdf => "monosdf",
+        SuiteLayout::Transforms => "transforms",
+    };
+    let opts = pipeline::suite::SuiteOptions {
+        out: args.out.join(format!("runs-{layout}")),
+        quality: args.quality.into(),
+        prior_iters: args.prior_iters,
+        surface_iters: args.surface_iters,
+        mesh_res: args.mesh_res,
+        seed: args.seed,
+        quiet: false,
+    };
+    let report = pipeline::suite::run(&scenes, &opts)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{report}");
+    }
+    Ok(())
 }
 
 /// The most threads a measurement starts (more than any machine it is meant for).
@@ -32,7 +166,10 @@ const BASE_BYTES: u64 = 64 << 20;
 const BYTES_PER_SCALE: u64 = 1 << 30;
 
 pub fn run(args: BenchArgs) -> Result<()> {
-    let BenchWhat::Engine { threads, json, scale } = args.what;
+    let (threads, json, scale) = match args.what {
+        BenchWhat::Engine { threads, json, scale } => (threads, json, scale),
+        BenchWhat::Suite(s) => return suite(s),
+    };
     if let Some(t) = threads {
         anyhow::ensure!(
             (1..=MAX_THREADS).contains(&t),

@@ -10,6 +10,9 @@ pub enum SynthKind {
     Room,
     /// An object on a textured ground, seen from cameras on a sphere.
     Object,
+    /// The scene suite: the room and procedural rooms of every lighting and camera path,
+    /// RGB-only in two layouts with the ground truth beside (one folder per member).
+    Suite,
 }
 
 #[derive(clap::Args)]
@@ -20,15 +23,22 @@ pub struct SynthArgs {
     /// Output folder.
     #[arg(long)]
     out: PathBuf,
-    /// Number of views [default: 80 for room, 60 for object].
+    /// Number of views [default: 80 for room, 60 for object, each member's own for suite].
     #[arg(long)]
     views: Option<usize>,
-    /// Image width in pixels.
-    #[arg(long, default_value_t = 320)]
-    width: u32,
-    /// Image height in pixels.
-    #[arg(long, default_value_t = 240)]
-    height: u32,
+    /// Image width in pixels [default: 320; each member's own for suite].
+    #[arg(long)]
+    width: Option<u32>,
+    /// Image height in pixels [default: 240; each member's own for suite].
+    #[arg(long)]
+    height: Option<u32>,
+    /// The suite only: how many members (the first is the room).
+    #[arg(long, default_value_t = 8)]
+    scenes: usize,
+    /// The suite only: a folder of OBJ/PLY meshes (e.g. ../shared/data/meshes) that the
+    /// procedural rooms may place as sculptures.
+    #[arg(long)]
+    meshes: Option<PathBuf>,
     /// Random seed (textures, camera jitter, furniture placement).
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -64,14 +74,14 @@ fn parse_elevation(text: &str) -> Result<(f64, f64), String> {
 /// The scene's configuration with the sizes and seed asked for.
 fn config(args: &SynthArgs) -> synth::SynthConfig {
     let mut cfg = match args.kind {
-        SynthKind::Room => synth::SynthConfig::room(),
         SynthKind::Object => synth::SynthConfig::object(),
+        SynthKind::Room | SynthKind::Suite => synth::SynthConfig::room(),
     };
     if let Some(v) = args.views {
         cfg.views = v;
     }
-    cfg.width = args.width;
-    cfg.height = args.height;
+    cfg.width = args.width.unwrap_or(320);
+    cfg.height = args.height.unwrap_or(240);
     cfg.seed = args.seed;
     cfg
 }
@@ -79,26 +89,94 @@ fn config(args: &SynthArgs) -> synth::SynthConfig {
 /// The largest image side the loaders read back (transforms.json's `w` and `h`).
 const MAX_SIDE: u32 = 65535;
 
-pub fn run(args: SynthArgs) -> Result<()> {
-    let mut cfg = config(&args);
-    anyhow::ensure!(cfg.views >= 1, "--views {}: a scene needs at least one view", cfg.views);
-    for (flag, v) in [("--width", cfg.width), ("--height", cfg.height)] {
+/// Checks a scene's sizes before rendering: at least one view and pixel, no side beyond
+/// what the loaders read, memory within the budget.
+pub fn check_sizes(views: usize, width: u32, height: u32, bytes: Option<u64>) -> Result<()> {
+    anyhow::ensure!(views >= 1, "--views {views}: a scene needs at least one view");
+    for (flag, v) in [("--width", width), ("--height", height)] {
         anyhow::ensure!(v >= 1, "{flag} {v}: an image needs at least one pixel each way");
     }
     geom::MemoryBudget::get()
         .and_then(|b| {
-            let what = format!("--views {} --width {} --height {}", cfg.views, cfg.width, cfg.height);
-            b.check(&format!("{what}: the rendered views"), cfg.memory_bytes())
+            let what = format!("--views {views} --width {width} --height {height}");
+            b.check(&format!("{what}: the rendered views"), bytes)
         })
         .map_err(anyhow::Error::msg)?;
-    for (flag, v) in [("--width", cfg.width), ("--height", cfg.height)] {
+    for (flag, v) in [("--width", width), ("--height", height)] {
         anyhow::ensure!(
             v <= MAX_SIDE,
             "{flag} {v}: an image side is at most {MAX_SIDE} pixels (the largest the loaders read)"
         );
     }
+    Ok(())
+}
+
+/// The sculptures of a `--meshes` folder: every OBJ and PLY in it, half a metre tall, in
+/// name order.
+pub fn read_meshes(dir: &std::path::Path) -> Result<Vec<synth::ObjectMesh>> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("--meshes {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("obj") || e.eq_ignore_ascii_case("ply")))
+        .collect();
+    files.sort();
+    anyhow::ensure!(!files.is_empty(), "--meshes {}: no .obj or .ply files in it", dir.display());
+    files.iter().map(|f| Ok(synth::ObjectMesh::load(f, synth::UpAxis::Y, 0.5)?)).collect()
+}
+
+/// Sizes given on the command line, for every member of a suite.
+pub fn suite_sizes(views: Option<usize>, width: Option<u32>, height: Option<u32>) -> synth::suite::Sizes {
+    synth::suite::Sizes { views, width, height }
+}
+
+/// Generates and writes the suite's members into `out`, each in its own folder; members
+/// already written are kept. Returns each member's folder.
+pub fn write_suite(
+    members: &[synth::suite::Member],
+    meshes: &[synth::ObjectMesh],
+    out: &std::path::Path,
+) -> Result<Vec<PathBuf>> {
+    for m in members {
+        let (v, w, h) = m.size();
+        check_sizes(v, w, h, m.memory_bytes()).with_context(|| format!("suite member {}", m.name))?;
+    }
+    let mut dirs = Vec::new();
+    for m in members {
+        let dir = out.join(&m.name);
+        let paths = synth::suite::MemberPaths::of(&dir);
+        if !paths.is_complete() {
+            let t = std::time::Instant::now();
+            let scene = m.generate(meshes);
+            synth::suite::write(m, &scene, &dir).with_context(|| format!("writing {}", dir.display()))?;
+            let (v, w, h) = m.size();
+            eprintln!("{}: {v} views of {w}×{h}, {:.1} s", dir.display(), t.elapsed().as_secs_f64());
+        }
+        dirs.push(dir);
+    }
+    Ok(dirs)
+}
+
+pub fn run(args: SynthArgs) -> Result<()> {
+    if let SynthKind::Suite = args.kind {
+        anyhow::ensure!(
+            args.mesh.is_none() && args.elevation.is_none(),
+            "--mesh and --elevation are for the object scene; the suite takes --meshes"
+        );
+        anyhow::ensure!(args.scenes >= 1, "--scenes {}: a suite needs at least one member", args.scenes);
+        let meshes = args.meshes.as_deref().map(read_meshes).transpose()?.unwrap_or_default();
+        let sizes = suite_sizes(args.views, args.width, args.height);
+        let members: Vec<_> =
+            synth::suite::members(args.scenes, args.seed).into_iter().map(|m| m.resized(sizes)).collect();
+        for d in write_suite(&members, &meshes, &args.out)? {
+            println!("{}", d.display());
+        }
+        return Ok(());
+    }
+    anyhow::ensure!(args.meshes.is_none(), "--meshes is for the suite; the object scene takes one --mesh");
+    let mut cfg = config(&args);
+    check_sizes(cfg.views, cfg.width, cfg.height, cfg.memory_bytes())?;
     match (args.elevation, args.kind) {
-        (Some(_), SynthKind::Room) => {
+        (Some(_), SynthKind::Room | SynthKind::Suite) => {
             anyhow::bail!("--elevation places the object scene's cameras: the room's are inside it")
         }
         (Some(e), SynthKind::Object) => cfg.elevation_deg = e,
@@ -109,7 +187,7 @@ pub fn run(args: SynthArgs) -> Result<()> {
         (Some(path), SynthKind::Object) => {
             synth::generate_object(&cfg, &synth::ObjectMesh::load(path, args.up, args.size)?)
         }
-        (Some(_), SynthKind::Room) => {
+        (Some(_), SynthKind::Room | SynthKind::Suite) => {
             anyhow::bail!("--mesh places a mesh in the object scene: use `nerfprior synth object --mesh …`")
         }
     };

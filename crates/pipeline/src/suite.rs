@@ -1,0 +1,318 @@
+//! A benchmark over a suite of scenes: [`reconstruct`](crate::reconstruct) on each one
+//! exactly as a user's `nerfprior reconstruct DATA --gt MESH` would run it (the preset for
+//! the scene's kind, the survey's adaptations, the `neural-rgbd` protocol), then the
+//! figures per scene and in aggregate, mean and worst.
+//!
+//! Each scene's run goes to `OUT/NAME/`; its result is kept in `OUT/NAME/bench.json`, so
+//! a benchmark stopped halfway resumes with the scenes it had not finished.
+
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// One scene to run.
+#[derive(Debug, Clone)]
+pub struct SuiteScene {
+    pub name: String,
+    /// The dataset the pipeline trains on.
+    pub data: PathBuf,
+    /// Its ground-truth mesh (world frame).
+    pub gt: PathBuf,
+}
+
+/// How every scene is run.
+#[derive(Debug, Clone)]
+pub struct SuiteOptions {
+    pub out: PathBuf,
+    pub quality: crate::Quality,
+    /// Iteration counts and mesh resolution in place of the presets' (small suites).
+    pub prior_iters: Option<usize>,
+    pub surface_iters: Option<usize>,
+    pub mesh_res: Option<usize>,
+    pub seed: u64,
+    pub quiet: bool,
+}
+
+/// One scene's figures (F-scores as fractions, distances in the scene's units).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SceneResult {
+    pub name: String,
+    /// "ok", or "failed: " and why.
+    pub status: String,
+    pub fscore: Option<f64>,
+    pub fscore_2cm: Option<f64>,
+    pub objects_fscore: Option<f64>,
+    pub structure_rms: Option<f64>,
+    pub normal_consistency: Option<f64>,
+    pub heldout_psnr: Option<f64>,
+    pub seconds: f64,
+}
+
+/// The same figures over the suite.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+pub struct Aggregate {
+    pub fscore: Option<f64>,
+    pub fscore_2cm: Option<f64>,
+    pub objects_fscore: Option<f64>,
+    pub structure_rms: Option<f64>,
+    pub normal_consistency: Option<f64>,
+    pub heldout_psnr: Option<f64>,
+    pub seconds: Option<f64>,
+}
+
+/// The benchmark's result: `{"scenes": [...], "mean": {...}, "worst": {...}}`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SuiteReport {
+    pub scenes: Vec<SceneResult>,
+    pub mean: Aggregate,
+    pub worst: Aggregate,
+}
+
+impl SceneResult {
+    fn failed(name: &str, why: &anyhow::Error, seconds: f64) -> Self {
+        // The first line of the chain names the stage and the cause.
+        let why = format!("{why:#}");
+        SceneResult {
+            name: name.to_string(),
+            status: format!("failed: {why}"),
+            fscore: None,
+            fscore_2cm: None,
+            objects_fscore: None,
+            structure_rms: None,
+            normal_consistency: None,
+            heldout_psnr: None,
+            seconds,
+        }
+    }
+
+    fn ok(&self) -> bool {
+        self.status == "ok"
+    }
+}
+
+/// The pipeline's options for one scene: the presets of its kind, scaled by the quality,
+/// then the suite's counts.
+fn scene_options(scene: &SuiteScene, kind: data::SceneKind, opts: &SuiteOptions) -> Result<crate::Options> {
+    let (prior_preset, surface_preset) = match kind {
+        data::SceneKind::Indoor => (prior::config::Preset::Indoor, surface::Preset::Indoor),
+        data::SceneKind::Object => (prior::config::Preset::Object, surface::Preset::Object),
+    };
+    let mut prior = prior::config::PriorConfig::layered(prior_preset);
+    let mut surface = surface::SurfaceConfig::layered(surface_preset);
+    opts.quality.apply_prior(&mut prior);
+    opts.quality.apply_surface(&mut surface);
+    if let Some(n) = opts.prior_iters {
+        prior.change("--prior-iters", |c| c.iterations = n);
+    }
+    if let Some(n) = opts.surface_iters {
+        surface.change("--surface-iters", |c| c.iterations = n);
+    }
+    if let Some(n) = opts.mesh_res {
+        surface.change("--mesh-res", |c| c.mesh_resolution = n);
+    }
+    Ok(crate::Options {
+        out: opts.out.join(&scene.name),
+        prior,
+        surface,
+        gt: Some(scene.gt.clone()),
+        protocol: "neural-rgbd".parse()?,
+        downscale: 1,
+        seed: opts.seed,
+        quiet: opts.quiet,
+        adapt: crate::Adapt::AUTO,
+    })
+}
+
+/// Runs one scene; a failed stage is a result, not an error.
+fn run_scene(scene: &SuiteScene, opts: &SuiteOptions) -> SceneResult {
+    let t = std::time::Instant::now();
+    let run = || -> Result<crate::Report> {
+        let info = data::load(&scene.data, &data::LoadOptions { decode: false, ..Default::default() })?;
+        let o = scene_options(scene, info.kind, opts)?;
+        crate::reconstruct(&scene.data, &o)
+    };
+    let report = match run() {
+        Ok(r) => r,
+        Err(e) => return SceneResult::failed(&scene.name, &e, t.elapsed().as_secs_f64()),
+    };
+    let ev = report.evaluation.unwrap_or_default();
+    let num = |v: &serde_json::Value, k: &str| v.get(k).and_then(|x| x.as_f64());
+    SceneResult {
+        name: scene.name.clone(),
+        status: "ok".into(),
+        fscore: num(&ev, "fscore"),
+        fscore_2cm: num(&ev, "fscore_2cm"),
+        objects_fscore: num(&ev, "objects_fscore"),
+        structure_rms: num(&ev, "structure_rms"),
+        normal_consistency: num(&ev, "normal_consistency"),
+        heldout_psnr: num(&report.surface, "heldout_psnr"),
+        seconds: t.elapsed().as_secs_f64(),
+    }
+}
+
+/// Runs the suite (resuming: a scene whose `bench.json` exists is read, not run again).
+pub fn run(scenes: &[SuiteScene], opts: &SuiteOptions) -> Result<SuiteReport> {
+    anyhow::ensure!(!scenes.is_empty(), "the suite has no scenes");
+    geom::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
+    let mut results = Vec::with_capacity(scenes.len());
+    for (i, scene) in scenes.iter().enumerate() {
+        let stored = opts.out.join(&scene.name).join("bench.json");
+        if let Some(r) = read_result(&stored) {
+            results.push(r);
+            continue;
+        }
+        if !opts.quiet {
+            eprintln!("suite: scene {} of {}: {} ({})", i + 1, scenes.len(), scene.name, scene.data.display());
+        }
+        let r = run_scene(scene, opts);
+        if !opts.quiet {
+            eprintln!("suite: {}: {} in {:.0} s", scene.name, r.status, r.seconds);
+        }
+        geom::create_dir_all(stored.parent().unwrap_or(Path::new(".")))
+            .and_then(|_| geom::write_atomic(&stored, serde_json::to_string_pretty(&r)?.as_bytes()))
+            .with_context(|| format!("writing {}", stored.display()))?;
+        results.push(r);
+    }
+    Ok(SuiteReport::new(results))
+}
+
+fn read_result(path: &Path) -> Option<SceneResult> {
+    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
+}
+
+impl SuiteReport {
+    /// Gathers the mean and the worst over the scenes. A failed scene counts as 0 in the
+    /// F-scores and the normal consistency (it gave no usable mesh) and is left out of the
+    /// other figures, which it has none of.
+    pub fn new(scenes: Vec<SceneResult>) -> Self {
+        type Get = fn(&SceneResult) -> Option<f64>;
+        // (figure, higher is better, failed counts as zero)
+        let keys: [(Get, bool, bool); 7] = [
+            (|r| r.fscore, true, true),
+            (|r| r.fscore_2cm, true, true),
+            (|r| r.objects_fscore, true, true),
+            (|r| r.structure_rms, false, false),
+            (|r| r.normal_consistency, true, true),
+            (|r| r.heldout_psnr, true, false),
+            (|r| Some(r.seconds), false, false),
+        ];
+        let figures: Vec<(Option<f64>, Option<f64>)> = keys
+            .iter()
+            .map(|&(get, higher, zero)| {
+                let v: Vec<f64> = scenes
+                    .iter()
+                    .filter_map(|r| if !r.ok() && zero { Some(0.0) } else { get(r) })
+                    .filter(|v| v.is_finite())
+                    .collect();
+                if v.is_empty() {
+                    return (None, None);
+                }
+                let mean = v.iter().sum::<f64>() / v.len() as f64;
+                let worst = v.iter().copied().fold(if higher { f64::INFINITY } else { f64::NEG_INFINITY }, |a, b| {
+                    if higher {
+                        a.min(b)
+                    } else {
+                        a.max(b)
+                    }
+                });
+                (Some(mean), Some(worst))
+            })
+            .collect();
+        let pick = |f: fn(&(Option<f64>, Option<f64>)) -> Option<f64>| Aggregate {
+            fscore: f(&figures[0]),
+            fscore_2cm: f(&figures[1]),
+            objects_fscore: f(&figures[2]),
+            structure_rms: f(&figures[3]),
+            normal_consistency: f(&figures[4]),
+            heldout_psnr: f(&figures[5]),
+            seconds: f(&figures[6]),
+        };
+        SuiteReport { mean: pick(|p| p.0), worst: pick(|p| p.1), scenes }
+    }
+
+    /// Scenes that failed.
+    pub fn failures(&self) -> impl Iterator<Item = &SceneResult> {
+        self.scenes.iter().filter(|r| !r.ok())
+    }
+}
+
+fn cell(v: Option<f64>, scale: f64, digits: usize) -> String {
+    v.map_or_else(|| "—".to_string(), |x| format!("{:.*}", digits, x * scale))
+}
+
+fn row(f: &mut std::fmt::Formatter<'_>, name: &str, a: &Aggregate, status: &str) -> std::fmt::Result {
+    writeln!(
+        f,
+        "{name:<28} {:>6} {:>6} {:>6} {:>7} {:>6} {:>6} {:>6}  {status}",
+        cell(a.fscore, 1.0, 3),
+        cell(a.fscore_2cm, 1.0, 3),
+        cell(a.objects_fscore, 1.0, 3),
+        cell(a.structure_rms, 100.0, 2),
+        cell(a.normal_consistency, 1.0, 3),
+        cell(a.heldout_psnr, 1.0, 2),
+        cell(a.seconds, 1.0, 0),
+    )
+}
+
+impl std::fmt::Display for SuiteReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "{:<28} {:>6} {:>6} {:>6} {:>7} {:>6} {:>6} {:>6}",
+            "scene", "F@5cm", "F@2cm", "objF", "RMS cm", "NC", "PSNR", "s"
+        )?;
+        for r in &self.scenes {
+            let a = Aggregate {
+                fscore: r.fscore,
+                fscore_2cm: r.fscore_2cm,
+                objects_fscore: r.objects_fscore,
+                structure_rms: r.structure_rms,
+                normal_consistency: r.normal_consistency,
+                heldout_psnr: r.heldout_psnr,
+                seconds: Some(r.seconds),
+            };
+            row(f, &r.name, &a, if r.ok() { "" } else { &r.status })?;
+        }
+        row(f, "mean", &self.mean, "")?;
+        row(f, "worst", &self.worst, "")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn result(name: &str, f: Option<f64>, rms: Option<f64>, ok: bool) -> SceneResult {
+        SceneResult {
+            name: name.into(),
+            status: if ok { "ok".into() } else { "failed: prior: nothing learned".into() },
+            fscore: f,
+            fscore_2cm: f.map(|v| v / 2.0),
+            objects_fscore: f,
+            structure_rms: rms,
+            normal_consistency: f,
+            heldout_psnr: ok.then_some(25.0),
+            seconds: 10.0,
+        }
+    }
+
+    /// Mean and worst per figure; a failed scene is a zero F-score and no RMS.
+    #[test]
+    fn aggregate_counts_a_failure_as_zero_and_takes_the_worst_per_figure() {
+        let r = SuiteReport::new(vec![
+            result("a", Some(0.8), Some(0.02), true),
+            result("b", Some(0.6), Some(0.04), true),
+            result("c", None, None, false),
+        ]);
+        let close = |a: Option<f64>, b: f64| (a.unwrap() - b).abs() < 1e-12;
+        assert!(close(r.mean.fscore, 1.4 / 3.0) && close(r.worst.fscore, 0.0));
+        assert!(close(r.mean.structure_rms, 0.03) && close(r.worst.structure_rms, 0.04));
+        assert!(close(r.mean.heldout_psnr, 25.0) && close(r.worst.seconds, 10.0));
+        assert_eq!(r.failures().count(), 1);
+        let json: serde_json::Value = serde_json::to_value(&r).unwrap();
+        let keys = |v: &serde_json::Value| v.as_object().unwrap().keys().cloned().collect::<Vec<_>>();
+        assert_eq!(keys(&json["mean"]), keys(&json["worst"]));
+        let text = r.to_string();
+        assert!(text.contains("failed: prior: nothing learned") && text.contains("worst"), "{text}");
+    }
+}
