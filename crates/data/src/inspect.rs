@@ -23,6 +23,8 @@ pub struct Inspection {
     /// How the poses were stored (they are OpenCV in memory).
     pub convention: String,
     pub kind: String,
+    /// How the kind was decided.
+    pub kind_source: String,
     /// Region of interest, world frame.
     pub bounds: Aabb,
     pub normalization: Normalization,
@@ -56,6 +58,7 @@ impl Inspection {
             shared_intrinsics: scene.frames.iter().all(|f| f.intrinsics == first),
             convention: format!("{:?}", scene.source_convention).to_lowercase(),
             kind: format!("{:?}", scene.kind).to_lowercase(),
+            kind_source: scene.kind_source.clone(),
             bounds: scene.bounds,
             normalization: scene.normalization,
             normalization_source: scene.normalization_source.clone(),
@@ -85,7 +88,7 @@ impl std::fmt::Display for Inspection {
         let yes = |b: bool| if b { "yes" } else { "no" };
         writeln!(f, "source         {}", self.source)?;
         writeln!(f, "format         {}", self.format)?;
-        writeln!(f, "kind           {} (from where the cameras are)", self.kind)?;
+        writeln!(f, "kind           {} ({})", self.kind, self.kind_source)?;
         writeln!(
             f,
             "frames         {} ({} train, {} held out; dataset splits train/val/test {}/{}/{})",

@@ -18,6 +18,7 @@ pub mod inspect;
 pub mod load;
 pub mod npy;
 pub mod scene;
+pub mod stereo;
 
 pub use error::{DataError, Result};
 pub use formats::detect;

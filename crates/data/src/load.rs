@@ -5,11 +5,14 @@
 //! 1. metric depth: back-projected depth of up to 24 frames (every 4th pixel), the
 //!    0.2–99.8 % range per axis, padded by 2 % of its size;
 //! 2. sparse points (COLMAP): the 1–99 % range per axis;
-//! 3. cameras alone: if the optical axes converge in front of the cameras (an object
+//! 3. the photographs: surface points a plane sweep finds in up to 32 frames
+//!    ([`crate::stereo::points_from_photographs`]), their 1–99 % range grown by 5 %, when
+//!    that box holds most cameras or the cameras' axes do not converge;
+//! 4. cameras alone: if the optical axes converge in front of the cameras (an object
 //!    capture) a cube around the least-squares convergence point whose half-size is the
 //!    median camera distance times the sine of half the narrower field of view (what the
 //!    cameras can all see); otherwise the camera positions' box grown by its own size
-//!    (a rough guess for rooms without depth, reported as such).
+//!    (a rough guess for rooms without depth or texture, reported as such).
 //!
 //! The **kind** is indoor when most cameras lie inside the bounds (seen from inside) or all
 //! look roughly the same way (mean viewing direction longer than 0.9: a stretch of a room
@@ -83,6 +86,7 @@ pub fn finish(scene: &mut Scene, opts: &LoadOptions) -> Result<()> {
         let n = scene.normalization;
         scene.bounds = n.box_to_world(&Aabb::new(DVec3::splat(-1.0), DVec3::splat(1.0)));
         scene.kind = kind_from_cameras(scene, &scene.bounds);
+        scene.kind_source = "from where the cameras are".into();
     }
     scene.heldout = if scene.frames.iter().any(|f| f.split == Split::Test) {
         (0..scene.frames.len()).filter(|&i| scene.frames[i].split == Split::Test).collect()
@@ -411,6 +415,7 @@ fn estimate_bounds(scene: &mut Scene, factor: u32, warn_empty: bool) -> Result<(
     if warn_empty {
         warn_empty_depth(scene, &empty);
     }
+    let mut kind_from_photos = None;
     let (mut bounds, how) = if dp.len() >= 100 {
         // Quantiles drop sensor outliers; the 2 % pad gives back the rarely seen extremes
         // (a ceiling seen in few views).
@@ -420,6 +425,9 @@ fn estimate_bounds(scene: &mut Scene, factor: u32, warn_empty: bool) -> Result<(
         (b, "the dataset's declared box (instant-ngp aabb_scale)".to_string())
     } else if scene.points.len() >= 20 {
         (quantile_box(&scene.points, 0.01, 0.99), "sparse points (1–99 %)".to_string())
+    } else if let Some((b, how, kind)) = photo_bounds(scene, factor)? {
+        kind_from_photos = kind;
+        (b, how)
     } else {
         match axes_convergence(&scene.frames) {
             Some((c, true)) => {
@@ -447,7 +455,11 @@ fn estimate_bounds(scene: &mut Scene, factor: u32, warn_empty: bool) -> Result<(
     if bounds.is_empty() || !bounds.diagonal().is_finite() || bounds.diagonal() <= 0.0 {
         return Err(DataError::invalid(&scene.source, "cannot derive scene bounds (degenerate cameras and no depth)"));
     }
-    let kind = kind_from_cameras(scene, &bounds);
+    scene.kind_source = match kind_from_photos {
+        Some(_) => "from the photographs: the surfaces they show surround the cameras or lie to one side".into(),
+        None => "from where the cameras are".into(),
+    };
+    let kind = kind_from_photos.unwrap_or_else(|| kind_from_cameras(scene, &bounds));
     if kind == SceneKind::Indoor {
         for c in &centers {
             bounds = bounds.grow(*c);
@@ -455,6 +467,70 @@ fn estimate_bounds(scene: &mut Scene, factor: u32, warn_empty: bool) -> Result<(
     }
     Ok((bounds, kind, how))
 }
+
+/// Points the bounds sweep must find before its box is taken.
+const MIN_PHOTO_POINTS: usize = 200;
+
+/// The bounds from the photographs ([`crate::stereo::points_from_photographs`]): the
+/// 1–99 % range per axis of the points the plane sweep finds near the cameras
+/// ([`FAR_POINT`]), grown by 5 % of its size.
+/// Taken when the box holds most cameras (a room seen from inside, whichever way they
+/// look) or when their axes do not converge on something in front of them; an object
+/// capture keeps the box of the convergence, which the sweep's points on the background
+/// would only widen. A box that holds most cameras, or cameras that look roughly one way
+/// ([`FORWARD_ALIKE`]), make the scene indoor. `None` when the sweep finds too few points.
+fn photo_bounds(scene: &Scene, factor: u32) -> Result<Option<(Aabb, String, Option<SceneKind>)>> {
+    let chosen = crate::stereo::bounds_frames(scene.frames.len());
+    let images: Vec<Result<(usize, crate::image::Image8)>> = chosen
+        .par_iter()
+        .map(|&i| match scene.images.get(i) {
+            Some(img) => Ok((i, img.clone())),
+            None => load_rgb(&scene.frames[i].image_path, factor, scene.background).map(|(img, _)| (i, img)),
+        })
+        .collect();
+    let images = images.into_iter().collect::<Result<Vec<_>>>()?;
+    let cameras: Vec<(geom::Intrinsics, geom::Pose)> = scene.frames.iter().map(|f| (f.intrinsics, f.pose)).collect();
+    let found = crate::stereo::points_from_photographs(&cameras, &images);
+    if found.points.len() < MIN_PHOTO_POINTS {
+        return Ok(None);
+    }
+    // False matches that survive the sweep's checks lie far beyond the rest: drop points
+    // farther from every camera than FAR_POINT times the median such distance.
+    let centers = scene.camera_centers();
+    let nearest: Vec<f64> = found
+        .points
+        .iter()
+        .map(|p| centers.iter().map(|c| (*p - *c).length_squared()).fold(f64::INFINITY, f64::min).sqrt())
+        .collect();
+    let mut sorted = nearest.clone();
+    sorted.sort_by(f64::total_cmp);
+    let limit = FAR_POINT * sorted[sorted.len() / 2];
+    let kept: Vec<DVec3> = found.points.iter().zip(&nearest).filter(|(_, &d)| d <= limit).map(|(p, _)| *p).collect();
+    let q = quantile_box(&kept, 0.01, 0.99);
+    let b = Aabb::new(q.min - q.extent() * 0.05, q.max + q.extent() * 0.05);
+    let n = scene.frames.len();
+    let inside = scene.camera_centers().iter().filter(|c| b.contains(**c)).count();
+    let mean_forward = scene.frames.iter().map(|f| f.pose.forward()).sum::<DVec3>() / n as f64;
+    let indoor = inside * 2 > n || mean_forward.length() > FORWARD_ALIKE;
+    let converging = matches!(axes_convergence(&scene.frames), Some((_, true)));
+    if !indoor && converging {
+        return Ok(None);
+    }
+    let how = format!(
+        "the photographs: a plane sweep of {} frames found {} surface points (1–99 % of the {} near the cameras)",
+        found.frames,
+        found.points.len(),
+        kept.len()
+    );
+    Ok(Some((b, how, indoor.then_some(SceneKind::Indoor))))
+}
+
+/// Cameras whose mean viewing direction is longer than this look roughly one way: a
+/// stretch of a room seen from one side, however much each one pans.
+const FORWARD_ALIKE: f64 = 0.7;
+/// Sweep points farther from every camera than this many times the median distance are
+/// false matches.
+const FAR_POINT: f64 = 3.0;
 
 /// Warns about cameras far from the others and about duplicate frames.
 fn warn_about_cameras(scene: &mut Scene) {

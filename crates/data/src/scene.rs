@@ -165,6 +165,8 @@ pub struct Scene {
     /// Where the normalisation came from ("cameras.npz scale_mat_0", "camera positions and depth", …).
     pub normalization_source: String,
     pub kind: SceneKind,
+    /// How the kind was decided, in words.
+    pub kind_source: String,
     /// The colour transparent pixels of RGBA images were composited on.
     pub background: Background,
     /// Whether any decoded image had an alpha channel (composited on [`Scene::background`]).
@@ -235,6 +237,7 @@ impl Scene {
             normalization: Normalization::IDENTITY,
             normalization_source: String::new(),
             kind: SceneKind::Object,
+            kind_source: String::new(),
             background: Background::White,
             images_have_alpha: false,
             images: Vec::new(),

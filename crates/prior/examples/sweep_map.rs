@@ -21,7 +21,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if !scene.train_indices().contains(&f) {
         return Err(format!("frame {f} is not a training frame of {data}").into());
     }
-    let st = Stereo::for_config(&scene, &prior::config::PriorConfig::preset(prior::config::Preset::Indoor));
+    let c = prior::config::PriorConfig::preset(prior::config::Preset::Indoor);
+    let st = Stereo::new(&scene, c.free_space_min_ncc, 2.0 * c.free_space_margin);
     let sampler = RaySampler::new(&scene)?;
     let rays = sampler.frame_rays(f)?;
     let truth = sampler.metric_depth_targets(&rays, rays.len());

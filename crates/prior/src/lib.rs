@@ -15,7 +15,7 @@ pub mod field;
 pub mod frozen;
 pub mod regularizers;
 pub mod run;
-pub mod stereo;
+pub use data::stereo;
 pub mod survey;
 pub mod terms;
 pub mod train;

@@ -240,3 +240,37 @@ fn walk(dir: &std::path::Path) -> Vec<String> {
     }
     out
 }
+
+/// Loaded from its poses-only layout (no box, depth or points), a room seen by a ring of
+/// cameras looking inward is a room, and its box comes from the photographs: it holds
+/// most of the room and is not much larger. The object scene without depth stays an
+/// object.
+#[test]
+fn poses_only_layouts_get_their_bounds_and_kind_from_the_photographs() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec =
+        RoomSpec { views: 48, width: 160, height: 120, ..RoomSpec::random(21, Lighting::Area, CameraPath::Ring) };
+    let member = suite::Member { name: "ring".into(), scene: MemberScene::Procedural(spec) };
+    let scene = member.generate(&[]);
+    let paths = suite::write(&member, &scene, dir.path()).unwrap();
+    let s = data::load(&paths.transforms, &data::LoadOptions { decode: false, ..Default::default() }).unwrap();
+    assert_eq!(s.kind, data::SceneKind::Indoor, "{}", s.kind_source);
+    assert!(s.normalization_source.contains("photographs"), "{}", s.normalization_source);
+    let room = scene.bounds;
+    let volume = |b: &geom::Aabb| b.extent().max(DVec3::ZERO).element_product();
+    let shared = geom::Aabb::new(s.bounds.min.max(room.min), s.bounds.max.min(room.max));
+    assert!(volume(&shared) > 0.7 * volume(&room), "box {:?} holds too little of the room {room:?}", s.bounds);
+    assert!(volume(&s.bounds) < 2.0 * volume(&room), "box {:?} is far larger than the room {room:?}", s.bounds);
+
+    let object =
+        crate::generate(&crate::SynthConfig { views: 24, width: 96, height: 72, ..crate::SynthConfig::object() });
+    let mut ds = object.to_scene();
+    ds.depths = vec![None; ds.frames.len()];
+    for f in &mut ds.frames {
+        f.depth = None;
+    }
+    let odir = dir.path().join("object");
+    data::formats::transforms_json::write(&ds, &odir).unwrap();
+    let o = data::load(&odir, &data::LoadOptions { decode: false, ..Default::default() }).unwrap();
+    assert_eq!(o.kind, data::SceneKind::Object, "{} / {}", o.kind_source, o.normalization_source);
+}

@@ -161,7 +161,8 @@ impl<'a> Trainer<'a> {
         }
         let opt = Optimizers::new(&field, &config, 0);
         let march_step = grid_step(&bbox32(&bbox), res.map(|r| r as u32), config.step_ratio);
-        let stereo = (config.free_space_weight > 0.0).then(|| crate::stereo::Stereo::for_config(scene, &config));
+        let stereo = (config.free_space_weight > 0.0)
+            .then(|| crate::stereo::Stereo::new(scene, config.free_space_min_ncc, 2.0 * config.free_space_margin));
         Ok(Trainer {
             field,
             opt,

@@ -1,8 +1,8 @@
 //! Depth from the photographs alone, by a plane sweep along one pixel's ray: where does
-//! the pixel's patch reappear in the neighbouring training views? It gives the
-//! free-space term (`free_space_cut = "stereo"`) a cut that does not come from the
-//! field's own rendering weights, so the carving cannot settle an ambiguity at the box's
-//! far faces (what it does with the cut at the largest weight, BENCHMARKS.md).
+//! the pixel's patch reappear in the neighbouring training views? It gives the prior's
+//! free-space term a cut that does not come from the field's own rendering weights, and
+//! the loader the scene's bounds when a dataset declares neither depth nor points nor a
+//! box ([`points_from_photographs`]).
 //!
 //! For a pixel of frame `f`, depths `t` are swept over the ray's span inside the box. At
 //! each, the point is projected into the frame's source views and a grey-level patch
@@ -16,7 +16,7 @@
 //! to triangulate it (a video's neighbouring frames), gives a broad or ambiguous score
 //! curve and no answer.
 
-use data::Scene;
+use crate::Scene;
 use geom::{Intrinsics, Normalization, Pose};
 
 /// Half the side of the compared patches (7 × 7 pixels).
@@ -74,12 +74,6 @@ impl Stereo {
             window,
             uniqueness: UNIQUENESS,
         }
-    }
-
-    /// The sweep a prior trained with `config` carves with (`free_space_cut = "stereo"`):
-    /// its least score `free_space_min_ncc`, rivals beyond twice `free_space_margin`.
-    pub fn for_config(scene: &Scene, config: &crate::config::PriorConfig) -> Self {
-        Stereo::new(scene, config.free_space_min_ncc, 2.0 * config.free_space_margin)
     }
 
     /// Source views of frame `f` (training frames, `f` excluded).
@@ -229,4 +223,149 @@ pub fn source_views(poses: &[Pose], train: &[usize]) -> Vec<Vec<usize>> {
             (0..SOURCE_VIEWS).map(|k| cand[(2 * k + 1) * n / (2 * SOURCE_VIEWS)].1).collect()
         })
         .collect()
+}
+
+/// Frames the bounds sweep looks through (evenly spread over the capture).
+const BOUNDS_FRAMES: usize = 32;
+/// Pixels per frame the bounds sweep tries: a grid of this many columns (rows in
+/// proportion); flat patches are skipped.
+const BOUNDS_GRID: u32 = 32;
+/// Disparity samples of the bounds sweep.
+const BOUNDS_SAMPLES: usize = 192;
+/// The bounds sweep's least convincing score.
+const BOUNDS_MIN_NCC: f32 = 0.8;
+/// Its depths span this range, in units of the camera centres' spread.
+const BOUNDS_NEAR: f64 = 0.05;
+const BOUNDS_FAR: f64 = 8.0;
+
+/// Surface points found in the photographs alone, for a dataset with no depth, points or
+/// box: a plane sweep (in disparity, from [`BOUNDS_NEAR`] to [`BOUNDS_FAR`] times the
+/// spread of the camera centres, so it works in any units) through a grid of pixels of
+/// up to [`BOUNDS_FRAMES`] frames, each matched against its source views among the same
+/// frames, kept where the match is convincing and unique as in [`Stereo::depth`].
+#[derive(Debug, Clone)]
+pub struct PhotoPoints {
+    pub points: Vec<glam::DVec3>,
+    /// Frames swept.
+    pub frames: usize,
+}
+
+/// The frames the bounds sweep uses: up to [`BOUNDS_FRAMES`], evenly spread.
+pub fn bounds_frames(n: usize) -> Vec<usize> {
+    let k = n.min(BOUNDS_FRAMES);
+    (0..k).map(|i| i * n / k.max(1)).collect()
+}
+
+/// The bounds sweep over `images` (frame index and its decoded image, as chosen by
+/// [`bounds_frames`]) of a scene with `cameras`.
+pub fn points_from_photographs(
+    cameras: &[(Intrinsics, Pose)],
+    images: &[(usize, crate::image::Image8)],
+) -> PhotoPoints {
+    use rayon::prelude::*;
+    let centres: Vec<glam::DVec3> = images.iter().map(|(i, _)| cameras[*i].1.center()).collect();
+    let spread = geom::Aabb::from_points(&centres).diagonal();
+    let none = PhotoPoints { points: Vec::new(), frames: images.len() };
+    if images.len() < 3 || !(spread > 0.0 && spread.is_finite()) {
+        return none;
+    }
+    // A Stereo over the chosen frames alone: local indices 0..k.
+    let poses: Vec<Pose> = images.iter().map(|(i, _)| cameras[*i].1).collect();
+    let local: Vec<usize> = (0..images.len()).collect();
+    let st = Stereo {
+        grey: images.iter().map(|(_, img)| img.grey_levels()).collect(),
+        size: images.iter().map(|(_, img)| (img.width as i64, img.height as i64)).collect(),
+        cameras: images.iter().map(|(i, _)| cameras[*i]).collect(),
+        sources: source_views(&poses, &local),
+        normalization: Normalization::IDENTITY,
+        min_ncc: BOUNDS_MIN_NCC,
+        window: 0.0,
+        uniqueness: UNIQUENESS,
+    };
+    let (near, far) = (BOUNDS_NEAR * spread, BOUNDS_FAR * spread);
+    let points = local
+        .par_iter()
+        .flat_map_iter(|&f| {
+            let (k, pose) = st.cameras[f];
+            let step = (k.width / BOUNDS_GRID).max(1);
+            let mut pts = Vec::new();
+            for row in (step / 2..k.height).step_by(step as usize) {
+                for col in (step / 2..k.width).step_by(step as usize) {
+                    let ray = geom::pixel_center_ray(&k, &pose, col, row);
+                    let Some(t) = st.world_depth(f, [col, row], &ray, near, far) else { continue };
+                    let p = ray.at(t);
+                    if st.supported(f, [col, row], p) {
+                        pts.push(p);
+                    }
+                }
+            }
+            pts
+        })
+        .collect();
+    PhotoPoints { points, frames: images.len() }
+}
+
+/// Least NCC with which a frame other than the matched ones confirms a sweep's point.
+const SUPPORT_NCC: f32 = 0.7;
+
+impl Stereo {
+    /// True when a frame besides `f` and its source views sees point `p` look like pixel
+    /// `(col, row)` of `f` (NCC at least [`SUPPORT_NCC`]): a false match between three
+    /// views rarely holds in a fourth.
+    fn supported(&self, f: usize, [col, row]: [u32; 2], p: glam::DVec3) -> bool {
+        let Some(reference) = self.patch_at(f, col as i64, row as i64) else { return false };
+        (0..self.cameras.len()).filter(|j| *j != f && !self.sources[f].contains(j)).any(|j| {
+            let (intr, pose) = &self.cameras[j];
+            intr.project(pose.world_to_camera(p))
+                .and_then(|px| self.correlate(&reference, j, px.x, px.y))
+                .is_some_and(|c| c >= SUPPORT_NCC)
+        })
+    }
+
+    /// The distance along the world ray of pixel `(col, row)` of frame `f` (the ray's
+    /// parameter), swept evenly in disparity between `near` and `far`; `None` when not
+    /// convincing (score below `min_ncc`, best within four samples of an end of the range,
+    /// or a rival more than four samples away within `uniqueness` of it).
+    fn world_depth(&self, f: usize, [col, row]: [u32; 2], ray: &geom::Ray, near: f64, far: f64) -> Option<f64> {
+        let reference = self.patch_at(f, col as i64, row as i64)?;
+        let src = &self.sources[f];
+        if src.len() < 2 {
+            return None;
+        }
+        let (u0, u1) = (1.0 / near, 1.0 / far);
+        let at = |k: f64| 1.0 / (u0 + (u1 - u0) * k / (BOUNDS_SAMPLES - 1) as f64);
+        let mut scores = [f32::NEG_INFINITY; BOUNDS_SAMPLES];
+        let mut ncc = Vec::with_capacity(src.len());
+        for (k, score) in scores.iter_mut().enumerate() {
+            let p = ray.at(at(k as f64));
+            ncc.clear();
+            for &j in src {
+                let (intr, pose) = &self.cameras[j];
+                let Some(px) = intr.project(pose.world_to_camera(p)) else { continue };
+                if let Some(c) = self.correlate(&reference, j, px.x, px.y) {
+                    ncc.push(c);
+                }
+            }
+            if ncc.len() >= 2 {
+                ncc.sort_by(|a, b| b.total_cmp(a));
+                *score = 0.5 * (ncc[0] + ncc[1]);
+            }
+        }
+        let (best, &s_best) = scores.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
+        // A best score at an end of the range is no peak: the surface may lie beyond it.
+        if !(s_best >= self.min_ncc) || best < 4 || best + 4 >= BOUNDS_SAMPLES {
+            return None;
+        }
+        let rival = scores.iter().enumerate().any(|(k, &s)| k.abs_diff(best) > 4 && s > s_best - self.uniqueness);
+        if rival {
+            return None;
+        }
+        let offset = match (best.checked_sub(1).map(|k| scores[k]), scores.get(best + 1)) {
+            (Some(a), Some(&c)) if a.is_finite() && c.is_finite() && a - 2.0 * s_best + c < 0.0 => {
+                (0.5 * (a - c) / (a - 2.0 * s_best + c)).clamp(-0.5, 0.5) as f64
+            }
+            _ => 0.0,
+        };
+        Some(at(best as f64 + offset))
+    }
 }
