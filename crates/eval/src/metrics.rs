@@ -83,6 +83,10 @@ pub struct StructurePart {
     pub offset: f64,
     /// Predicted points compared.
     pub points: usize,
+    /// Share of this part's ground-truth points farther than the threshold from the
+    /// prediction: holes in it.
+    #[serde(default)]
+    pub holes: f64,
 }
 
 /// The result of an evaluation. Distances are in [`Metrics::unit`]; precision, recall and
@@ -136,6 +140,10 @@ pub struct Metrics {
     /// 3 cm proud hides in the mean of all the walls.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub structure_parts: Vec<StructurePart>,
+    /// Share of the structure's ground-truth points (walls, floor, ceiling) farther than
+    /// the threshold from the prediction: the holes in it (labelled ground truth only).
+    #[serde(default)]
+    pub structure_holes: Option<f64>,
     /// Number of points compared.
     pub points_pred: usize,
     pub points_gt: usize,
@@ -202,9 +210,13 @@ impl std::fmt::Display for Metrics {
             if let Some(o) = self.structure_offset {
                 dist(&mut rows, "walls/floor/ceiling offset", o);
             }
+            if let Some(h) = self.structure_holes {
+                pct(&mut rows, format!("walls/floor/ceiling holes (> {t})"), h);
+            }
             for part in &self.structure_parts {
                 dist(&mut rows, &format!("{} RMS", part.part), part.rms);
                 dist(&mut rows, &format!("{} offset", part.part), part.offset);
+                pct(&mut rows, format!("{} holes", part.part), part.holes);
             }
         }
         if let Some(cap) = self.distance_cap {
@@ -367,6 +379,7 @@ pub(crate) fn compare(pred: &PointSet, gt: &PointSet, spec: &CompareSpec) -> Met
         structure_rms: None,
         structure_offset: None,
         structure_parts: Vec::new(),
+        structure_holes: None,
         points_pred: pred.points.len(),
         points_gt: gt.points.len(),
         points_objects_pred: None,
@@ -411,15 +424,37 @@ pub(crate) fn compare(pred: &PointSet, gt: &PointSet, spec: &CompareSpec) -> Met
         let (ss, so, n_s) = per_label.iter().fold((0.0, 0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
         m.structure_rms = (n_s > 0).then(|| (ss / n_s as f64).sqrt() * s);
         m.structure_offset = (n_s > 0).then(|| so / n_s as f64 * s);
+        // Per label: ground-truth points, and those farther than the threshold (holes).
+        let gt_far = (0..comp_nn.len())
+            .into_par_iter()
+            .filter_map(|j| {
+                let l = *labels.get(j).filter(|&&l| label::is_structure(l))?;
+                let mut acc = [(0usize, 0usize); label::OBJECT as usize];
+                acc[l as usize] = (1, !within(comp_nn[j].distance, spec.threshold, spec.inclusive) as usize);
+                Some(acc)
+            })
+            .reduce(
+                || [(0, 0); label::OBJECT as usize],
+                |mut a, b| {
+                    for (x, y) in a.iter_mut().zip(b) {
+                        *x = (x.0 + y.0, x.1 + y.1);
+                    }
+                    a
+                },
+            );
+        let (n_gt_s, far_s) = gt_far.iter().fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        m.structure_holes = (n_gt_s > 0).then(|| fraction(far_s, n_gt_s));
         m.structure_parts = per_label
             .iter()
+            .zip(gt_far)
             .zip([label::WALL, label::FLOOR, label::CEILING])
-            .filter(|(a, _)| a.2 > 0)
-            .map(|(a, l)| StructurePart {
+            .filter(|((a, _), _)| a.2 > 0)
+            .map(|((a, g), l)| StructurePart {
                 part: label::name(l).to_string(),
                 rms: (a.0 / a.2 as f64).sqrt() * s,
                 offset: a.1 / a.2 as f64 * s,
                 points: a.2,
+                holes: fraction(g.1, g.0),
             })
             .collect();
         let gt_obj = |i: usize| labels[i] == label::OBJECT;
@@ -550,6 +585,31 @@ mod tests {
         let m = compare(&pred, &gt, &spec(false));
         assert!(m.structure_offset.unwrap().abs() < 1e-6, "{:?}", m.structure_offset);
         assert!((m.structure_rms.unwrap() - 0.01).abs() < 1e-6, "{:?}", m.structure_rms);
+    }
+
+    /// Holes: the share of a part's ground truth that no predicted point comes within the
+    /// threshold of, per part and over the whole structure.
+    #[test]
+    fn holes_are_the_ground_truth_left_uncovered() {
+        // A wall (x = 0) and a floor (z = 0), 20 × 20 points each on a 1 cm grid; the
+        // prediction covers the wall's lower half (rows 0–9) and the whole floor.
+        let (mut pts, mut labels) = (Vec::new(), Vec::new());
+        for i in 0..20 {
+            for j in 0..20 {
+                let (u, v) = (i as f32 * 0.01, j as f32 * 0.01);
+                pts.push([0.0, u, 0.5 + v]);
+                labels.push(label::WALL);
+                pts.push([0.5 + u, v, 0.0]);
+                labels.push(label::FLOOR);
+            }
+        }
+        let gt = set(pts.clone(), Some(labels));
+        let pred: Vec<[f32; 3]> = pts.iter().copied().filter(|p| p[0] != 0.0 || p[2] < 0.5 + 0.095).collect();
+        // Threshold 5 mm: a wall point 1 cm above the covered half is already a hole.
+        let m = compare(&set(pred, None), &gt, &CompareSpec { threshold: 0.005, ..spec(false) });
+        let parts: Vec<(&str, f64)> = m.structure_parts.iter().map(|p| (p.part.as_str(), p.holes)).collect();
+        assert_eq!(parts, [("walls", 0.5), ("floor", 0.0)]);
+        assert!((m.structure_holes.unwrap() - 0.25).abs() < 1e-12, "{:?}", m.structure_holes);
     }
 
     #[test]

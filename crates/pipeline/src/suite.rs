@@ -43,6 +43,8 @@ pub struct SceneResult {
     pub fscore_2cm: Option<f64>,
     pub objects_fscore: Option<f64>,
     pub structure_rms: Option<f64>,
+    /// Share of the walls, floor and ceiling farther than 5 cm from the mesh.
+    pub structure_holes: Option<f64>,
     pub normal_consistency: Option<f64>,
     pub heldout_psnr: Option<f64>,
     pub seconds: f64,
@@ -55,6 +57,7 @@ pub struct Aggregate {
     pub fscore_2cm: Option<f64>,
     pub objects_fscore: Option<f64>,
     pub structure_rms: Option<f64>,
+    pub structure_holes: Option<f64>,
     pub normal_consistency: Option<f64>,
     pub heldout_psnr: Option<f64>,
     pub seconds: Option<f64>,
@@ -79,6 +82,7 @@ impl SceneResult {
             fscore_2cm: None,
             objects_fscore: None,
             structure_rms: None,
+            structure_holes: None,
             normal_consistency: None,
             heldout_psnr: None,
             seconds,
@@ -144,6 +148,7 @@ fn run_scene(scene: &SuiteScene, opts: &SuiteOptions) -> SceneResult {
         fscore_2cm: num(&ev, "fscore_2cm"),
         objects_fscore: num(&ev, "objects_fscore"),
         structure_rms: num(&ev, "structure_rms"),
+        structure_holes: num(&ev, "structure_holes"),
         normal_consistency: num(&ev, "normal_consistency"),
         heldout_psnr: num(&report.surface, "heldout_psnr"),
         seconds: t.elapsed().as_secs_f64(),
@@ -181,40 +186,39 @@ fn read_result(path: &Path) -> Option<SceneResult> {
 }
 
 impl SuiteReport {
-    /// Gathers the mean and the worst over the scenes. A failed scene counts as 0 in the
-    /// F-scores and the normal consistency (it gave no usable mesh) and is left out of the
-    /// other figures, which it has none of.
+    /// Gathers the mean and the worst over the scenes. A failed scene (no usable mesh)
+    /// counts as 0 in the F-scores and the normal consistency and as all holes, and is
+    /// left out of the other figures, which it has none of.
     pub fn new(scenes: Vec<SceneResult>) -> Self {
         type Get = fn(&SceneResult) -> Option<f64>;
-        // (figure, higher is better, failed counts as zero)
-        let keys: [(Get, bool, bool); 7] = [
-            (|r| r.fscore, true, true),
-            (|r| r.fscore_2cm, true, true),
-            (|r| r.objects_fscore, true, true),
-            (|r| r.structure_rms, false, false),
-            (|r| r.normal_consistency, true, true),
-            (|r| r.heldout_psnr, true, false),
-            (|r| Some(r.seconds), false, false),
+        // (figure, higher is better, what a failed scene counts as)
+        let keys: [(Get, bool, Option<f64>); 8] = [
+            (|r| r.fscore, true, Some(0.0)),
+            (|r| r.fscore_2cm, true, Some(0.0)),
+            (|r| r.objects_fscore, true, Some(0.0)),
+            (|r| r.structure_rms, false, None),
+            (|r| r.structure_holes, false, Some(1.0)),
+            (|r| r.normal_consistency, true, Some(0.0)),
+            (|r| r.heldout_psnr, true, None),
+            (|r| Some(r.seconds), false, None),
         ];
         let figures: Vec<(Option<f64>, Option<f64>)> = keys
             .iter()
-            .map(|&(get, higher, zero)| {
+            .map(|&(get, higher, failed)| {
                 let v: Vec<f64> = scenes
                     .iter()
-                    .filter_map(|r| if !r.ok() && zero { Some(0.0) } else { get(r) })
+                    .filter_map(|r| if r.ok() { get(r) } else { failed.or_else(|| get(r)) })
                     .filter(|v| v.is_finite())
                     .collect();
                 if v.is_empty() {
                     return (None, None);
                 }
                 let mean = v.iter().sum::<f64>() / v.len() as f64;
-                let worst = v.iter().copied().fold(if higher { f64::INFINITY } else { f64::NEG_INFINITY }, |a, b| {
-                    if higher {
-                        a.min(b)
-                    } else {
-                        a.max(b)
-                    }
-                });
+                let worst = if higher {
+                    v.iter().copied().fold(f64::INFINITY, f64::min)
+                } else {
+                    v.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+                };
                 (Some(mean), Some(worst))
             })
             .collect();
@@ -223,9 +227,10 @@ impl SuiteReport {
             fscore_2cm: f(&figures[1]),
             objects_fscore: f(&figures[2]),
             structure_rms: f(&figures[3]),
-            normal_consistency: f(&figures[4]),
-            heldout_psnr: f(&figures[5]),
-            seconds: f(&figures[6]),
+            structure_holes: f(&figures[4]),
+            normal_consistency: f(&figures[5]),
+            heldout_psnr: f(&figures[6]),
+            seconds: f(&figures[7]),
         };
         SuiteReport { mean: pick(|p| p.0), worst: pick(|p| p.1), scenes }
     }
@@ -243,11 +248,12 @@ fn cell(v: Option<f64>, scale: f64, digits: usize) -> String {
 fn row(f: &mut std::fmt::Formatter<'_>, name: &str, a: &Aggregate, status: &str) -> std::fmt::Result {
     writeln!(
         f,
-        "{name:<28} {:>6} {:>6} {:>6} {:>7} {:>6} {:>6} {:>6}  {status}",
+        "{name:<28} {:>6} {:>6} {:>6} {:>7} {:>6} {:>6} {:>6} {:>6}  {status}",
         cell(a.fscore, 1.0, 3),
         cell(a.fscore_2cm, 1.0, 3),
         cell(a.objects_fscore, 1.0, 3),
         cell(a.structure_rms, 100.0, 2),
+        cell(a.structure_holes, 100.0, 1),
         cell(a.normal_consistency, 1.0, 3),
         cell(a.heldout_psnr, 1.0, 2),
         cell(a.seconds, 1.0, 0),
@@ -267,6 +273,7 @@ impl std::fmt::Display for SuiteReport {
                 fscore_2cm: r.fscore_2cm,
                 objects_fscore: r.objects_fscore,
                 structure_rms: r.structure_rms,
+                structure_holes: r.structure_holes,
                 normal_consistency: r.normal_consistency,
                 heldout_psnr: r.heldout_psnr,
                 seconds: Some(r.seconds),
@@ -290,6 +297,7 @@ mod tests {
             fscore_2cm: f.map(|v| v / 2.0),
             objects_fscore: f,
             structure_rms: rms,
+            structure_holes: rms.map(|r| r * 2.0),
             normal_consistency: f,
             heldout_psnr: ok.then_some(25.0),
             seconds: 10.0,
@@ -307,6 +315,7 @@ mod tests {
         let close = |a: Option<f64>, b: f64| (a.unwrap() - b).abs() < 1e-12;
         assert!(close(r.mean.fscore, 1.4 / 3.0) && close(r.worst.fscore, 0.0));
         assert!(close(r.mean.structure_rms, 0.03) && close(r.worst.structure_rms, 0.04));
+        assert!(close(r.mean.structure_holes, (0.04 + 0.08 + 1.0) / 3.0) && close(r.worst.structure_holes, 1.0));
         assert!(close(r.mean.heldout_psnr, 25.0) && close(r.worst.seconds, 10.0));
         assert_eq!(r.failures().count(), 1);
         let json: serde_json::Value = serde_json::to_value(&r).unwrap();
