@@ -214,6 +214,21 @@ impl Scene {
         format!("{} frames of {w}×{h0}, {} held out, cameras {h:016x}", self.frames.len(), self.heldout.len())
     }
 
+    /// A short identity of the capture alone: the frame count and a hash of every frame's
+    /// pose, the same at any downscale and held-out split. A frozen prior stores it, so it
+    /// is refused for another capture.
+    pub fn capture_id(&self) -> String {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for f in &self.frames {
+            for v in f.pose.rotation.to_cols_array().into_iter().chain(f.pose.translation.to_array()) {
+                for b in v.to_bits().to_le_bytes() {
+                    h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+                }
+            }
+        }
+        format!("{} cameras {h:016x}", self.frames.len())
+    }
+
     /// `None` when a checkpoint's stored fingerprint (`None` for checkpoints older than
     /// fingerprints) matches this scene's [`Scene::fingerprint`], else both, in words, for
     /// the refusal to name.

@@ -149,7 +149,8 @@ impl Tensors {
     }
 
     /// Reads the safetensors format (the `safetensors` crate checks the header, the offsets
-    /// and the sizes); only F32 tensors are taken.
+    /// and the sizes); only F32 tensors are taken, and only finite values (a file of a run
+    /// that diverged is refused rather than trained on or resumed).
     pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Self, CheckpointError> {
         let bad = |msg: String| CheckpointError::Invalid { path: path.into(), msg };
         let st = SafeTensors::deserialize(bytes)
@@ -163,7 +164,14 @@ impl Tensors {
             if view.dtype() != Dtype::F32 {
                 return Err(bad(format!("tensor '{name}' has dtype {:?}, only F32 is supported", view.dtype())));
             }
-            let data = view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            let data: Vec<f32> =
+                view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            let bad_values = data.iter().filter(|v| !v.is_finite()).count();
+            if bad_values > 0 {
+                return Err(bad(format!(
+                    "tensor '{name}' holds {bad_values} values that are not finite (NaN or infinite): the run that wrote it diverged; train again, with a lower learning rate if it happens again"
+                )));
+            }
             out.tensors.insert(name.to_string(), Tensor { shape: view.shape().to_vec(), data });
         }
         Ok(out)
@@ -201,5 +209,18 @@ mod tests {
         let err = Tensors::from_bytes(&bytes[..bytes.len() - 4], &p).unwrap_err().to_string();
         assert!(err.contains("x.safetensors") && err.contains("truncated"), "{err}");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temporary file left");
+    }
+
+    /// A file of a run that diverged is refused, naming the tensor.
+    #[test]
+    fn non_finite_values_are_refused() {
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let mut t = Tensors::default();
+            t.insert("fine", vec![2], vec![1.0, 2.0]);
+            t.insert("grid", vec![3], vec![0.5, bad, bad]);
+            let p = Path::new("run/prior.safetensors");
+            let err = Tensors::from_bytes(&t.to_bytes().unwrap(), p).unwrap_err().to_string();
+            assert!(err.contains("prior.safetensors") && err.contains("'grid'") && err.contains("2 values"), "{err}");
+        }
     }
 }

@@ -269,7 +269,9 @@ pub(crate) fn finished_prior(
         }
     }
     let file = dir.join("prior.safetensors");
-    prior::Prior::load(&file).with_context(|| format!("loading {}", file.display()))
+    let p = prior::Prior::load(&file).with_context(|| format!("loading {}", file.display()))?;
+    p.check_scene(scene).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+    Ok(p)
 }
 
 /// Trains the surface into run folder `dir` unless its finished output (`metrics.json`)

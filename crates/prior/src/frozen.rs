@@ -28,6 +28,8 @@ pub struct Prior {
     pub step: f32,
     /// World ↔ normalised frame of the scene the prior was trained on.
     pub normalization: Normalization,
+    /// [`data::Scene::capture_id`] of that scene (`None` in files older than it).
+    pub capture: Option<String>,
     mlp_weights: Vec<f32>,
 }
 
@@ -45,7 +47,30 @@ const FORMAT: &str = "nerfprior-prior-1";
 impl Prior {
     pub fn new(field: RadianceField, step: f32, normalization: Normalization) -> Self {
         let mlp_weights = field.mlp.effective_weights();
-        Prior { field, step, normalization, mlp_weights }
+        Prior { field, step, normalization, capture: None, mlp_weights }
+    }
+
+    /// Refuses a prior trained on another capture, or in another normalised frame than
+    /// `scene`'s (its field would answer for the wrong places); the message says which.
+    pub fn check_scene(&self, scene: &data::Scene) -> Result<(), String> {
+        if let Some(c) = &self.capture {
+            let this = scene.capture_id();
+            if *c != this {
+                return Err(format!(
+                    "the prior was trained on another capture ({c}; this one: {this}): train a prior on this dataset"
+                ));
+            }
+        }
+        let (a, b) = (&self.normalization, &scene.normalization);
+        let same_scale = (a.scale - b.scale).abs() <= 1e-6 * b.scale;
+        let same_center = (a.center - b.center).length() * b.scale <= 1e-6;
+        if !(same_scale && same_center) {
+            return Err(format!(
+                "the prior lives in another normalised frame (scale {:.6}, centre {:?}) than this dataset's (scale {:.6}, centre {:?}): it was trained on other data, or with other bounds; train a prior on this dataset as it is loaded now",
+                a.scale, a.center, b.scale, b.center
+            ));
+        }
+        Ok(())
     }
 
     /// Writes the prior to one file, atomically.
@@ -58,6 +83,9 @@ impl Prior {
         t.metadata.insert("bbox".into(), json(&f.bbox));
         t.metadata.insert("step".into(), self.step.to_string());
         t.metadata.insert("normalization".into(), json(&self.normalization));
+        if let Some(c) = &self.capture {
+            t.metadata.insert("capture".into(), c.clone());
+        }
         t.save(path)
     }
 
@@ -79,7 +107,9 @@ impl Prior {
         }
         let mut field = RadianceField::new(config, bbox, 0);
         field.read_tensors(&t, path)?;
-        Ok(Prior::new(field, step, normalization))
+        let mut prior = Prior::new(field, step, normalization);
+        prior.capture = t.metadata.get("capture").cloned();
+        Ok(prior)
     }
 
     /// Densities σ at positions (n × 3), parallel.

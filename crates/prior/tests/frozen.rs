@@ -193,3 +193,28 @@ fn the_survey_tells_a_wall_from_a_haze_and_from_an_empty_box() {
     assert!(from_below.coverage > 0.2 && from_below.at_faces < 0.01, "{from_below}");
     assert!(from_above.coverage > 0.2 && from_above.at_faces > 0.99 && from_above.runs_to_faces(), "{from_above}");
 }
+
+/// A prior is refused for a capture it was not trained on, or in another normalised frame;
+/// its own scene, at another downscale or held-out split, is fine.
+#[test]
+fn a_prior_is_refused_for_another_capture() {
+    let mut cfg = synth::SynthConfig::room();
+    (cfg.views, cfg.width, cfg.height) = (6, 32, 24);
+    let scene = synth::generate(&cfg).to_scene();
+    let mut p = Prior::new(field_with_constant_density(1.0), 0.004, scene.normalization);
+    p.capture = Some(scene.capture_id());
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("prior.safetensors");
+    p.save(&path).unwrap();
+    let p = Prior::load(&path).unwrap();
+    assert_eq!(p.capture.as_deref(), Some(scene.capture_id().as_str()));
+    let mut same = scene.clone();
+    same.heldout = vec![1, 3];
+    assert!(p.check_scene(&same).is_ok());
+    let other = synth::generate(&synth::SynthConfig { seed: 9, ..cfg }).to_scene();
+    let err = p.check_scene(&other).unwrap_err();
+    assert!(err.contains("another capture") && err.contains("6 cameras"), "{err}");
+    let mut moved = scene.clone();
+    moved.normalization.scale *= 1.5;
+    assert!(p.check_scene(&moved).unwrap_err().contains("normalised frame"));
+}

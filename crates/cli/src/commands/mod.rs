@@ -159,10 +159,13 @@ pub fn check_heldout_size(scene: &data::Scene, downscale: u32) -> Result<()> {
     Ok(())
 }
 
-/// The frozen prior of a run folder (its prior.safetensors) or of the file itself.
-pub fn load_prior(path: &Path) -> Result<::prior::Prior> {
+/// The frozen prior of a run folder (its prior.safetensors) or of the file itself,
+/// refused when it was trained on another capture than `scene` ([`::prior::Prior::check_scene`]).
+pub fn load_prior(path: &Path, scene: &data::Scene) -> Result<::prior::Prior> {
     let file = if path.is_dir() { path.join("prior.safetensors") } else { path.to_path_buf() };
-    ::prior::Prior::load(&file).with_context(|| format!("loading {}", file.display()))
+    let p = ::prior::Prior::load(&file).with_context(|| format!("loading {}", file.display()))?;
+    p.check_scene(scene).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+    Ok(p)
 }
 
 /// A prior configuration file: the keys that differ from its `base` preset (`fallback`

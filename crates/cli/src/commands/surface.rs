@@ -1,7 +1,7 @@
 //! `nerfprior surface`: the SDF trained on its own, with or without a prior.
 
 use super::{read_surface_config, PresetArg, StageData, Training};
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::ValueEnum;
 use std::path::PathBuf;
 
@@ -64,10 +64,7 @@ pub fn run(args: SurfaceArgs) -> Result<()> {
         config.change("--batch", |c| c.batch_rays = b);
     }
     let prior = match &args.prior {
-        Some(d) => {
-            let p = d.join("prior.safetensors");
-            Some(prior::Prior::load(&p).with_context(|| format!("loading the prior {}", p.display()))?)
-        }
+        Some(d) => Some(super::load_prior(d, &scene)?),
         None => None,
     };
     let opts = surface::RunOptions {

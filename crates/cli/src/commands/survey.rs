@@ -35,7 +35,7 @@ pub fn run(args: SurveyArgs) -> Result<()> {
     let path = &args.data;
     let scene =
         data::load(path, &data::LoadOptions { decode: false, downscale: args.downscale, ..Default::default() })?;
-    let frozen = load_prior(&args.prior)?;
+    let frozen = load_prior(&args.prior, &scene)?;
     let s = prior::survey::survey(&frozen, &scene, args.rays, args.seed)
         .ok_or_else(|| anyhow::anyhow!("{}: no training views to survey", path.display()))?;
     if args.json {

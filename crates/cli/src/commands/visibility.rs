@@ -58,7 +58,7 @@ pub struct VisibilityArgs {
 pub fn run(args: VisibilityArgs) -> Result<()> {
     let path = &args.data;
     let scene = data::load(path, &data::LoadOptions::default())?;
-    let frozen = load_prior(&args.prior)?;
+    let frozen = load_prior(&args.prior, &scene)?;
     let check = surface::multiview::Check { delta: args.delta, samples: args.samples, t0: args.t0 };
     let spread = args.sources.into();
     let r = surface::multiview::evaluate_visibility(&scene, &frozen, &check, args.k, spread, args.points, args.seed)

@@ -58,7 +58,10 @@ impl Trainer<'_> {
 
     /// The frozen prior.
     pub fn prior(&self) -> Prior {
-        Prior::new(self.field.clone(), self.march_step, self.sampler.scene().normalization)
+        let scene = self.sampler.scene();
+        let mut p = Prior::new(self.field.clone(), self.march_step, scene.normalization);
+        p.capture = Some(scene.capture_id());
+        p
     }
 
     /// Writes the full training state atomically.
