@@ -66,7 +66,8 @@ pub struct RunOptions<C> {
     pub quiet: bool,
 }
 
-/// Creates the run folder, resumes, writes `config.toml`, trains to the last step with
+/// Refuses to start over on a folder holding a checkpoint unless resuming (the earlier
+/// run would be lost), creates the run folder, resumes, writes `config.toml`, trains to the last step with
 /// its log, checkpoints and progress, and writes the last checkpoint. The trainer was
 /// built (and so its configuration and scene checked) before this, so a refused run
 /// leaves the folder as it was.
@@ -77,9 +78,13 @@ pub fn train<T: Trainable, C: Serialize + DeserializeOwned + Clone>(
     total: usize,
     o: &RunOptions<C>,
 ) -> Result<(), T::Error> {
+    let ckpt = o.out.join("checkpoint.safetensors");
+    if !o.resume && ckpt.is_file() {
+        let why = "holds the checkpoint of an earlier run, which starting over would overwrite: add --resume to continue it, or remove it (or choose another --out) to start over";
+        return Err(T::io_error(&ckpt, std::io::Error::new(std::io::ErrorKind::AlreadyExists, why)));
+    }
     geom::create_dir_all(&o.out).map_err(|e| T::io_error(&o.out, e))?;
     geom::remove_stale_temporaries(&o.out);
-    let ckpt = o.out.join("checkpoint.safetensors");
     if o.resume && ckpt.is_file() {
         t.load_checkpoint(&ckpt)?;
         if !o.quiet {
@@ -214,8 +219,13 @@ mod tests {
             .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["step"].as_u64().unwrap())
             .collect();
         assert_eq!(steps, [3, 25, 50, 60]);
-        // Without resume a fresh run starts over.
+        // Without resume the earlier run's checkpoint is not overwritten: the run is refused.
         let mut c = Counter { step: 0, ledger: RunLedger::default(), fail_at: None };
+        let err = train(&mut c, "test", 5, &RunOptions { resume: false, ..o.clone() }).unwrap_err().to_string();
+        assert!(err.contains("checkpoint.safetensors") && err.contains("--resume"), "{err}");
+        assert_eq!(c.step, 0);
+        // Once it is removed, a fresh run starts over.
+        std::fs::remove_file(out.join("checkpoint.safetensors")).unwrap();
         train(&mut c, "test", 5, &RunOptions { resume: false, ..o }).unwrap();
         assert_eq!(std::fs::read_to_string(out.join("checkpoint.safetensors")).unwrap(), "5 50 100");
     }
