@@ -96,19 +96,7 @@ impl Stereo {
         let mut ncc = Vec::with_capacity(src.len());
         for (k, score) in scores.iter_mut().enumerate() {
             let t = NEAR + step * k as f32;
-            let p = self.normalization.to_world(o + d * t as f64);
-            ncc.clear();
-            for &j in src {
-                let (intr, pose) = &self.cameras[j];
-                let Some(px) = intr.project(pose.world_to_camera(p)) else { continue };
-                if let Some(c) = self.correlate(&reference, j, px.x, px.y) {
-                    ncc.push(c);
-                }
-            }
-            if ncc.len() >= 2 {
-                ncc.sort_by(|a, b| b.total_cmp(a));
-                *score = 0.5 * (ncc[0] + ncc[1]);
-            }
+            *score = self.score(&reference, src, self.normalization.to_world(o + d * t as f64), &mut ncc);
         }
         let (best, &s_best) = scores.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
         if !(s_best >= self.min_ncc) {
@@ -123,21 +111,26 @@ impl Stereo {
         if rival {
             return None;
         }
-        // Between the sweep's depths: the vertex of the parabola through the best score and
-        // its neighbours (without it the answers come in steps of 1/127 of the ray, and a
-        // surface pulled to them is terraced).
-        let offset = match (best.checked_sub(1).map(|k| scores[k]), scores.get(best + 1)) {
-            (Some(a), Some(&c)) if a.is_finite() && c.is_finite() => {
-                let curvature = a - 2.0 * s_best + c;
-                if curvature < 0.0 {
-                    (0.5 * (a - c) / curvature).clamp(-0.5, 0.5)
-                } else {
-                    0.0
-                }
+        Some(t_best + peak_offset(&scores, best) * step)
+    }
+
+    /// The score of point `p` for the reference patch: the mean of the best two NCCs with
+    /// the source views `src` it projects into (`ncc` is scratch space); −∞ when fewer
+    /// than two see it.
+    fn score(&self, reference: &[f32], src: &[usize], p: glam::DVec3, ncc: &mut Vec<f32>) -> f32 {
+        ncc.clear();
+        for &j in src {
+            let (intr, pose) = &self.cameras[j];
+            let Some(px) = intr.project(pose.world_to_camera(p)) else { continue };
+            if let Some(c) = self.correlate(reference, j, px.x, px.y) {
+                ncc.push(c);
             }
-            _ => 0.0,
-        };
-        Some(t_best + offset * step)
+        }
+        if ncc.len() < 2 {
+            return f32::NEG_INFINITY;
+        }
+        ncc.sort_by(|a, b| b.total_cmp(a));
+        0.5 * (ncc[0] + ncc[1])
     }
 
     /// The zero-mean, unit-norm grey patch of frame `f` centred on pixel (x, y); `None`
@@ -186,6 +179,25 @@ impl Stereo {
         let n = reference.len() as f32;
         let var = sum2 - sum * sum / n;
         (var > FLAT * FLAT).then(|| dot / var.sqrt())
+    }
+}
+
+/// Where between the sweep's samples the peak at `best` lies, in samples (−½ to ½): the
+/// vertex of the parabola through the best score and its neighbours (without it the
+/// answers come in whole steps, and a surface pulled to them is terraced); 0 at an end or
+/// where the neighbours do not bend down.
+fn peak_offset(scores: &[f32], best: usize) -> f32 {
+    let s_best = scores[best];
+    match (best.checked_sub(1).map(|k| scores[k]), scores.get(best + 1)) {
+        (Some(a), Some(&c)) if a.is_finite() && c.is_finite() => {
+            let curvature = a - 2.0 * s_best + c;
+            if curvature < 0.0 {
+                (0.5 * (a - c) / curvature).clamp(-0.5, 0.5)
+            } else {
+                0.0
+            }
+        }
+        _ => 0.0,
     }
 }
 
@@ -337,19 +349,7 @@ impl Stereo {
         let mut scores = [f32::NEG_INFINITY; BOUNDS_SAMPLES];
         let mut ncc = Vec::with_capacity(src.len());
         for (k, score) in scores.iter_mut().enumerate() {
-            let p = ray.at(at(k as f64));
-            ncc.clear();
-            for &j in src {
-                let (intr, pose) = &self.cameras[j];
-                let Some(px) = intr.project(pose.world_to_camera(p)) else { continue };
-                if let Some(c) = self.correlate(&reference, j, px.x, px.y) {
-                    ncc.push(c);
-                }
-            }
-            if ncc.len() >= 2 {
-                ncc.sort_by(|a, b| b.total_cmp(a));
-                *score = 0.5 * (ncc[0] + ncc[1]);
-            }
+            *score = self.score(&reference, src, ray.at(at(k as f64)), &mut ncc);
         }
         let (best, &s_best) = scores.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
         // A best score at an end of the range is no peak: the surface may lie beyond it.
@@ -360,12 +360,6 @@ impl Stereo {
         if rival {
             return None;
         }
-        let offset = match (best.checked_sub(1).map(|k| scores[k]), scores.get(best + 1)) {
-            (Some(a), Some(&c)) if a.is_finite() && c.is_finite() && a - 2.0 * s_best + c < 0.0 => {
-                (0.5 * (a - c) / (a - 2.0 * s_best + c)).clamp(-0.5, 0.5) as f64
-            }
-            _ => 0.0,
-        };
-        Some(at(best as f64 + offset))
+        Some(at(best as f64 + peak_offset(&scores, best) as f64))
     }
 }

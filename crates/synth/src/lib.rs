@@ -292,6 +292,14 @@ pub fn depth_world_per_unit(depths: &[Vec<f32>]) -> f64 {
     [1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2, 1e-1, 1.0].into_iter().find(|s| max / s <= 65535.0).unwrap_or(1.0)
 }
 
+/// A depth map in 16-bit units of `wpu` world units (0 where nothing is hit).
+pub(crate) fn depth_units(depth: &[f32], wpu: f64) -> Vec<u16> {
+    depth
+        .iter()
+        .map(|&v| if v.is_finite() && v > 0.0 { ((v as f64 / wpu).round() as u32).clamp(1, 65535) as u16 } else { 0 })
+        .collect()
+}
+
 impl SynthScene {
     /// Face counts per label (index = label value).
     pub fn label_counts(&self) -> [usize; 4] {
@@ -349,16 +357,7 @@ impl SynthScene {
             .depths
             .iter()
             .map(|d| {
-                let data = d
-                    .iter()
-                    .map(|&v| {
-                        if v.is_finite() && v > 0.0 {
-                            ((v as f64 / wpu).round() as u32).clamp(1, 65535) as u16
-                        } else {
-                            0
-                        }
-                    })
-                    .collect();
+                let data = depth_units(d, wpu);
                 Some(DepthMap { width: w, height: h, data, world_per_unit: wpu, kind: DepthKind::Metric })
             })
             .collect();

@@ -216,18 +216,8 @@ pub fn write(member: &Member, scene: &SynthScene, dir: &Path) -> Result<MemberPa
     let wpu = depth_world_per_unit(&scene.depths);
     let (w, h) = (scene.intrinsics.width, scene.intrinsics.height);
     for (i, d) in scene.depths.iter().enumerate() {
-        let units: Vec<u16> =
-            d.iter()
-                .map(|&v| {
-                    if v.is_finite() && v > 0.0 {
-                        ((v as f64 / wpu).round() as u32).clamp(1, 65535) as u16
-                    } else {
-                        0
-                    }
-                })
-                .collect();
         let p = gt_depth.join(format!("{i:04}.png"));
-        geom::write_atomic(&p, &data::image::depth_to_png(w, h, &units)).map_err(io(&p))?;
+        geom::write_atomic(&p, &data::image::depth_to_png(w, h, &crate::depth_units(d, wpu))).map_err(io(&p))?;
     }
     let ds = rgb_only(scene);
     data::formats::idr_npz::write(&ds, &paths.monosdf)?;
