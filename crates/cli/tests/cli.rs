@@ -1031,10 +1031,27 @@ fn bench_suite_runs_every_scene_and_resumes() {
     // Resumed: the same figures, read from each scene's bench.json.
     let t = std::time::Instant::now();
     let again = json(&nerfprior(&args));
-    assert_eq!(again, first);
+    assert!(same_json(&again, &first), "{again} vs {first}");
     assert!(t.elapsed().as_secs_f64() < 0.5 * first_seconds, "the second call trained again");
     // The table names every scene and the aggregate rows.
     let text = nerfprior(&args[..args.len() - 1]);
     let table = String::from_utf8_lossy(&text.stdout);
     assert!(table.contains("01-point-loop") && table.contains("mean") && table.contains("worst"), "{table}");
+}
+
+/// Equal JSON, numbers to within a relative 1e-12 (a figure read back from a file may
+/// differ from the one computed in memory in its last bit).
+fn same_json(a: &serde_json::Value, b: &serde_json::Value) -> bool {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Number(x), Value::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            (x - y).abs() <= 1e-12 * x.abs().max(y.abs())
+        }
+        (Value::Array(x), Value::Array(y)) => x.len() == y.len() && x.iter().zip(y).all(|(x, y)| same_json(x, y)),
+        (Value::Object(x), Value::Object(y)) => {
+            x.len() == y.len() && x.iter().all(|(k, v)| y.get(k).is_some_and(|w| same_json(v, w)))
+        }
+        _ => a == b,
+    }
 }
