@@ -264,8 +264,8 @@ impl std::fmt::Display for SuiteReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(
             f,
-            "{:<28} {:>6} {:>6} {:>6} {:>7} {:>6} {:>6} {:>6}",
-            "scene", "F@5cm", "F@2cm", "objF", "RMS cm", "NC", "PSNR", "s"
+            "{:<28} {:>6} {:>6} {:>6} {:>7} {:>6} {:>6} {:>6} {:>6}",
+            "scene", "F@5cm", "F@2cm", "objF", "RMS/cm", "holes%", "NC", "PSNR", "s"
         )?;
         for r in &self.scenes {
             let a = Aggregate {
@@ -323,5 +323,9 @@ mod tests {
         assert_eq!(keys(&json["mean"]), keys(&json["worst"]));
         let text = r.to_string();
         assert!(text.contains("failed: prior: nothing learned") && text.contains("worst"), "{text}");
+        // Every row has as many columns as the header.
+        let lines: Vec<&str> = text.lines().collect();
+        let columns = |l: &str| l.split_whitespace().take_while(|w| !w.starts_with("failed")).count();
+        assert!(lines.iter().all(|l| columns(l) == columns(lines[0])), "{text}");
     }
 }
