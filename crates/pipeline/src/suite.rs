@@ -33,30 +33,25 @@ pub struct SuiteOptions {
     pub quiet: bool,
 }
 
-/// One scene's figures (F-scores as fractions, distances in the scene's units).
+/// One scene's result: its name, its status and its figures.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct SceneResult {
     pub name: String,
     /// "ok", or "failed: " and why.
     pub status: String,
+    #[serde(flatten)]
+    pub figures: Figures,
+}
+
+/// The figures of a scene, or their mean or worst over the suite (F-scores as fractions,
+/// distances in the scene's units, `None` where there is none).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+pub struct Figures {
     pub fscore: Option<f64>,
     pub fscore_2cm: Option<f64>,
     pub objects_fscore: Option<f64>,
     pub structure_rms: Option<f64>,
     /// Share of the walls, floor and ceiling farther than 5 cm from the mesh.
-    pub structure_holes: Option<f64>,
-    pub normal_consistency: Option<f64>,
-    pub heldout_psnr: Option<f64>,
-    pub seconds: f64,
-}
-
-/// The same figures over the suite.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
-pub struct Aggregate {
-    pub fscore: Option<f64>,
-    pub fscore_2cm: Option<f64>,
-    pub objects_fscore: Option<f64>,
-    pub structure_rms: Option<f64>,
     pub structure_holes: Option<f64>,
     pub normal_consistency: Option<f64>,
     pub heldout_psnr: Option<f64>,
@@ -67,25 +62,16 @@ pub struct Aggregate {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct SuiteReport {
     pub scenes: Vec<SceneResult>,
-    pub mean: Aggregate,
-    pub worst: Aggregate,
+    pub mean: Figures,
+    pub worst: Figures,
 }
 
 impl SceneResult {
     fn failed(name: &str, why: &anyhow::Error, seconds: f64) -> Self {
-        // The first line of the chain names the stage and the cause.
-        let why = format!("{why:#}");
         SceneResult {
             name: name.to_string(),
-            status: format!("failed: {why}"),
-            fscore: None,
-            fscore_2cm: None,
-            objects_fscore: None,
-            structure_rms: None,
-            structure_holes: None,
-            normal_consistency: None,
-            heldout_psnr: None,
-            seconds,
+            status: format!("failed: {why:#}"),
+            figures: Figures { seconds: Some(seconds), ..Figures::default() },
         }
     }
 
@@ -144,14 +130,16 @@ fn run_scene(scene: &SuiteScene, opts: &SuiteOptions) -> SceneResult {
     SceneResult {
         name: scene.name.clone(),
         status: "ok".into(),
-        fscore: num(&ev, "fscore"),
-        fscore_2cm: num(&ev, "fscore_2cm"),
-        objects_fscore: num(&ev, "objects_fscore"),
-        structure_rms: num(&ev, "structure_rms"),
-        structure_holes: num(&ev, "structure_holes"),
-        normal_consistency: num(&ev, "normal_consistency"),
-        heldout_psnr: num(&report.surface, "heldout_psnr"),
-        seconds: t.elapsed().as_secs_f64(),
+        figures: Figures {
+            fscore: num(&ev, "fscore"),
+            fscore_2cm: num(&ev, "fscore_2cm"),
+            objects_fscore: num(&ev, "objects_fscore"),
+            structure_rms: num(&ev, "structure_rms"),
+            structure_holes: num(&ev, "structure_holes"),
+            normal_consistency: num(&ev, "normal_consistency"),
+            heldout_psnr: num(&report.surface, "heldout_psnr"),
+            seconds: Some(t.elapsed().as_secs_f64()),
+        },
     }
 }
 
@@ -169,9 +157,10 @@ pub fn run(scenes: &[SuiteScene], opts: &SuiteOptions) -> Result<SuiteReport> {
         if !opts.quiet {
             eprintln!("suite: scene {} of {}: {} ({})", i + 1, scenes.len(), scene.name, scene.data.display());
         }
+        let t = std::time::Instant::now();
         let r = run_scene(scene, opts);
         if !opts.quiet {
-            eprintln!("suite: {}: {} in {:.0} s", scene.name, r.status, r.seconds);
+            eprintln!("suite: {}: {} in {:.0} s", scene.name, r.status, t.elapsed().as_secs_f64());
         }
         geom::create_dir_all(stored.parent().unwrap_or(Path::new(".")))
             .and_then(|_| geom::write_atomic(&stored, serde_json::to_string_pretty(&r)?.as_bytes()))
@@ -193,14 +182,14 @@ impl SuiteReport {
         type Get = fn(&SceneResult) -> Option<f64>;
         // (figure, higher is better, what a failed scene counts as)
         let keys: [(Get, bool, Option<f64>); 8] = [
-            (|r| r.fscore, true, Some(0.0)),
-            (|r| r.fscore_2cm, true, Some(0.0)),
-            (|r| r.objects_fscore, true, Some(0.0)),
-            (|r| r.structure_rms, false, None),
-            (|r| r.structure_holes, false, Some(1.0)),
-            (|r| r.normal_consistency, true, Some(0.0)),
-            (|r| r.heldout_psnr, true, None),
-            (|r| Some(r.seconds), false, None),
+            (|r| r.figures.fscore, true, Some(0.0)),
+            (|r| r.figures.fscore_2cm, true, Some(0.0)),
+            (|r| r.figures.objects_fscore, true, Some(0.0)),
+            (|r| r.figures.structure_rms, false, None),
+            (|r| r.figures.structure_holes, false, Some(1.0)),
+            (|r| r.figures.normal_consistency, true, Some(0.0)),
+            (|r| r.figures.heldout_psnr, true, None),
+            (|r| r.figures.seconds, false, None),
         ];
         let figures: Vec<(Option<f64>, Option<f64>)> = keys
             .iter()
@@ -222,7 +211,7 @@ impl SuiteReport {
                 (Some(mean), Some(worst))
             })
             .collect();
-        let pick = |f: fn(&(Option<f64>, Option<f64>)) -> Option<f64>| Aggregate {
+        let pick = |f: fn(&(Option<f64>, Option<f64>)) -> Option<f64>| Figures {
             fscore: f(&figures[0]),
             fscore_2cm: f(&figures[1]),
             objects_fscore: f(&figures[2]),
@@ -245,7 +234,7 @@ fn cell(v: Option<f64>, scale: f64, digits: usize) -> String {
     v.map_or_else(|| "—".to_string(), |x| format!("{:.*}", digits, x * scale))
 }
 
-fn row(f: &mut std::fmt::Formatter<'_>, name: &str, a: &Aggregate, status: &str) -> std::fmt::Result {
+fn row(f: &mut std::fmt::Formatter<'_>, name: &str, a: &Figures, status: &str) -> std::fmt::Result {
     writeln!(
         f,
         "{name:<28} {:>6} {:>6} {:>6} {:>7} {:>6} {:>6} {:>6} {:>6}  {status}",
@@ -268,17 +257,7 @@ impl std::fmt::Display for SuiteReport {
             "scene", "F@5cm", "F@2cm", "objF", "RMS/cm", "holes%", "NC", "PSNR", "s"
         )?;
         for r in &self.scenes {
-            let a = Aggregate {
-                fscore: r.fscore,
-                fscore_2cm: r.fscore_2cm,
-                objects_fscore: r.objects_fscore,
-                structure_rms: r.structure_rms,
-                structure_holes: r.structure_holes,
-                normal_consistency: r.normal_consistency,
-                heldout_psnr: r.heldout_psnr,
-                seconds: Some(r.seconds),
-            };
-            row(f, &r.name, &a, if r.ok() { "" } else { &r.status })?;
+            row(f, &r.name, &r.figures, if r.ok() { "" } else { &r.status })?;
         }
         row(f, "mean", &self.mean, "")?;
         row(f, "worst", &self.worst, "")
@@ -293,14 +272,16 @@ mod tests {
         SceneResult {
             name: name.into(),
             status: if ok { "ok".into() } else { "failed: prior: nothing learned".into() },
-            fscore: f,
-            fscore_2cm: f.map(|v| v / 2.0),
-            objects_fscore: f,
-            structure_rms: rms,
-            structure_holes: rms.map(|r| r * 2.0),
-            normal_consistency: f,
-            heldout_psnr: ok.then_some(25.0),
-            seconds: 10.0,
+            figures: Figures {
+                fscore: f,
+                fscore_2cm: f.map(|v| v / 2.0),
+                objects_fscore: f,
+                structure_rms: rms,
+                structure_holes: rms.map(|r| r * 2.0),
+                normal_consistency: f,
+                heldout_psnr: ok.then_some(25.0),
+                seconds: Some(10.0),
+            },
         }
     }
 
