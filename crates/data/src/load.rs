@@ -85,8 +85,8 @@ pub fn finish(scene: &mut Scene, opts: &LoadOptions) -> Result<()> {
         // The dataset's own normalisation maps the region of interest into the unit sphere.
         let n = scene.normalization;
         scene.bounds = n.box_to_world(&Aabb::new(DVec3::splat(-1.0), DVec3::splat(1.0)));
-        scene.kind = kind_from_cameras(scene, &scene.bounds);
-        scene.kind_source = "from where the cameras are".into();
+        scene.kind = kind_from_cameras(scene, &scene.bounds, FORWARD_ALIKE);
+        scene.kind_source = KIND_FROM_CAMERAS.into();
     }
     scene.heldout = if scene.frames.iter().any(|f| f.split == Split::Test) {
         (0..scene.frames.len()).filter(|&i| scene.frames[i].split == Split::Test).collect()
@@ -392,14 +392,21 @@ pub fn axes_convergence(frames: &[Frame]) -> Option<(DVec3, bool)> {
     Some((c, in_front * 10 >= frames.len() * 9))
 }
 
-/// Indoor when most cameras are inside the bounds, or when they all look roughly the same
-/// way (a forward-facing stretch of a room scan, as a short RGB-D sequence is): an object
-/// capture looks at its subject from directions spread over a wide arc.
-fn kind_from_cameras(scene: &Scene, bounds: &Aabb) -> SceneKind {
+/// Cameras whose mean viewing direction is longer than this all look roughly the same way.
+const FORWARD_ALIKE: f64 = 0.9;
+/// The same for cameras whose surfaces were found in the photographs: a stretch of a room
+/// seen from one side, however much each camera pans.
+const FORWARD_ALIKE_PANNING: f64 = 0.7;
+
+/// Indoor when most cameras are inside the bounds, or when their mean viewing direction is
+/// longer than `forward_alike` (a forward-facing stretch of a room scan, as a short RGB-D
+/// sequence is): an object capture looks at its subject from directions spread over a
+/// wide arc.
+fn kind_from_cameras(scene: &Scene, bounds: &Aabb, forward_alike: f64) -> SceneKind {
     let n = scene.frames.len();
     let inside = scene.frames.iter().filter(|f| bounds.contains(f.pose.center())).count();
     let mean_forward = scene.frames.iter().map(|f| f.pose.forward()).sum::<DVec3>() / n.max(1) as f64;
-    if inside * 2 > n || mean_forward.length() > 0.9 {
+    if inside * 2 > n || mean_forward.length() > forward_alike {
         SceneKind::Indoor
     } else {
         SceneKind::Object
@@ -415,7 +422,7 @@ fn estimate_bounds(scene: &mut Scene, factor: u32, warn_empty: bool) -> Result<(
     if warn_empty {
         warn_empty_depth(scene, &empty);
     }
-    let mut kind_from_photos = None;
+    let mut photo_kind = None;
     let (mut bounds, how) = if dp.len() >= 100 {
         // Quantiles drop sensor outliers; the 2 % pad gives back the rarely seen extremes
         // (a ceiling seen in few views).
@@ -425,8 +432,8 @@ fn estimate_bounds(scene: &mut Scene, factor: u32, warn_empty: bool) -> Result<(
         (b, "the dataset's declared box (instant-ngp aabb_scale)".to_string())
     } else if scene.points.len() >= 20 {
         (quantile_box(&scene.points, 0.01, 0.99), "sparse points (1–99 %)".to_string())
-    } else if let Some((b, how, kind)) = photo_bounds(scene, factor)? {
-        kind_from_photos = kind;
+    } else if let Some((b, how, kind)) = photo_bounds(scene, &centers, factor)? {
+        photo_kind = Some(kind);
         (b, how)
     } else {
         match axes_convergence(&scene.frames) {
@@ -455,11 +462,13 @@ fn estimate_bounds(scene: &mut Scene, factor: u32, warn_empty: bool) -> Result<(
     if bounds.is_empty() || !bounds.diagonal().is_finite() || bounds.diagonal() <= 0.0 {
         return Err(DataError::invalid(&scene.source, "cannot derive scene bounds (degenerate cameras and no depth)"));
     }
-    scene.kind_source = match kind_from_photos {
-        Some(_) => "from the photographs: the surfaces they show surround the cameras or lie to one side".into(),
-        None => "from where the cameras are".into(),
+    scene.kind_source = match photo_kind {
+        Some(SceneKind::Indoor) => {
+            "from the photographs: the surfaces they show surround the cameras or lie to one side".into()
+        }
+        _ => KIND_FROM_CAMERAS.into(),
     };
-    let kind = kind_from_photos.unwrap_or_else(|| kind_from_cameras(scene, &bounds));
+    let kind = photo_kind.unwrap_or_else(|| kind_from_cameras(scene, &bounds, FORWARD_ALIKE));
     if kind == SceneKind::Indoor {
         for c in &centers {
             bounds = bounds.grow(*c);
@@ -478,8 +487,9 @@ const MIN_PHOTO_POINTS: usize = 200;
 /// look) or when their axes do not converge on something in front of them; an object
 /// capture keeps the box of the convergence, which the sweep's points on the background
 /// would only widen. A box that holds most cameras, or cameras that look roughly one way
-/// ([`FORWARD_ALIKE`]), make the scene indoor. `None` when the sweep finds too few points.
-fn photo_bounds(scene: &Scene, factor: u32) -> Result<Option<(Aabb, String, Option<SceneKind>)>> {
+/// ([`FORWARD_ALIKE_PANNING`]), make the scene indoor. `None` when the sweep finds too few
+/// points. `centers`: the camera centres.
+fn photo_bounds(scene: &Scene, centers: &[DVec3], factor: u32) -> Result<Option<(Aabb, String, SceneKind)>> {
     let chosen = crate::stereo::bounds_frames(scene.frames.len());
     let images: Vec<Result<(usize, crate::image::Image8)>> = chosen
         .par_iter()
@@ -496,7 +506,6 @@ fn photo_bounds(scene: &Scene, factor: u32) -> Result<Option<(Aabb, String, Opti
     }
     // False matches that survive the sweep's checks lie far beyond the rest: drop points
     // farther from every camera than FAR_POINT times the median such distance.
-    let centers = scene.camera_centers();
     let nearest: Vec<f64> = found
         .points
         .iter()
@@ -508,12 +517,8 @@ fn photo_bounds(scene: &Scene, factor: u32) -> Result<Option<(Aabb, String, Opti
     let kept: Vec<DVec3> = found.points.iter().zip(&nearest).filter(|(_, &d)| d <= limit).map(|(p, _)| *p).collect();
     let q = quantile_box(&kept, 0.01, 0.99);
     let b = Aabb::new(q.min - q.extent() * 0.05, q.max + q.extent() * 0.05);
-    let n = scene.frames.len();
-    let inside = scene.camera_centers().iter().filter(|c| b.contains(**c)).count();
-    let mean_forward = scene.frames.iter().map(|f| f.pose.forward()).sum::<DVec3>() / n as f64;
-    let indoor = inside * 2 > n || mean_forward.length() > FORWARD_ALIKE;
-    let converging = matches!(axes_convergence(&scene.frames), Some((_, true)));
-    if !indoor && converging {
+    let kind = kind_from_cameras(scene, &b, FORWARD_ALIKE_PANNING);
+    if kind == SceneKind::Object && matches!(axes_convergence(&scene.frames), Some((_, true))) {
         return Ok(None);
     }
     let how = format!(
@@ -522,12 +527,11 @@ fn photo_bounds(scene: &Scene, factor: u32) -> Result<Option<(Aabb, String, Opti
         found.points.len(),
         kept.len()
     );
-    Ok(Some((b, how, indoor.then_some(SceneKind::Indoor))))
+    Ok(Some((b, how, kind)))
 }
 
-/// Cameras whose mean viewing direction is longer than this look roughly one way: a
-/// stretch of a room seen from one side, however much each one pans.
-const FORWARD_ALIKE: f64 = 0.7;
+/// How the kind is decided when the photographs do not decide it.
+const KIND_FROM_CAMERAS: &str = "from where the cameras are";
 /// Sweep points farther from every camera than this many times the median distance are
 /// false matches.
 const FAR_POINT: f64 = 3.0;

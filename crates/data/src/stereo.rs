@@ -303,10 +303,11 @@ pub fn points_from_photographs(
             let mut pts = Vec::new();
             for row in (step / 2..k.height).step_by(step as usize) {
                 for col in (step / 2..k.width).step_by(step as usize) {
+                    let Some(reference) = st.patch_at(f, col as i64, row as i64) else { continue };
                     let ray = geom::pixel_center_ray(&k, &pose, col, row);
-                    let Some(t) = st.world_depth(f, [col, row], &ray, near, far) else { continue };
+                    let Some(t) = st.world_depth(f, &reference, &ray, near, far) else { continue };
                     let p = ray.at(t);
-                    if st.supported(f, [col, row], p) {
+                    if st.supported(f, &reference, p) {
                         pts.push(p);
                     }
                 }
@@ -321,25 +322,23 @@ pub fn points_from_photographs(
 const SUPPORT_NCC: f32 = 0.7;
 
 impl Stereo {
-    /// True when a frame besides `f` and its source views sees point `p` look like pixel
-    /// `(col, row)` of `f` (NCC at least [`SUPPORT_NCC`]): a false match between three
+    /// True when a frame besides `f` and its source views sees point `p` look like the
+    /// `reference` patch of `f` (NCC at least [`SUPPORT_NCC`]): a false match between three
     /// views rarely holds in a fourth.
-    fn supported(&self, f: usize, [col, row]: [u32; 2], p: glam::DVec3) -> bool {
-        let Some(reference) = self.patch_at(f, col as i64, row as i64) else { return false };
+    fn supported(&self, f: usize, reference: &[f32], p: glam::DVec3) -> bool {
         (0..self.cameras.len()).filter(|j| *j != f && !self.sources[f].contains(j)).any(|j| {
             let (intr, pose) = &self.cameras[j];
             intr.project(pose.world_to_camera(p))
-                .and_then(|px| self.correlate(&reference, j, px.x, px.y))
+                .and_then(|px| self.correlate(reference, j, px.x, px.y))
                 .is_some_and(|c| c >= SUPPORT_NCC)
         })
     }
 
-    /// The distance along the world ray of pixel `(col, row)` of frame `f` (the ray's
-    /// parameter), swept evenly in disparity between `near` and `far`; `None` when not
+    /// The distance along the world ray of the pixel of frame `f` whose patch is `reference`
+    /// (the ray's parameter), swept evenly in disparity between `near` and `far`; `None` when not
     /// convincing (score below `min_ncc`, best within four samples of an end of the range,
     /// or a rival more than four samples away within `uniqueness` of it).
-    fn world_depth(&self, f: usize, [col, row]: [u32; 2], ray: &geom::Ray, near: f64, far: f64) -> Option<f64> {
-        let reference = self.patch_at(f, col as i64, row as i64)?;
+    fn world_depth(&self, f: usize, reference: &[f32], ray: &geom::Ray, near: f64, far: f64) -> Option<f64> {
         let src = &self.sources[f];
         if src.len() < 2 {
             return None;
@@ -349,7 +348,7 @@ impl Stereo {
         let mut scores = [f32::NEG_INFINITY; BOUNDS_SAMPLES];
         let mut ncc = Vec::with_capacity(src.len());
         for (k, score) in scores.iter_mut().enumerate() {
-            *score = self.score(&reference, src, ray.at(at(k as f64)), &mut ncc);
+            *score = self.score(reference, src, ray.at(at(k as f64)), &mut ncc);
         }
         let (best, &s_best) = scores.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
         // A best score at an end of the range is no peak: the surface may lie beyond it.

@@ -156,8 +156,6 @@ pub struct SynthScene {
     /// The poses as a capture records them: `poses` with the spec's pose error (the same
     /// as `poses` without one). The RGB-only export writes these.
     pub recorded_poses: Vec<Pose>,
-    /// The procedural room drawn, if it is one.
-    pub spec: Option<procedural::RoomSpec>,
     pub images: Vec<Image8>,
     /// z-depth in metres, row-major, 0 where the pixel-centre ray hits nothing.
     pub depths: Vec<Vec<f32>>,
@@ -243,9 +241,7 @@ pub fn generate_procedural(spec: &RoomSpec, meshes: &[ObjectMesh]) -> SynthScene
         seed: spec.seed,
         elevation_deg: object::ELEVATION_DEG,
     };
-    let mut scene = render_layout(&cfg, procedural::build(spec, meshes), None);
-    scene.spec = Some(spec.clone());
-    scene
+    render_layout(&cfg, procedural::build(spec, meshes), None)
 }
 
 fn render_layout(cfg: &SynthConfig, lay: Layout, object: Option<ObjectInfo>) -> SynthScene {
@@ -266,7 +262,6 @@ fn render_layout(cfg: &SynthConfig, lay: Layout, object: Option<ObjectInfo>) -> 
         fov_x_deg: lay.fov_x_deg,
         poses: lay.poses.clone(),
         recorded_poses: lay.recorded.clone().unwrap_or_else(|| lay.poses.clone()),
-        spec: None,
         images: Vec::with_capacity(renders.len()),
         depths: Vec::with_capacity(renders.len()),
         normals: Vec::with_capacity(renders.len()),

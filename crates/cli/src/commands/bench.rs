@@ -114,13 +114,15 @@ fn suite(args: SuiteArgs) -> Result<()> {
             member_folders(dir)?
         }
         None => {
-            anyhow::ensure!(args.scenes >= 1, "--scenes {}: a suite needs at least one member", args.scenes);
+            let sizes = synth::suite::Sizes { views: args.views, width: args.width, height: args.height };
+            let members = super::synth::suite_members(args.scenes, args.seed, sizes)?;
             let meshes = args.meshes.as_deref().map(super::synth::read_meshes).transpose()?.unwrap_or_default();
-            let sizes = super::synth::suite_sizes(args.views, args.width, args.height);
-            let members: Vec<_> =
-                synth::suite::members(args.scenes, args.seed).into_iter().map(|m| m.resized(sizes)).collect();
             super::synth::write_suite(&members, &meshes, &args.out.join("scenes"))?
         }
+    };
+    let (layout, data): (&str, fn(synth::suite::MemberPaths) -> PathBuf) = match args.layout {
+        SuiteLayout::Monosdf => ("monosdf", |p| p.monosdf),
+        SuiteLayout::Transforms => ("transforms", |p| p.transforms),
     };
     let scenes: Vec<pipeline::suite::SuiteScene> = dirs
         .iter()
@@ -128,18 +130,11 @@ fn suite(args: SuiteArgs) -> Result<()> {
             let p = synth::suite::MemberPaths::of(d);
             pipeline::suite::SuiteScene {
                 name: d.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
-                data: match args.layout {
-                    SuiteLayout::Monosdf => p.monosdf,
-                    SuiteLayout::Transforms => p.transforms,
-                },
-                gt: p.mesh_gt,
+                gt: p.mesh_gt.clone(),
+                data: data(p),
             }
         })
         .collect();
-    let layout = match args.layout {
-        SuiteLayout::Monosdf => "monosdf",
-        SuiteLayout::Transforms => "transforms",
-    };
     let opts = pipeline::suite::SuiteOptions {
         out: args.out.join(format!("runs-{layout}")),
         quality: args.quality.into(),

@@ -124,9 +124,11 @@ pub fn read_meshes(dir: &std::path::Path) -> Result<Vec<synth::ObjectMesh>> {
     files.iter().map(|f| Ok(synth::ObjectMesh::load(f, synth::UpAxis::Y, 0.5)?)).collect()
 }
 
-/// Sizes given on the command line, for every member of a suite.
-pub fn suite_sizes(views: Option<usize>, width: Option<u32>, height: Option<u32>) -> synth::suite::Sizes {
-    synth::suite::Sizes { views, width, height }
+/// The first `scenes` members of the suite of `seed`, with the sizes given on the command
+/// line (`sizes`) in place of their own.
+pub fn suite_members(scenes: usize, seed: u64, sizes: synth::suite::Sizes) -> Result<Vec<synth::suite::Member>> {
+    anyhow::ensure!(scenes >= 1, "--scenes {scenes}: a suite needs at least one member");
+    Ok(synth::suite::members(scenes, seed).into_iter().map(|m| m.resized(sizes)).collect())
 }
 
 /// Generates and writes the suite's members into `out`, each in its own folder; members
@@ -162,11 +164,9 @@ pub fn run(args: SynthArgs) -> Result<()> {
             args.mesh.is_none() && args.elevation.is_none(),
             "--mesh and --elevation are for the object scene; the suite takes --meshes"
         );
-        anyhow::ensure!(args.scenes >= 1, "--scenes {}: a suite needs at least one member", args.scenes);
+        let sizes = synth::suite::Sizes { views: args.views, width: args.width, height: args.height };
+        let members = suite_members(args.scenes, args.seed, sizes)?;
         let meshes = args.meshes.as_deref().map(read_meshes).transpose()?.unwrap_or_default();
-        let sizes = suite_sizes(args.views, args.width, args.height);
-        let members: Vec<_> =
-            synth::suite::members(args.scenes, args.seed).into_iter().map(|m| m.resized(sizes)).collect();
         for d in write_suite(&members, &meshes, &args.out)? {
             println!("{}", d.display());
         }
