@@ -109,6 +109,13 @@ impl std::fmt::Display for Inspection {
             k.cy,
             if self.shared_intrinsics { " (all frames)" } else { " (first frame; frames differ)" }
         )?;
+        if let Some(fe) = &k.fisheye {
+            writeln!(
+                f,
+                "fisheye        k1 {:.6}  k2 {:.6}  k3 {:.6}  k4 {:.6} (OpenCV fisheye)",
+                fe.k1, fe.k2, fe.k3, fe.k4
+            )?;
+        }
         let d = &k.distortion;
         if !d.is_none() {
             writeln!(

@@ -26,6 +26,14 @@ pub enum Format {
     Colmap,
     /// 7-Scenes style RGB-D frames (`frame-N.color.*`, `frame-N.depth.png`, `frame-N.pose.txt`).
     RgbdFrames,
+    /// ScanNet's exported layout: `color/`, `depth/`, `pose/`, `intrinsic/`.
+    Scannet,
+    /// Replica as NICE-SLAM ships it: `results/frameNNNNNN.jpg`, `results/depthNNNNNN.png`, `traj.txt`.
+    Replica,
+    /// Record3D's export: `metadata` (JSON) and `rgbd/N.jpg`.
+    Record3d,
+    /// Polycam's raw export: `keyframes/` with `images/`, `cameras/` (and their `corrected_` versions).
+    Polycam,
 }
 
 impl Format {
@@ -36,6 +44,10 @@ impl Format {
             Format::NeuralRgbd => "neural-rgbd",
             Format::Colmap => "colmap",
             Format::RgbdFrames => "rgbd-frames",
+            Format::Scannet => "scannet",
+            Format::Replica => "replica",
+            Format::Record3d => "record3d",
+            Format::Polycam => "polycam",
         }
     }
 }
@@ -189,7 +201,8 @@ impl Scene {
     /// camera, pose and split. A checkpoint stores it so a resume on other data or at
     /// another downscale is refused instead of training a mixture.
     pub fn fingerprint(&self) -> String {
-        // FNV-1a over the bits of every camera's numbers, pose and split.
+        // FNV-1a over the bits of every camera's numbers (the fisheye's where there is one),
+        // pose and split.
         let mut h: u64 = 0xcbf2_9ce4_8422_2325;
         let mut eat = |v: u64| {
             for b in v.to_le_bytes() {
@@ -201,6 +214,11 @@ impl Scene {
             let d = &k.distortion;
             for v in [k.fx, k.fy, k.cx, k.cy, d.k1, d.k2, d.p1, d.p2, d.k3] {
                 eat(v.to_bits());
+            }
+            if let Some(f) = &k.fisheye {
+                for v in [f.k1, f.k2, f.k3, f.k4] {
+                    eat(v.to_bits());
+                }
             }
             eat(((k.width as u64) << 32) | k.height as u64);
             for v in f.pose.rotation.to_cols_array().into_iter().chain(f.pose.translation.to_array()) {

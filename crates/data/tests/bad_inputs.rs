@@ -213,7 +213,7 @@ fn aabb_scale_absurd_for_the_cameras() {
 
 #[test]
 fn camera_models_the_loader_does_not_implement() {
-    for (model, whose) in [("OPENCV_FISHEYE", "the file"), ("EQUIRECTANGULAR", "the file"), ("FOV", "frame 2")] {
+    for (model, whose) in [("FISHEYE624", "the file"), ("EQUIRECTANGULAR", "the file"), ("FOV", "frame 2")] {
         let d = valid_dataset();
         edit_json(d.path(), |v| {
             if whose == "the file" {

@@ -1,4 +1,4 @@
-//! Pinhole intrinsics with OpenCV radial-tangential distortion.
+//! Pinhole intrinsics with OpenCV radial-tangential distortion, or OpenCV's fisheye model.
 //!
 //! Pixel coordinates follow the OpenCV convention: the centre of the top-left pixel is at
 //! (0.5, 0.5), x grows to the right and y grows downwards. Camera coordinates are OpenCV
@@ -87,6 +87,92 @@ impl Distortion {
     }
 }
 
+/// OpenCV's fisheye model (`cv::fisheye`; COLMAP's and nerfstudio's `OPENCV_FISHEYE`): an
+/// equidistant projection with a polynomial in the angle. A ray at angle θ from the optical
+/// axis lands θ_d = θ·(1 + k1 θ² + k2 θ⁴ + k3 θ⁶ + k4 θ⁸) focal lengths from the principal
+/// point, in the direction of its ideal (pinhole) image point. Like [`Distortion`] it maps
+/// ideal normalised coordinates (X/Z, Y/Z) to distorted ones, so only rays less than 90°
+/// from the axis have an image here: [`Intrinsics::check_plausible`] refuses a camera whose
+/// image reaches farther (a field of view of 180° or more).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Fisheye {
+    pub k1: f64,
+    pub k2: f64,
+    pub k3: f64,
+    pub k4: f64,
+}
+
+impl Fisheye {
+    /// True when every coefficient is a finite number.
+    pub fn is_finite(&self) -> bool {
+        [self.k1, self.k2, self.k3, self.k4].iter().all(|v| v.is_finite())
+    }
+
+    /// The distorted angle θ_d of a ray at angle `theta` from the optical axis.
+    pub fn theta_d(&self, theta: f64) -> f64 {
+        let t2 = theta * theta;
+        theta * (1.0 + t2 * (self.k1 + t2 * (self.k2 + t2 * (self.k3 + t2 * self.k4))))
+    }
+
+    /// dθ_d/dθ: positive wherever distinct angles land at distinct distances.
+    fn theta_d_slope(&self, theta: f64) -> f64 {
+        let t2 = theta * theta;
+        1.0 + t2 * (3.0 * self.k1 + t2 * (5.0 * self.k2 + t2 * (7.0 * self.k3 + t2 * 9.0 * self.k4)))
+    }
+
+    /// The angle whose distorted angle is `theta_d`, in [0, π/2); `None` when no angle below
+    /// 90° reaches it. Newton's method kept inside a bracket (bisection where a step would
+    /// leave it), so a profile that flattens does not throw it off.
+    pub fn theta(&self, theta_d: f64) -> Option<f64> {
+        if !(theta_d >= 0.0) {
+            return None;
+        }
+        let (mut lo, mut hi) = (0.0, std::f64::consts::FRAC_PI_2);
+        if self.theta_d(hi) < theta_d {
+            return None;
+        }
+        let mut t = theta_d.min(0.5 * hi);
+        for _ in 0..100 {
+            let f = self.theta_d(t) - theta_d;
+            if f.abs() < 1e-15 {
+                break;
+            }
+            if f < 0.0 {
+                lo = t;
+            } else {
+                hi = t;
+            }
+            let step = t - f / self.theta_d_slope(t);
+            t = if step > lo && step < hi { step } else { 0.5 * (lo + hi) };
+            if hi - lo < 1e-15 {
+                break;
+            }
+        }
+        (t < std::f64::consts::FRAC_PI_2).then_some(t)
+    }
+
+    /// Applies the model to ideal normalised image coordinates.
+    pub fn distort(&self, p: DVec2) -> DVec2 {
+        let r = p.length();
+        if r < 1e-15 {
+            return p;
+        }
+        p * (self.theta_d(r.atan()) / r)
+    }
+
+    /// Inverts [`Fisheye::distort`]; NaN where no ray less than 90° from the axis lands.
+    pub fn undistort(&self, pd: DVec2) -> DVec2 {
+        let rd = pd.length();
+        if rd < 1e-15 {
+            return pd;
+        }
+        match self.theta(rd) {
+            Some(t) => pd * (t.tan() / rd),
+            None => DVec2::NAN,
+        }
+    }
+}
+
 /// The most [`Intrinsics::check_plausible`] lets a distortion scale the distance from the
 /// principal point at the image border, either way. Strong wide-angle lenses in OpenCV's
 /// model stay within about 1.5 (a fisheye is another model).
@@ -103,12 +189,22 @@ pub struct Intrinsics {
     pub height: u32,
     #[serde(default)]
     pub distortion: Distortion,
+    /// OpenCV's fisheye model, for fisheye cameras: it then takes the place of the pinhole
+    /// projection and its `distortion`, which must be none ([`Intrinsics::validate`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fisheye: Option<Fisheye>,
 }
 
 impl Intrinsics {
     /// Intrinsics without distortion.
     pub fn pinhole(fx: f64, fy: f64, cx: f64, cy: f64, width: u32, height: u32) -> Self {
-        Intrinsics { fx, fy, cx, cy, width, height, distortion: Distortion::NONE }
+        Intrinsics { fx, fy, cx, cy, width, height, distortion: Distortion::NONE, fisheye: None }
+    }
+
+    /// True for an ideal pinhole camera: no distortion of either model, so the formats that
+    /// store only `fx fy cx cy` can hold it.
+    pub fn is_pinhole(&self) -> bool {
+        self.distortion.is_none() && self.fisheye.is_none()
     }
 
     /// Intrinsics from a horizontal field of view (radians), principal point at the centre,
@@ -135,7 +231,13 @@ impl Intrinsics {
         if !self.distortion.is_finite() {
             return Err("distortion coefficients are not finite".to_string());
         }
-        Ok(())
+        match self.fisheye {
+            Some(f) if !f.is_finite() => Err("fisheye coefficients are not finite".to_string()),
+            Some(_) if !self.distortion.is_none() => {
+                Err("a fisheye camera cannot also have radial-tangential distortion".to_string())
+            }
+            _ => Ok(()),
+        }
     }
 
     /// Checks what [`Intrinsics::validate`] cannot, what no real camera has: a principal
@@ -143,7 +245,9 @@ impl Intrinsics {
     /// the image border, every pixel must be reached by a ray (the undistortion converges),
     /// the distortion may scale the distance from the principal point by at most
     /// [`MAX_DISTORTION_SCALE`] either way, and the radial profile must not fold back
-    /// (two rays onto one pixel) anywhere out to the border. Returns the first problem.
+    /// (two rays onto one pixel) anywhere out to the border; for a fisheye, the same of its
+    /// angle profile, and every border pixel less than 90° from the optical axis. Returns the
+    /// first problem.
     pub fn check_plausible(&self) -> Result<(), String> {
         let (w, h) = (self.width as f64, self.height as f64);
         if !(0.0..=w).contains(&self.cx) || !(0.0..=h).contains(&self.cy) {
@@ -152,20 +256,17 @@ impl Intrinsics {
                 self.cx, self.cy, self.width, self.height
             ));
         }
+        if let Some(f) = &self.fisheye {
+            return self.check_plausible_fisheye(f);
+        }
         let d = &self.distortion;
         if d.is_none() {
             return Ok(());
         }
         let coeffs = format!("k1 {} k2 {} p1 {} p2 {} k3 {}", d.k1, d.k2, d.p1, d.p2, d.k3);
         let beyond = |what: String| Err(format!("the distortion ({coeffs}) is beyond what a lens does: {what}"));
-        // Border pixels: 16 steps along each side, corners included.
-        let steps = 16;
-        let border = (0..=steps).flat_map(|i| {
-            let t = i as f64 / steps as f64;
-            [(t * w, 0.0), (t * w, h), (0.0, t * h), (w, t * h)]
-        });
         let mut r_max: f64 = 0.0;
-        for (u, v) in border {
+        for (u, v) in self.border_pixels() {
             let pd = DVec2::new((u - self.cx) / self.fx, (v - self.cy) / self.fy);
             let p = d.undistort(pd);
             let back = d.distort(p);
@@ -198,6 +299,57 @@ impl Intrinsics {
         Ok(())
     }
 
+    /// Positions along the image border: 16 steps along each side, corners included.
+    fn border_pixels(&self) -> impl Iterator<Item = (f64, f64)> {
+        let (w, h) = (self.width as f64, self.height as f64);
+        let steps = 16;
+        (0..=steps).flat_map(move |i| {
+            let t = i as f64 / steps as f64;
+            [(t * w, 0.0), (t * w, h), (0.0, t * h), (w, t * h)]
+        })
+    }
+
+    /// [`Intrinsics::check_plausible`] for a fisheye: out to the farthest border pixel, the
+    /// angle of the rays must stay below 90°, the profile θ_d(θ) must rise (no two rays onto
+    /// one pixel), and its polynomial factor θ_d/θ must stay within [`MAX_DISTORTION_SCALE`]
+    /// either way.
+    fn check_plausible_fisheye(&self, f: &Fisheye) -> Result<(), String> {
+        let coeffs = format!("k1 {} k2 {} k3 {} k4 {}", f.k1, f.k2, f.k3, f.k4);
+        let rd_max = self
+            .border_pixels()
+            .map(|(u, v)| DVec2::new((u - self.cx) / self.fx, (v - self.cy) / self.fy).length())
+            .fold(0.0, f64::max);
+        let steps = 256;
+        for i in 1..=steps {
+            let theta = std::f64::consts::FRAC_PI_2 * i as f64 / steps as f64;
+            if f.theta_d_slope(theta) <= 0.0 {
+                return Err(format!(
+                    "the fisheye profile ({coeffs}) folds back at {:.1}° from the optical axis, within the image, \
+                     so two rays would reach one pixel",
+                    theta.to_degrees()
+                ));
+            }
+            let factor = f.theta_d(theta) / theta;
+            if !(1.0 / MAX_DISTORTION_SCALE..=MAX_DISTORTION_SCALE).contains(&factor) {
+                return Err(format!(
+                    "the fisheye distortion ({coeffs}) is beyond what a lens does: it scales the angle by \
+                     {factor:.3} at {:.1}° from the optical axis (a lens: between 1/{MAX_DISTORTION_SCALE} and \
+                     {MAX_DISTORTION_SCALE})",
+                    theta.to_degrees()
+                ));
+            }
+            if f.theta_d(theta) >= rd_max {
+                return Ok(());
+            }
+        }
+        Err(format!(
+            "the fisheye image ({coeffs}, {}×{} with fx {} fy {}) reaches 90° or more from the optical axis \
+             (a field of view of 180° or more), which rays through a pinhole image plane cannot represent; \
+             crop the images to a narrower field of view",
+            self.width, self.height, self.fx, self.fy
+        ))
+    }
+
     /// The same camera for an image binned by `factor` in each direction (e.g.
     /// `factor = 2` halves the resolution), as the loaders bin it: each new pixel is the
     /// mean of a `factor × factor` block counted from the top-left corner, and the pixels
@@ -218,6 +370,7 @@ impl Intrinsics {
             width: (self.width / factor).max(1),
             height: (self.height / factor).max(1),
             distortion: self.distortion,
+            fisheye: self.fisheye,
         }
     }
 
@@ -227,7 +380,11 @@ impl Intrinsics {
         if p_cam.z <= 1e-12 {
             return None;
         }
-        let n = self.distortion.distort(DVec2::new(p_cam.x / p_cam.z, p_cam.y / p_cam.z));
+        let ideal = DVec2::new(p_cam.x / p_cam.z, p_cam.y / p_cam.z);
+        let n = match &self.fisheye {
+            Some(f) => f.distort(ideal),
+            None => self.distortion.distort(ideal),
+        };
         Some(DVec2::new(self.fx * n.x + self.cx, self.fy * n.y + self.cy))
     }
 
@@ -239,7 +396,10 @@ impl Intrinsics {
     /// The ideal (undistorted) normalised coordinates of a pixel position.
     pub fn undistort_pixel(&self, pixel: DVec2) -> DVec2 {
         let pd = DVec2::new((pixel.x - self.cx) / self.fx, (pixel.y - self.cy) / self.fy);
-        self.distortion.undistort(pd)
+        match &self.fisheye {
+            Some(f) => f.undistort(pd),
+            None => self.distortion.undistort(pd),
+        }
     }
 
     /// Direction in camera coordinates (z = 1, not normalised) through a pixel position.
@@ -343,6 +503,71 @@ mod tests {
         let a = k.pixel_to_camera(DVec2::new(61.5, 46.5));
         let b = h.pixel_to_camera(DVec2::new(20.5, 15.5));
         assert!((a - b).length() < 1e-12, "{a} vs {b}");
+    }
+
+    /// A fisheye of about 150° across: a strong barrel profile, as wide-angle action cameras have.
+    fn fisheye() -> Intrinsics {
+        Intrinsics {
+            fisheye: Some(Fisheye { k1: -0.03, k2: 0.004, k3: -0.001, k4: 0.0002 }),
+            ..Intrinsics::pinhole(410.0, 412.0, 401.5, 299.0, 800, 600)
+        }
+    }
+
+    #[test]
+    fn fisheye_undistort_inverts_distort_and_follows_the_equidistant_law() {
+        let f = fisheye().fisheye.unwrap();
+        for &(x, y) in &[(0.0, 0.0), (0.3, -0.2), (-1.5, 0.4), (2.0, 2.5), (1e-9, 0.0)] {
+            let p = DVec2::new(x, y);
+            let back = f.undistort(f.distort(p));
+            assert!((back - p).length() < 1e-9 * p.length().max(1.0), "{p:?} -> {back:?}");
+        }
+        // Without coefficients, the distance from the principal point is the angle itself.
+        let plain = Fisheye::default();
+        let theta = 70f64.to_radians();
+        let d = plain.distort(DVec2::new(theta.tan(), 0.0));
+        assert!((d.x - theta).abs() < 1e-12, "{d}");
+        assert!(plain.undistort(DVec2::new(2.0, 0.0)).is_nan(), "2 rad is beyond 90°");
+    }
+
+    #[test]
+    fn fisheye_project_inverts_pixel_ray_and_downscales() {
+        let k = fisheye();
+        assert!(k.validate().is_ok() && k.check_plausible().is_ok(), "{:?}", k.check_plausible());
+        assert!(!k.is_pinhole());
+        for (col, row) in [(0, 0), (17, 401), (799, 599), (400, 300)] {
+            let d = k.pixel_center_to_camera(col, row);
+            let p = k.project(d * 3.0).unwrap();
+            assert!((p - DVec2::new(col as f64 + 0.5, row as f64 + 0.5)).length() < 1e-7, "{col} {row}: {p}");
+        }
+        // The corner of the image is about 73° from the axis: far wider than a pinhole's
+        // atan(500 / 410) = 51°.
+        let corner = k.pixel_to_camera(DVec2::new(0.0, 0.0));
+        let angle = corner.truncate().length().atan().to_degrees();
+        assert!((70.0..80.0).contains(&angle), "{angle}");
+        let h = k.downscaled(2);
+        assert_eq!(h.fisheye, k.fisheye);
+        let b = h.pixel_to_camera(DVec2::new(0.0, 0.0));
+        assert!((corner - b).length() < 1e-9);
+    }
+
+    #[test]
+    fn implausible_fisheyes_are_refused() {
+        let k = fisheye();
+        let mut both = k;
+        both.distortion.k1 = 0.1;
+        assert!(both.validate().unwrap_err().contains("cannot also have"));
+        // Half a diagonal of 500 px at fx 150: 3.3 rad from the axis, beyond 90°.
+        let wide = Intrinsics { fx: 150.0, fy: 150.0, ..k };
+        let e = wide.check_plausible().unwrap_err();
+        assert!(e.contains("180°") && e.contains("90°"), "{e}");
+        let folded = Intrinsics { fisheye: Some(Fisheye { k1: -0.6, ..Fisheye::default() }), ..k };
+        let e = folded.check_plausible().unwrap_err();
+        assert!(e.contains("folds back"), "{e}");
+        let absurd = Intrinsics { fisheye: Some(Fisheye { k1: 50.0, ..Fisheye::default() }), ..k };
+        let e = absurd.check_plausible().unwrap_err();
+        assert!(e.contains("beyond what a lens does"), "{e}");
+        let nan = Intrinsics { fisheye: Some(Fisheye { k4: f64::NAN, ..Fisheye::default() }), ..k };
+        assert!(nan.validate().unwrap_err().contains("not finite"));
     }
 
     #[test]

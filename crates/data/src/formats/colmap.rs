@@ -17,7 +17,7 @@ use super::writing::check_decoded;
 use super::{natural_key, parse_numbers};
 use crate::error::{self, DataError, Result};
 use crate::scene::{Format, Frame, Scene, Split};
-use geom::{Convention, Distortion, Intrinsics, Pose};
+use geom::{Convention, Distortion, Fisheye, Intrinsics, Pose};
 use glam::{DQuat, DVec3};
 use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
@@ -42,7 +42,7 @@ const CAMERA_MODELS: [(&str, usize); 12] = [
     ("RAD_TAN_THIN_PRISM_FISHEYE", 16),
 ];
 
-const SUPPORTED: &str = "SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV";
+const SUPPORTED: &str = "SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV, OPENCV_FISHEYE";
 
 /// Advice appended to errors about damaged binary files.
 const REEXPORT_HINT: &str = "; re-export the model (e.g. `colmap model_converter --output_type TXT`)";
@@ -156,7 +156,7 @@ pub fn read(path: &Path) -> Result<Scene> {
 
 /// Writes a decoded scene as a text COLMAP model in `dir/sparse/0` with its images as PNGs
 /// in `dir/images`. Frames with identical intrinsics share a camera; undistorted cameras are
-/// written as PINHOLE, distorted ones as OPENCV.
+/// written as PINHOLE, distorted ones as OPENCV, fisheyes as OPENCV_FISHEYE.
 pub fn write(scene: &Scene, dir: &Path) -> Result<()> {
     check_decoded(scene, dir, "COLMAP")?;
     let model = dir.join("sparse").join("0");
@@ -192,7 +192,22 @@ pub fn write(scene: &Scene, dir: &Path) -> Result<()> {
     );
     for (i, k) in cameras.iter().enumerate() {
         let d = k.distortion;
-        let line = if d.is_none() {
+        let line = if let Some(f) = k.fisheye {
+            format!(
+                "{} OPENCV_FISHEYE {} {} {} {} {} {} {} {} {} {}\n",
+                i + 1,
+                k.width,
+                k.height,
+                k.fx,
+                k.fy,
+                k.cx,
+                k.cy,
+                f.k1,
+                f.k2,
+                f.k3,
+                f.k4
+            )
+        } else if d.is_none() {
             format!("{} PINHOLE {} {} {} {} {} {}\n", i + 1, k.width, k.height, k.fx, k.fy, k.cx, k.cy)
         } else {
             format!(
@@ -384,8 +399,9 @@ fn camera_intrinsics(model: &str, p: &[f64], width: u32, height: u32) -> std::re
         return Err(format!("unknown camera model '{model}' (supported: {SUPPORTED})"));
     };
     let radial = |k1: f64, k2: f64| Distortion { k1, k2, ..Distortion::NONE };
+    let mut fisheye = None;
     let (fx, fy, cx, cy, distortion) = match model {
-        "SIMPLE_PINHOLE" | "PINHOLE" | "SIMPLE_RADIAL" | "RADIAL" | "OPENCV" if p.len() != count => {
+        "SIMPLE_PINHOLE" | "PINHOLE" | "SIMPLE_RADIAL" | "RADIAL" | "OPENCV" | "OPENCV_FISHEYE" if p.len() != count => {
             return Err(format!("camera model {model} takes {count} parameters, found {}", p.len()));
         }
         "SIMPLE_PINHOLE" => (p[0], p[0], p[1], p[2], Distortion::NONE),
@@ -394,6 +410,10 @@ fn camera_intrinsics(model: &str, p: &[f64], width: u32, height: u32) -> std::re
         "SIMPLE_RADIAL" => (p[0], p[0], p[1], p[2], radial(p[3], 0.0)),
         "RADIAL" => (p[0], p[0], p[1], p[2], radial(p[3], p[4])),
         "OPENCV" => (p[0], p[1], p[2], p[3], Distortion { k1: p[4], k2: p[5], p1: p[6], p2: p[7], k3: 0.0 }),
+        "OPENCV_FISHEYE" => {
+            fisheye = Some(Fisheye { k1: p[4], k2: p[5], k3: p[6], k4: p[7] });
+            (p[0], p[1], p[2], p[3], Distortion::NONE)
+        }
         other => {
             return Err(format!(
                 "camera model {other} is not supported (supported: {SUPPORTED}); undistort the images with \
@@ -401,7 +421,7 @@ fn camera_intrinsics(model: &str, p: &[f64], width: u32, height: u32) -> std::re
             ))
         }
     };
-    let k = Intrinsics { fx, fy, cx, cy, width, height, distortion };
+    let k = Intrinsics { fx, fy, cx, cy, width, height, distortion, fisheye };
     k.validate().map_err(|e| format!("bad intrinsics: {e}"))?;
     k.check_plausible()?;
     Ok(k)
@@ -893,6 +913,20 @@ mod tests {
     }
 
     #[test]
+    fn fisheye_cameras_round_trip() {
+        let tmp = tempfile::tempdir().unwrap();
+        let k = Intrinsics {
+            fisheye: Some(Fisheye { k1: -0.03, k2: 0.004, k3: -1e-3, k4: 0.0 }),
+            ..Intrinsics::pinhole(28.0, 29.0, 16.0, 12.0, W, H)
+        };
+        let scene = decoded_scene(Format::Colmap, &NAMES[..2], k, false);
+        write(&scene, tmp.path()).expect("write");
+        let cameras = std::fs::read_to_string(tmp.path().join("sparse/0/cameras.txt")).unwrap();
+        assert!(cameras.contains(" OPENCV_FISHEYE 32 24 28 29 16 12 -0.03 0.004 -0.001 0\n"), "{cameras}");
+        assert_same_cameras(&scene, &read(tmp.path()).expect("read"));
+    }
+
+    #[test]
     fn every_supported_camera_model_parses() {
         let tmp = tempfile::tempdir().unwrap();
         let p = |fx: f64, fy: f64, cx: f64, cy: f64, k1: f64, k2: f64, p1: f64, p2: f64| {
@@ -900,7 +934,11 @@ mod tests {
             k.distortion = Distortion { k1, k2, p1, p2, k3: 0.0 };
             k
         };
-        let cases: [(u32, Vec<f64>, Intrinsics); 5] = [
+        let fisheye = Intrinsics {
+            fisheye: Some(Fisheye { k1: -0.03, k2: 0.004, k3: -1e-3, k4: 2e-4 }),
+            ..Intrinsics::pinhole(506.0, 507.0, 325.0, 245.0, 640, 480)
+        };
+        let cases: [(u32, Vec<f64>, Intrinsics); 6] = [
             (0, vec![500.0, 320.0, 240.0], p(500.0, 500.0, 320.0, 240.0, 0.0, 0.0, 0.0, 0.0)),
             (1, vec![500.0, 510.0, 321.0, 241.0], p(500.0, 510.0, 321.0, 241.0, 0.0, 0.0, 0.0, 0.0)),
             (2, vec![502.0, 322.0, 242.0, -0.1], p(502.0, 502.0, 322.0, 242.0, -0.1, 0.0, 0.0, 0.0)),
@@ -910,15 +948,16 @@ mod tests {
                 vec![504.0, 505.0, 324.0, 244.0, -0.3, 0.06, 1e-3, -1e-3],
                 p(504.0, 505.0, 324.0, 244.0, -0.3, 0.06, 1e-3, -1e-3),
             ),
+            (5, vec![506.0, 507.0, 325.0, 245.0, -0.03, 0.004, -1e-3, 2e-4], fisheye),
         ];
         let cams: Vec<_> = cases.iter().map(|(m, params, _)| (m + 1, *m, 640, 480, params.clone())).collect();
         // COLMAP's identity rotation with translation t puts the camera centre at −t.
-        let images: Vec<_> = (0..5u32)
+        let images: Vec<_> = (0..6u32)
             .map(|i| (i + 1, [1.0, 0.0, 0.0, 0.0], [i as f64, 0.5, -2.0], i + 1, format!("im{i}.jpg")))
             .collect();
         write_bin(tmp.path(), &camera_bin(&cams), &images_bin(&images), None);
         let back = read(tmp.path()).expect("read");
-        assert_eq!(back.frames.len(), 5);
+        assert_eq!(back.frames.len(), 6);
         assert!(back.points.is_empty());
         assert!(back.warnings.iter().any(|w| w.contains("no points3D")), "{:?}", back.warnings);
         for (i, f) in back.frames.iter().enumerate() {
@@ -947,17 +986,9 @@ mod tests {
     fn unsupported_models_are_named() {
         let tmp = tempfile::tempdir().unwrap();
         let images = images_bin(&[(1, [1.0, 0.0, 0.0, 0.0], [0.0; 3], 1, "a.png".to_string())]);
-        write_bin(
-            tmp.path(),
-            &camera_bin(&[(1, 5, 640, 480, vec![500.0, 500.0, 320.0, 240.0, 0.1, 0.0, 0.0, 0.0])]),
-            &images,
-            None,
-        );
-        let err = read(tmp.path()).expect_err("fisheye").to_string();
-        assert!(
-            err.contains("cameras.bin") && err.contains("OPENCV_FISHEYE") && err.contains("not supported"),
-            "{err}"
-        );
+        write_bin(tmp.path(), &camera_bin(&[(1, 7, 640, 480, vec![500.0, 500.0, 320.0, 240.0, 0.9])]), &images, None);
+        let err = read(tmp.path()).expect_err("FOV model").to_string();
+        assert!(err.contains("cameras.bin") && err.contains("FOV") && err.contains("not supported"), "{err}");
 
         write_bin(tmp.path(), &camera_bin(&[(1, 99, 640, 480, vec![])]), &images, None);
         let err = read(tmp.path()).expect_err("unknown id").to_string();

@@ -1,10 +1,10 @@
 //! Decoded test scenes and comparisons shared by the format modules' tests.
 
-use crate::image::{load_depth, load_rgb, DepthMap, Image8};
+use crate::image::{depth_to_png, load_depth, load_rgb, DepthMap, Image8};
 use crate::scene::{Background, DepthKind, Format, Frame, Scene, Split};
 use geom::{Convention, Intrinsics, Pose};
 use glam::DVec3;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 pub const W: u32 = 32;
 pub const H: u32 = 24;
@@ -58,6 +58,7 @@ pub fn assert_same_cameras(orig: &Scene, read: &Scene) {
             assert!((x - y).abs() < 1e-9, "{}: intrinsics {ka:?} vs {kb:?}", a.name);
         }
         assert_eq!(ka.distortion, kb.distortion, "{}", a.name);
+        assert_eq!(ka.fisheye, kb.fisheye, "{}", a.name);
         assert!((a.pose.center() - b.pose.center()).length() < 1e-5, "{}: centre {:?} vs {:?}", a.name, a.pose, b.pose);
         assert!(
             (a.pose.rotation - b.pose.rotation).abs_diff_eq(glam::DMat3::ZERO, 1e-5),
@@ -95,4 +96,42 @@ pub fn assert_same_pixels(orig: &Scene, read: &Scene) {
             other => panic!("{}: depth presence differs: {other:?}", f.name),
         }
     }
+}
+
+/// Writes an image as JPEG or PNG, by the path's extension, creating its folder.
+pub fn write_image(path: &Path, img: &Image8) {
+    std::fs::create_dir_all(path.parent().expect("a file in a folder")).unwrap();
+    let bytes = if path.extension().is_some_and(|e| e == "jpg" || e == "jpeg") {
+        let mut out = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 95)
+            .encode(&img.data, img.width, img.height, image::ExtendedColorType::Rgb8)
+            .expect("encode JPEG");
+        out
+    } else {
+        img.to_png()
+    };
+    std::fs::write(path, bytes).unwrap();
+}
+
+/// Writes a depth map as a 16-bit PNG with `units_per_world` stored integers per world unit
+/// (1000 for millimetres), creating its folder.
+pub fn write_depth_png(path: &Path, d: &DepthMap, units_per_world: f64) {
+    std::fs::create_dir_all(path.parent().expect("a file in a folder")).unwrap();
+    let data: Vec<u16> = d
+        .data
+        .iter()
+        .map(|&v| {
+            if v == 0 {
+                0
+            } else {
+                (v as f64 * d.world_per_unit * units_per_world).round().clamp(1.0, 65534.0) as u16
+            }
+        })
+        .collect();
+    std::fs::write(path, depth_to_png(d.width, d.height, &data)).unwrap();
+}
+
+/// [`write_depth_png`] in millimetres.
+pub fn write_mm_depth(path: &Path, d: &DepthMap) {
+    write_depth_png(path, d, 1000.0);
 }

@@ -228,7 +228,7 @@ pub fn write(scene: &Scene, dir: &Path) -> Result<()> {
     if !scene.is_decoded() {
         return Err(DataError::invalid(dir, "the scene must be decoded before it is written"));
     }
-    if scene.frames.iter().any(|f| !f.intrinsics.distortion.is_none()) {
+    if scene.frames.iter().any(|f| !f.intrinsics.is_pinhole()) {
         return Err(DataError::invalid(dir, "cameras.npz cannot store lens distortion; undistort the images first"));
     }
     crate::error::create_dir(dir)?;

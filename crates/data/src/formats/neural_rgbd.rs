@@ -15,12 +15,14 @@
 //! ```
 
 use super::writing::{check_decoded, depths_in_mm, mat4_text, mm_png_depth, name_list, single_camera};
-use super::{check_intrinsics, list_dir, natural_key, parse_mat4_rows, parse_numbers, pose_from_c2w, IMAGE_EXTENSIONS};
+use super::{
+    check_intrinsics, list_images, parse_mat4_rows, parse_numbers, pose_from_c2w, read_numbers, warn_invalid_poses,
+};
 use crate::error::{self, DataError, Result};
 use crate::image::depth_to_png;
 use crate::scene::{Format, Frame, Scene, Split};
 use geom::{Convention, Intrinsics};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 const POSE_FILES: [&str; 2] = ["poses.txt", "trainval_poses.txt"];
 
@@ -37,17 +39,10 @@ pub fn read(path: &Path) -> Result<Scene> {
     let mut scene = Scene::empty(Format::NeuralRgbd, path.to_path_buf(), Convention::OpenGl);
 
     let images_dir = path.join("images");
-    let mut images: Vec<(String, PathBuf)> = list_dir(&images_dir)?
-        .into_iter()
-        .filter(|p| {
-            p.is_file() && p.extension().and_then(|e| e.to_str()).is_some_and(|e| IMAGE_EXTENSIONS.contains(&e))
-        })
-        .filter_map(|p| Some((p.file_stem()?.to_str()?.to_string(), p)))
-        .collect();
+    let images = list_images(&images_dir)?;
     if images.is_empty() {
         return Err(DataError::invalid(&images_dir, "holds no PNG or JPEG images"));
     }
-    images.sort_by_cached_key(|(stem, _)| natural_key(stem));
 
     let Some(poses_file) = POSE_FILES.iter().map(|f| path.join(f)).find(|p| p.is_file()) else {
         return Err(DataError::invalid(
@@ -133,14 +128,7 @@ pub fn read(path: &Path) -> Result<Scene> {
             format!("every pose is invalid (contains nan or inf), so no frame can be used; {} frames", images.len()),
         ));
     }
-    if !skipped.is_empty() {
-        scene.warnings.push(format!(
-            "{}: skipped {} frames whose pose is marked invalid (nan/inf): {}",
-            poses_file.display(),
-            skipped.len(),
-            name_list(&skipped)
-        ));
-    }
+    warn_invalid_poses(&mut scene, &poses_file, &skipped);
     if !without_depth.is_empty() {
         scene.warnings.push(format!(
             "{}: {} frames have no depth file: {}",
@@ -233,11 +221,7 @@ fn read_poses(path: &Path) -> Result<Vec<(usize, Vec<f64>)>> {
 }
 
 fn read_focal(path: &Path) -> Result<f64> {
-    let text = error::read_text(path)?;
-    let mut v = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        v.extend(parse_numbers(line, path, i + 1)?);
-    }
+    let v = read_numbers(path)?;
     match v.as_slice() {
         [f] if f.is_finite() && *f > 0.0 => Ok(*f),
         [f] => Err(DataError::invalid(path, format!("focal length {f} is not a positive number of pixels"))),

@@ -16,7 +16,7 @@
 //! ```
 
 use super::writing::{check_decoded, depths_in_mm, mat4_text, mm_png_depth, name_list, single_camera};
-use super::{natural_key, parse_mat4_rows, parse_numbers, pose_from_c2w};
+use super::{check_camera_matrix, natural_key, parse_mat4_rows, pose_from_c2w, read_numbers};
 use crate::error::{self, DataError, Result};
 use crate::image::depth_to_png;
 use crate::scene::{Format, Frame, Scene, Split};
@@ -222,40 +222,20 @@ fn find_intrinsics(path: &Path) -> Result<PathBuf> {
     ))
 }
 
-/// Reads K (3×3, row-major). Skew is not modelled: a non-zero one is dropped with a warning.
+/// Reads K (3×3, row-major).
 fn read_k(path: &Path, warnings: &mut Vec<String>) -> Result<[[f64; 3]; 3]> {
-    let text = error::read_text(path)?;
-    let mut v = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        v.extend(parse_numbers(line, path, i + 1)?);
-    }
+    let v = read_numbers(path)?;
     if v.len() != 9 {
         return Err(DataError::invalid(
             path,
             format!("expected the 9 numbers of a 3×3 camera matrix, found {}", v.len()),
         ));
     }
-    let k = [[v[0], v[1], v[2]], [v[3], v[4], v[5]], [v[6], v[7], v[8]]];
-    let lower = [k[1][0], k[2][0], k[2][1], k[2][2] - 1.0];
-    if lower.iter().any(|x| x.is_nan() || x.abs() > 1e-9) {
-        return Err(DataError::invalid(
-            path,
-            format!("not a camera matrix: expected [fx s cx; 0 fy cy; 0 0 1], found {k:?}"),
-        ));
-    }
-    if k[0][1] != 0.0 {
-        warnings.push(format!("{}: skew {} ignored; pixels are taken as rectangular", path.display(), k[0][1]));
-    }
-    Ok(k)
+    check_camera_matrix([[v[0], v[1], v[2]], [v[3], v[4], v[5]], [v[6], v[7], v[8]]], path, warnings)
 }
 
 fn read_pose(path: &Path, frame: &str) -> Result<geom::Pose> {
-    let text = error::read_text(path)?;
-    let mut v = Vec::with_capacity(16);
-    for (i, line) in text.lines().enumerate() {
-        v.extend(parse_numbers(line, path, i + 1)?);
-    }
-    let m = parse_mat4_rows(&v, path, "camera-to-world pose")?;
+    let m = parse_mat4_rows(&read_numbers(path)?, path, "camera-to-world pose")?;
     pose_from_c2w(m, Convention::OpenCv, path, frame)
 }
 

@@ -12,7 +12,12 @@ use std::path::{Path, PathBuf};
 /// A 16-bit millimetre depth PNG. In 7-Scenes 65535 also marks invalid pixels; the decoder
 /// (`image::load_depth`) treats it as invalid, like 0.
 pub(crate) fn mm_png_depth(path: PathBuf) -> DepthSource {
-    DepthSource { path, encoding: DepthEncoding::Png16 { world_per_unit: 0.001 }, kind: DepthKind::Metric }
+    png16_depth(path, 0.001)
+}
+
+/// A 16-bit PNG of metric z-depth, `world_per_unit` world units per stored integer.
+pub(crate) fn png16_depth(path: PathBuf, world_per_unit: f64) -> DepthSource {
+    DepthSource { path, encoding: DepthEncoding::Png16 { world_per_unit }, kind: DepthKind::Metric }
 }
 
 /// Up to ten names, then a count of the rest.
@@ -102,10 +107,14 @@ pub(crate) fn single_camera(scene: &Scene, dir: &Path, format: &str) -> Result<I
             ));
         }
     }
-    if !k.distortion.is_none() {
+    if !k.is_pinhole() {
+        let lens = match k.fisheye {
+            Some(f) => format!("a fisheye lens {f:?}"),
+            None => format!("{:?}", k.distortion),
+        };
         return Err(DataError::invalid(
             dir,
-            format!("cannot write {format}: it has no lens distortion, but the camera has {:?}", k.distortion),
+            format!("cannot write {format}: it has no lens distortion, but the camera has {lens}"),
         ));
     }
     Ok(k)
