@@ -6,7 +6,7 @@
 mod commands;
 
 use clap::{Parser, Subcommand};
-use commands::{ablate, bench, demo, eval, inspect, mesh, prior, reconstruct, report, surface, survey, synth};
+use commands::{ablate, bench, demo, eval, inspect, mesh, prepare, prior, reconstruct, report, surface, survey, synth};
 use commands::{tsdf, view, visibility};
 
 #[derive(Parser)]
@@ -24,6 +24,10 @@ struct Cli {
 enum Command {
     /// Detect a dataset's format and print its frames, cameras, bounds, normalisation, cues and warnings.
     Inspect(inspect::InspectArgs),
+    /// Pose a folder of photographs or a video with COLMAP (frames from video by ffmpeg,
+    /// the sharpest kept) and write a dataset the other commands read: DIR/images and
+    /// DIR/sparse/0 (COLMAP's layout). Running it again resumes an interrupted run.
+    Prepare(prepare::PrepareArgs),
     /// Generate a built-in synthetic scene with exact ground truth (images, depth, normals,
     /// masks, mesh), written as transforms.json and in the MonoSDF layout (DIR/monosdf).
     Synth(synth::SynthArgs),
@@ -77,6 +81,7 @@ enum Command {
 fn run(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Inspect(args) => inspect::run(args),
+        Command::Prepare(args) => prepare::run(args),
         Command::Synth(args) => synth::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Prior(args) => prior::run(args),

@@ -1,7 +1,7 @@
-//! Geometry core of nerfprior: cameras with OpenCV distortion, camera-to-world poses and
-//! their conventions, rays through pixel centres, axis-aligned boxes, the scene
-//! normalisation (world ↔ normalised frame), triangle meshes with PLY/OBJ I/O and a BVH
-//! ray caster.
+//! Geometry core of nerfprior: cameras with OpenCV distortion or OpenCV's fisheye model,
+//! camera-to-world poses and their conventions, rays through pixel centres, axis-aligned
+//! boxes, the scene normalisation (world ↔ normalised frame), triangle meshes with PLY/OBJ
+//! I/O and a BVH ray caster.
 //!
 //! Conventions used everywhere in the project:
 //! * poses are camera-to-world, OpenCV camera axes (+x right, +y down, +z forward);
@@ -18,8 +18,10 @@
 //! ```
 
 pub mod aabb;
+pub mod align;
 pub mod bvh;
 pub mod camera;
+pub mod glb;
 pub mod memory;
 pub mod mesh;
 pub mod normalize;
@@ -30,7 +32,7 @@ pub mod ray;
 
 pub use aabb::Aabb;
 pub use bvh::{Bvh, Hit};
-pub use camera::{Distortion, Intrinsics};
+pub use camera::{Distortion, Fisheye, Intrinsics};
 pub use memory::{memory_budget, MemoryBudget};
 pub use mesh::{label, TriMesh};
 pub use normalize::Normalization;
@@ -46,6 +48,31 @@ pub fn read_mesh(path: &std::path::Path) -> Result<TriMesh, MeshIoError> {
         Some("ply") => ply::read(path),
         Some("obj") => obj::read(path),
         _ => Err(MeshIoError::UnknownFormat { path: path.to_path_buf() }),
+    }
+}
+
+/// The mesh file extensions [`write_mesh`] writes.
+pub const MESH_EXTENSIONS: &str = ".ply, .obj or .glb";
+
+/// Writes a triangle mesh atomically, choosing the format by the file's extension (any
+/// case): `.ply` (binary, with normals, colours and labels), `.obj` (with colours) or
+/// `.glb` (binary glTF 2.0, with colours: what web viewers and 3D tools open).
+pub fn write_mesh(path: &std::path::Path, mesh: &TriMesh) -> Result<(), MeshIoError> {
+    check_mesh_extension(path)?;
+    match path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).as_deref() {
+        Some("obj") => obj::write(path, mesh),
+        Some("glb") => glb::write(path, mesh),
+        _ => ply::write(path, mesh),
+    }
+}
+
+/// Refuses an output path whose extension [`write_mesh`] does not write, before any work.
+pub fn check_mesh_extension(path: &std::path::Path) -> Result<(), MeshIoError> {
+    match path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).as_deref() {
+        Some("ply" | "obj" | "glb") => Ok(()),
+        _ => {
+            Err(MeshIoError::invalid(path, format!("unknown mesh format: the file name must end in {MESH_EXTENSIONS}")))
+        }
     }
 }
 

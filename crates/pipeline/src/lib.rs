@@ -10,6 +10,7 @@
 
 pub mod ablate;
 pub mod checks;
+pub mod prepare;
 pub mod suite;
 pub mod tsdf;
 

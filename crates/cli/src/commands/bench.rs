@@ -28,6 +28,18 @@ enum BenchWhat {
     /// from its photographs alone and score it (neural-rgbd protocol); per scene, mean and
     /// worst.
     Suite(SuiteArgs),
+    /// How well a dataset's camera poses (e.g. from `prepare`) match a reference's, after
+    /// the best similarity transform: camera-centre error as a share of the reference
+    /// cameras' spread, and orientation error; frames matched by image file name.
+    Poses {
+        /// The dataset whose poses are measured.
+        data: PathBuf,
+        /// The dataset with the reference poses.
+        reference: PathBuf,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// Which of a member's two layouts the pipeline trains on.
@@ -164,6 +176,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let (threads, json, scale) = match args.what {
         BenchWhat::Engine { threads, json, scale } => (threads, json, scale),
         BenchWhat::Suite(s) => return suite(s),
+        BenchWhat::Poses { data, reference, json } => return poses(&data, &reference, json),
     };
     if let Some(t) = threads {
         anyhow::ensure!(
@@ -193,6 +206,28 @@ pub fn run(args: BenchArgs) -> Result<()> {
     }
     if json {
         println!("{}", serde_json::to_string_pretty(&engine::bench::BenchReport { results })?);
+    }
+    Ok(())
+}
+
+fn poses(data: &std::path::Path, reference: &std::path::Path, json: bool) -> Result<()> {
+    let opts = data::LoadOptions { decode: false, ..Default::default() };
+    let scene = data::load(data, &opts).with_context(|| format!("loading {}", data.display()))?;
+    let truth = data::load(reference, &opts).with_context(|| format!("loading {}", reference.display()))?;
+    let c = pipeline::prepare::compare_poses(&scene, &truth)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&c)?);
+    } else {
+        println!(
+            "{} frames matched ({} of the reference unmatched)\ncamera centres: median {:.2} %, max {:.2} % of the reference cameras' spread\norientations: median {:.2}°, max {:.2}°\nscale: {:.4} reference units per unit",
+            c.matched,
+            c.unmatched,
+            100.0 * c.median_centre_error,
+            100.0 * c.max_centre_error,
+            c.median_rotation_deg,
+            c.max_rotation_deg,
+            c.scale
+        );
     }
     Ok(())
 }

@@ -8,6 +8,7 @@ pub mod demo;
 pub mod eval;
 pub mod inspect;
 pub mod mesh;
+pub mod prepare;
 pub mod prior;
 pub mod reconstruct;
 pub mod report;
