@@ -289,6 +289,48 @@ fn surface_mesh_and_view_run_and_reject_bad_input() {
     let o = nerfprior(&["mesh", run.to_str().unwrap(), "--res", "32", "--colors", "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(out.is_file());
+    let full = geom::read_mesh(&out).unwrap();
+    // The same mesh as OBJ (read back) and binary glTF, cropped to half the box and
+    // simplified to a face budget; an extension no writer knows is refused before meshing.
+    let b = full.bounds();
+    let (lo, hi) = (b.min, b.center());
+    let crop = format!("{},{},{},{},{},{}", lo.x, lo.y, lo.z, hi.x, hi.y, hi.z);
+    let obj = run.join("half.obj");
+    let o = nerfprior(&[
+        "mesh",
+        run.to_str().unwrap(),
+        "--res",
+        "32",
+        "--colors",
+        "--crop",
+        &crop,
+        "--out",
+        obj.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let half = geom::read_mesh(&obj).unwrap();
+    assert!(!half.faces.is_empty() && half.faces.len() < full.faces.len());
+    assert!(half.colors.is_some());
+    let glb = run.join("small.glb");
+    let budget = (full.faces.len() / 4).to_string();
+    let o = nerfprior(&[
+        "mesh",
+        run.to_str().unwrap(),
+        "--res",
+        "32",
+        "--max-faces",
+        &budget,
+        "--out",
+        glb.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(&std::fs::read(&glb).unwrap()[..4], b"glTF");
+    let o = nerfprior(&["mesh", run.to_str().unwrap(), "--res", "32", "--out", run.join("m.stl").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("m.stl") && stderr(&o).contains(".glb"), "{}", stderr(&o));
+    let o = nerfprior(&["mesh", run.to_str().unwrap(), "--crop", "1,2,3"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("six finite numbers"), "{}", stderr(&o));
     let views = dir.path().join("views");
     let o = nerfprior(&[
         "view",

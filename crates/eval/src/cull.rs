@@ -168,39 +168,9 @@ pub fn faces_with_observed_corner(mesh: &TriMesh, counts: &[u32], min_views: u32
     mesh.faces.par_iter().map(|f| f.iter().any(|&i| counts[i as usize] >= min_views)).collect()
 }
 
-/// The mesh restricted to the faces where `keep` is true, without unused vertices;
-/// normals, colours and labels are carried along.
+/// The mesh restricted to the faces where `keep` is true ([`TriMesh::keep_faces`]).
 pub fn keep_faces(mesh: &TriMesh, keep: &[bool]) -> TriMesh {
-    let mut remap = vec![u32::MAX; mesh.vertices.len()];
-    let mut vertices = Vec::new();
-    let mut faces = Vec::new();
-    let mut labels = Vec::new();
-    let mut used = Vec::new();
-    for (fi, f) in mesh.faces.iter().enumerate() {
-        if !keep.get(fi).copied().unwrap_or(false) {
-            continue;
-        }
-        let g = f.map(|i| {
-            let slot = &mut remap[i as usize];
-            if *slot == u32::MAX {
-                *slot = vertices.len() as u32;
-                vertices.push(mesh.vertices[i as usize]);
-                used.push(i);
-            }
-            *slot
-        });
-        faces.push(g);
-        if let Some(l) = &mesh.face_labels {
-            labels.push(l[fi]);
-        }
-    }
-    TriMesh {
-        vertices,
-        faces,
-        normals: mesh.normals.as_ref().map(|n| used.iter().map(|&i| n[i as usize]).collect()),
-        colors: mesh.colors.as_ref().map(|c| used.iter().map(|&i| c[i as usize]).collect()),
-        face_labels: mesh.face_labels.as_ref().map(|_| labels),
-    }
+    mesh.keep_faces(keep)
 }
 
 #[cfg(test)]

@@ -112,6 +112,51 @@ impl TriMesh {
 
     /// Checks indices, finiteness and the size of the coordinates (at most
     /// [`MAX_COORDINATE`]); returns a description of the first problem.
+    /// The mesh restricted to the faces where `keep` is true, without unused vertices;
+    /// normals, colours and labels are carried along.
+    pub fn keep_faces(&self, keep: &[bool]) -> TriMesh {
+        let mut remap = vec![u32::MAX; self.vertices.len()];
+        let mut vertices = Vec::new();
+        let mut faces = Vec::new();
+        let mut labels = Vec::new();
+        let mut used = Vec::new();
+        for (fi, f) in self.faces.iter().enumerate() {
+            if !keep.get(fi).copied().unwrap_or(false) {
+                continue;
+            }
+            let g = f.map(|i| {
+                let slot = &mut remap[i as usize];
+                if *slot == u32::MAX {
+                    *slot = vertices.len() as u32;
+                    vertices.push(self.vertices[i as usize]);
+                    used.push(i);
+                }
+                *slot
+            });
+            faces.push(g);
+            if let Some(l) = &self.face_labels {
+                labels.push(l[fi]);
+            }
+        }
+        TriMesh {
+            vertices,
+            faces,
+            normals: self.normals.as_ref().map(|n| used.iter().map(|&i| n[i as usize]).collect()),
+            colors: self.colors.as_ref().map(|c| used.iter().map(|&i| c[i as usize]).collect()),
+            face_labels: self.face_labels.as_ref().map(|_| labels),
+        }
+    }
+
+    /// The faces whose three corners lie inside `bounds` (borders included).
+    pub fn cropped(&self, bounds: &Aabb) -> TriMesh {
+        let inside = |i: u32| {
+            let v = self.vertices[i as usize];
+            (0..3).all(|a| (bounds.min[a]..=bounds.max[a]).contains(&(v[a] as f64)))
+        };
+        let keep: Vec<bool> = self.faces.iter().map(|f| f.iter().all(|&i| inside(i))).collect();
+        self.keep_faces(&keep)
+    }
+
     pub fn validate(&self) -> Result<(), String> {
         let n = self.vertices.len() as u32;
         if let Some((i, f)) = self.faces.iter().enumerate().find(|(_, f)| f.iter().any(|&v| v >= n)) {

@@ -1,8 +1,10 @@
-//! Wavefront OBJ meshes (reading only): `v` lines (with optional per-vertex colour
+//! Wavefront OBJ meshes: `v` lines (with optional per-vertex colour
 //! `v x y z r g b` in [0, 1], as MeshLab writes it) and `f` lines in every index form
 //! (`v`, `v/vt`, `v//vn`, `v/vt/vn`, negative = relative to the end), polygons split into
 //! triangle fans. Texture coordinates, normals, groups and materials are ignored: the
 //! project needs the surface, and per-corner OBJ normals do not map onto per-vertex ones.
+//! [`write`] writes what [`read`] reads back: vertices (with colours when the mesh has
+//! them, in MeshLab's `v x y z r g b` form) and triangles.
 //!
 //! ```no_run
 //! let mesh = geom::obj::read(std::path::Path::new("mesh.obj"))?;
@@ -19,6 +21,31 @@ pub fn read(path: &Path) -> Result<TriMesh, MeshIoError> {
     // OBJ files from some tools carry Latin-1 comments; only the numbers matter.
     let text = String::from_utf8_lossy(&bytes);
     parse(&text, path)
+}
+
+/// Encodes a mesh as OBJ text (1-based indices, colours as `v x y z r g b` in [0, 1]).
+pub fn to_text(mesh: &TriMesh) -> String {
+    use std::fmt::Write;
+    let mut s = String::with_capacity(mesh.vertices.len() * 40 + mesh.faces.len() * 24);
+    s.push_str("# nerfprior mesh\n");
+    for (i, v) in mesh.vertices.iter().enumerate() {
+        let _ = write!(s, "v {} {} {}", v[0], v[1], v[2]);
+        if let Some(c) = &mesh.colors {
+            let [r, g, b] = c[i].map(|x| x as f32 / 255.0);
+            let _ = write!(s, " {r:.4} {g:.4} {b:.4}");
+        }
+        s.push('\n');
+    }
+    for f in &mesh.faces {
+        let _ = writeln!(s, "f {} {} {}", f[0] + 1, f[1] + 1, f[2] + 1);
+    }
+    s
+}
+
+/// Writes an OBJ atomically (temporary file, then rename).
+pub fn write(path: &Path, mesh: &TriMesh) -> Result<(), MeshIoError> {
+    crate::ply::check_writable(path, mesh)?;
+    crate::write_atomic(path, to_text(mesh).as_bytes()).map_err(|e| MeshIoError::io(path, e))
 }
 
 /// Parses OBJ text; `path` only names the source in errors.

@@ -463,7 +463,7 @@ fn header_text(mesh: &TriMesh, format: &str) -> String {
     h
 }
 
-fn check_writable(path: &Path, mesh: &TriMesh) -> Result<(), MeshIoError> {
+pub(crate) fn check_writable(path: &Path, mesh: &TriMesh) -> Result<(), MeshIoError> {
     mesh.validate().map_err(|m| MeshIoError::invalid(path, format!("cannot write an inconsistent mesh: {m}")))?;
     if mesh.vertices.len() > i32::MAX as usize {
         return Err(MeshIoError::invalid(path, "too many vertices for 32-bit PLY indices"));

@@ -254,38 +254,8 @@ pub fn remove_small_components(mesh: &TriMesh, min_fraction: f64) -> (TriMesh, u
     let largest = count.values().copied().max().unwrap_or(0);
     let keep_root = |r: u32| count[&r] as f64 >= min_fraction * largest as f64;
     let removed = count.keys().filter(|&&r| !keep_root(r)).count();
-    let mut remap = vec![u32::MAX; nv];
-    let mut out = TriMesh::default();
-    for (f, &r) in mesh.faces.iter().zip(&root_of_face) {
-        if !keep_root(r) {
-            continue;
-        }
-        let nf = f.map(|v| {
-            if remap[v as usize] == u32::MAX {
-                remap[v as usize] = out.vertices.len() as u32;
-                out.vertices.push(mesh.vertices[v as usize]);
-            }
-            remap[v as usize]
-        });
-        out.faces.push(nf);
-    }
-    let order: Vec<usize> = {
-        let mut o = vec![0usize; out.vertices.len()];
-        for (old, &new) in remap.iter().enumerate() {
-            if new != u32::MAX {
-                o[new as usize] = old;
-            }
-        }
-        o
-    };
-    out.colors = mesh.colors.as_ref().map(|c| order.iter().map(|&i| c[i]).collect());
-    out.normals = mesh.normals.as_ref().map(|n| order.iter().map(|&i| n[i]).collect());
-    if let Some(l) = &mesh.face_labels {
-        out.face_labels = Some(
-            mesh.faces.iter().zip(&root_of_face).zip(l).filter(|((_, &r), _)| keep_root(r)).map(|(_, &x)| x).collect(),
-        );
-    }
-    (out, removed)
+    let keep: Vec<bool> = root_of_face.iter().map(|&r| keep_root(r)).collect();
+    (mesh.keep_faces(&keep), removed)
 }
 
 /// Whether every edge is shared by exactly two faces that traverse it in opposite

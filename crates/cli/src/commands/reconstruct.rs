@@ -46,6 +46,10 @@ pub struct ReconstructArgs {
     /// Train the surface preset as it is, without the changes the trained prior's survey calls for (an inverted start where the prior stops nearly every training ray inside its box, or most of those it stops at the box's far faces, and the cameras were taken for an object capture; the prior's geometry trusted where its rays stop sharply).
     #[arg(long)]
     keep_preset: bool,
+    /// Also write the final mesh here, its format by the extension: .ply, .obj or .glb
+    /// (binary glTF, for web viewers and 3D tools).
+    #[arg(long)]
+    export: Option<PathBuf>,
 }
 
 /// The pipeline's options: the presets (or configuration files), scaled by the quality,
@@ -124,6 +128,9 @@ fn check_before_training(args: &ReconstructArgs, opts: &pipeline::Options, scene
         m.validate().map_err(|e| anyhow::anyhow!("--gt {}: {e}", gt.display()))?;
         anyhow::ensure!(!m.faces.is_empty(), "--gt {}: the mesh has no faces to evaluate against", gt.display());
     }
+    if let Some(path) = &args.export {
+        geom::check_mesh_extension(path).context("--export")?;
+    }
     check_heldout_size(scene, args.stage.downscale)
 }
 
@@ -135,5 +142,10 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
     check_before_training(&args, &opts, &scene)?;
     let report = pipeline::reconstruct(&args.stage.data, &opts)?;
     println!("{report}");
+    if let Some(path) = &args.export {
+        let mesh = geom::read_mesh(&report.mesh).with_context(|| format!("reading {}", report.mesh.display()))?;
+        geom::write_mesh(path, &mesh).context("--export")?;
+        println!("mesh exported -> {}", path.display());
+    }
     Ok(())
 }
