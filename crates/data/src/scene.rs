@@ -113,6 +113,19 @@ pub struct Frame {
     pub mask_path: Option<PathBuf>,
 }
 
+impl Frame {
+    /// A training frame with neither normals nor a mask (most formats carry neither).
+    pub fn train(
+        name: String,
+        image_path: PathBuf,
+        intrinsics: Intrinsics,
+        pose: Pose,
+        depth: Option<DepthSource>,
+    ) -> Self {
+        Frame { name, image_path, intrinsics, pose, split: Split::Train, depth, normal_path: None, mask_path: None }
+    }
+}
+
 /// What the scene is, as far as the cameras tell: seen from inside (a room) or from
 /// outside (an object). Presets and initialisation follow it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -170,6 +170,12 @@ impl std::str::FromStr for Preset {
     }
 }
 
+/// Sizes past any capture a CPU trains (a 1024³ grid of 1024 components is tens of GB),
+/// refused by [`PriorConfig::validate`] before any memory is taken.
+pub const MAX_BATCH_RAYS: usize = 1 << 20;
+pub const MAX_VOXELS: usize = 1 << 30;
+pub const MAX_COMPONENTS: usize = 1024;
+
 impl PriorConfig {
     /// The preset's configuration: its overlay (`presets/NAME.toml`) on the defaults.
     pub fn preset(p: Preset) -> Self {
@@ -214,6 +220,17 @@ impl PriorConfig {
     pub fn validate(&self) -> Result<(), String> {
         if self.iterations == 0 || self.batch_rays == 0 {
             return Err("iterations and batch_rays must be at least 1".into());
+        }
+        for (name, v, most) in [
+            ("batch_rays", self.batch_rays, MAX_BATCH_RAYS),
+            ("voxels_final", self.voxels_final, MAX_VOXELS),
+            ("density_components", self.density_components, MAX_COMPONENTS),
+            ("appearance_components", self.appearance_components, MAX_COMPONENTS),
+            ("mlp_hidden", self.mlp_hidden, MAX_COMPONENTS),
+        ] {
+            if v > most {
+                return Err(format!("{name} is at most {most} (far beyond what a CPU trains in hours), got {v}"));
+            }
         }
         if self.voxels_init < 8 || self.voxels_final < self.voxels_init {
             return Err("voxels_init must be ≥ 8 and voxels_final ≥ voxels_init".into());
@@ -311,6 +328,26 @@ pub fn resolution_for(voxels: usize, extent: [f64; 3]) -> [usize; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Sizes no CPU trains are refused by name before any memory is taken; the presets pass.
+    #[test]
+    fn absurd_sizes_are_refused() {
+        for preset in [Preset::Indoor, Preset::Object] {
+            PriorConfig::preset(preset).validate().unwrap();
+        }
+        let base = PriorConfig::preset(Preset::Indoor);
+        let cases: [(&str, fn(&mut PriorConfig)); 3] = [
+            ("batch_rays", |c| c.batch_rays = 100_000_000),
+            ("voxels_final", |c| c.voxels_final = 1_000_000_000_000),
+            ("appearance_components", |c| c.appearance_components = 100_000),
+        ];
+        for (name, change) in cases {
+            let mut c = base.clone();
+            change(&mut c);
+            let err = c.validate().unwrap_err();
+            assert!(err.starts_with(name) && err.contains("at most"), "{err}");
+        }
+    }
 
     #[test]
     fn presets_parse_and_round_trip() {

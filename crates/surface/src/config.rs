@@ -252,6 +252,10 @@ impl Preset {
     }
 }
 
+/// The finest mesh the surface stage extracts at the end of training: the output of a
+/// finer one may not fit in memory, which `nerfprior mesh` checks against the budget.
+pub const MAX_MESH_RESOLUTION: usize = 2048;
+
 impl SurfaceConfig {
     /// The preset's configuration: its overlay (`presets/NAME.toml`) on the defaults.
     pub fn preset(p: Preset) -> Self {
@@ -301,6 +305,9 @@ impl SurfaceConfig {
         }
         if self.iterations == 0 || self.batch_rays == 0 || self.sections < 2 {
             return Err("iterations and batch_rays must be ≥ 1 and sections ≥ 2".into());
+        }
+        if self.batch_rays > prior::config::MAX_BATCH_RAYS {
+            return Err(format!("batch_rays is at most {}, got {}", prior::config::MAX_BATCH_RAYS, self.batch_rays));
         }
         let rates = [
             self.lr_grid,
@@ -355,8 +362,12 @@ impl SurfaceConfig {
                 self.grid_log2_size
             ));
         }
-        if self.mesh_resolution < 8 {
-            return Err("mesh_resolution must be at least 8".into());
+        if !(8..=MAX_MESH_RESOLUTION).contains(&self.mesh_resolution) {
+            return Err(format!(
+                "mesh_resolution is 8 to {MAX_MESH_RESOLUTION} grid points along the box's longest side \
+                 (`nerfprior mesh RUN --res N` extracts finer meshes after training), got {}",
+                self.mesh_resolution
+            ));
         }
         Ok(())
     }

@@ -16,7 +16,7 @@
 use super::writing::check_decoded;
 use super::{natural_key, parse_numbers};
 use crate::error::{self, DataError, Result};
-use crate::scene::{Format, Frame, Scene, Split};
+use crate::scene::{Format, Frame, Scene};
 use geom::{Convention, Distortion, Fisheye, Intrinsics, Pose};
 use glam::{DQuat, DVec3};
 use std::collections::{BTreeMap, HashSet};
@@ -140,16 +140,7 @@ pub fn read(path: &Path) -> Result<Scene> {
         })?;
         let pose = image_pose(img)
             .map_err(|msg| DataError::invalid(images_file, format!("{}: image '{}': {msg}", img.at, img.name)))?;
-        scene.frames.push(Frame {
-            name: frame_name(&img.name),
-            image_path: images_dir.join(&img.name),
-            intrinsics,
-            pose,
-            split: Split::Train,
-            depth: None,
-            normal_path: None,
-            mask_path: None,
-        });
+        scene.frames.push(Frame::train(frame_name(&img.name), images_dir.join(&img.name), intrinsics, pose, None));
     }
     Ok(scene)
 }

@@ -14,13 +14,13 @@
 //! # Ok::<(), data::DataError>(())
 //! ```
 
-use super::writing::{check_decoded, depths_in_mm, mat4_text, mm_png_depth, name_list, single_camera};
+use super::writing::{check_decoded, depths_in_mm, mat4_text, mm_png_depth, single_camera, warn_missing_depth};
 use super::{
     check_intrinsics, list_images, parse_mat4_rows, parse_numbers, pose_from_c2w, read_numbers, warn_invalid_poses,
 };
 use crate::error::{self, DataError, Result};
 use crate::image::depth_to_png;
-use crate::scene::{Format, Frame, Scene, Split};
+use crate::scene::{Format, Frame, Scene};
 use geom::{Convention, Intrinsics};
 use std::path::Path;
 
@@ -111,16 +111,7 @@ pub fn read(path: &Path) -> Result<Scene> {
         } else {
             None
         };
-        scene.frames.push(Frame {
-            name: stem.clone(),
-            image_path: image_path.clone(),
-            intrinsics: k,
-            pose,
-            split: Split::Train,
-            depth,
-            normal_path: None,
-            mask_path: None,
-        });
+        scene.frames.push(Frame::train(stem.clone(), image_path.clone(), k, pose, depth));
     }
     if scene.frames.is_empty() {
         return Err(DataError::invalid(
@@ -129,14 +120,7 @@ pub fn read(path: &Path) -> Result<Scene> {
         ));
     }
     warn_invalid_poses(&mut scene, &poses_file, &skipped);
-    if !without_depth.is_empty() {
-        scene.warnings.push(format!(
-            "{}: {} frames have no depth file: {}",
-            depth_dir.display(),
-            without_depth.len(),
-            name_list(&without_depth)
-        ));
-    }
+    warn_missing_depth(&mut scene, &depth_dir, "NAME.png", &without_depth);
     Ok(scene)
 }
 

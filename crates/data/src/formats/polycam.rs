@@ -23,13 +23,13 @@
 //! # Ok::<(), data::DataError>(())
 //! ```
 
-use super::writing::{mm_png_depth, name_list};
+use super::writing::{mm_png_depth, name_list, warn_missing_depth};
 use super::{
     check_intrinsics, drop_unaligned_depth, find_image, json_image_side, json_number, json_required, list_dir,
     natural_key, pose_from_c2w, read_json_object,
 };
 use crate::error::{DataError, Result};
-use crate::scene::{Format, Frame, Scene, Split};
+use crate::scene::{Format, Frame, Scene};
 use geom::{Convention, Intrinsics};
 use std::path::{Path, PathBuf};
 
@@ -96,16 +96,7 @@ pub fn read(path: &Path) -> Result<Scene> {
             }
             None
         };
-        scene.frames.push(Frame {
-            name: name.clone(),
-            image_path: find_image(&images_dir, name, "jpg"),
-            intrinsics,
-            pose,
-            split: Split::Train,
-            depth,
-            normal_path: None,
-            mask_path: None,
-        });
+        scene.frames.push(Frame::train(name.clone(), find_image(&images_dir, name, "jpg"), intrinsics, pose, depth));
     }
     if !blurred.is_empty() {
         scene.warnings.push(format!(
@@ -117,15 +108,7 @@ pub fn read(path: &Path) -> Result<Scene> {
             name_list(&blurred)
         ));
     }
-    if !without_depth.is_empty() {
-        scene.warnings.push(format!(
-            "{}: {} of {} frames have no depth file (N.png): {}",
-            depth_dir.display(),
-            without_depth.len(),
-            scene.frames.len(),
-            name_list(&without_depth)
-        ));
-    }
+    warn_missing_depth(&mut scene, &depth_dir, "N.png", &without_depth);
     drop_unaligned_depth(&mut scene, "Polycam records LiDAR depth at a lower resolution than its keyframe images")?;
     Ok(scene)
 }

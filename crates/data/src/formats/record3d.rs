@@ -32,7 +32,7 @@ use super::{
     read_json_object,
 };
 use crate::error::{DataError, Result};
-use crate::scene::{Format, Frame, Scene, Split};
+use crate::scene::{Format, Frame, Scene};
 use geom::{Convention, Intrinsics};
 use glam::{DMat4, DVec3};
 use serde_json::Value;
@@ -104,16 +104,8 @@ pub fn read(path: &Path) -> Result<Scene> {
         let mut c2w = DMat4::from_mat3(geom::pose::quat_to_mat(qw, qx, qy, qz));
         c2w.w_axis = DVec3::new(tx, ty, tz).extend(1.0);
         let pose = pose_from_c2w(c2w, Convention::OpenGl, &meta_path, &name)?;
-        scene.frames.push(Frame {
-            image_path: find_image(&frames_dir, &name, "jpg"),
-            name,
-            intrinsics: k,
-            pose,
-            split: Split::Train,
-            depth: None,
-            normal_path: None,
-            mask_path: None,
-        });
+        let image_path = find_image(&frames_dir, &name, "jpg");
+        scene.frames.push(Frame::train(name, image_path, k, pose, None));
     }
     let depth_files = list_dir(&frames_dir)?.iter().filter(|p| p.extension().is_some_and(|e| e == "depth")).count();
     if depth_files > 0 {

@@ -19,13 +19,13 @@
 //! # Ok::<(), data::DataError>(())
 //! ```
 
-use super::writing::{name_list, png16_depth};
+use super::writing::{png16_depth, warn_missing_depth};
 use super::{
     check_intrinsics, find_image, json_image_side, json_number, json_required, parse_mat4_rows, parse_numbers,
     pose_from_c2w, read_json_object,
 };
 use crate::error::{self, DataError, Result};
-use crate::scene::{Format, Frame, Scene, Split};
+use crate::scene::{Format, Frame, Scene};
 use geom::{Convention, Intrinsics};
 use std::path::{Path, PathBuf};
 
@@ -67,29 +67,13 @@ pub fn read(path: &Path) -> Result<Scene> {
             without_depth.push(name.clone());
             None
         };
-        scene.frames.push(Frame {
-            image_path: find_image(&results, &name, "jpg"),
-            name,
-            intrinsics: k,
-            pose,
-            split: Split::Train,
-            depth,
-            normal_path: None,
-            mask_path: None,
-        });
+        let image_path = find_image(&results, &name, "jpg");
+        scene.frames.push(Frame::train(name, image_path, k, pose, depth));
     }
     if scene.frames.is_empty() {
         return Err(DataError::invalid(&traj, "holds no pose (one line of 16 numbers per frame)"));
     }
-    if !without_depth.is_empty() {
-        scene.warnings.push(format!(
-            "{}: {} of {} frames have no depth file (depthNNNNNN.png): {}",
-            results.display(),
-            without_depth.len(),
-            scene.frames.len(),
-            name_list(&without_depth)
-        ));
-    }
+    warn_missing_depth(&mut scene, &results, "depthNNNNNN.png", &without_depth);
     Ok(scene)
 }
 

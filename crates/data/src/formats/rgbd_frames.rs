@@ -19,7 +19,7 @@ use super::writing::{check_decoded, depths_in_mm, mat4_text, mm_png_depth, name_
 use super::{check_camera_matrix, natural_key, parse_mat4_rows, pose_from_c2w, read_numbers};
 use crate::error::{self, DataError, Result};
 use crate::image::depth_to_png;
-use crate::scene::{Format, Frame, Scene, Split};
+use crate::scene::{Format, Frame, Scene};
 use geom::{Convention, Intrinsics};
 use std::path::{Path, PathBuf};
 
@@ -82,16 +82,7 @@ pub fn read(path: &Path) -> Result<Scene> {
                 without_depth.push(name.clone());
                 None
             };
-            scene.frames.push(Frame {
-                name,
-                image_path,
-                intrinsics: k,
-                pose,
-                split: Split::Train,
-                depth,
-                normal_path: None,
-                mask_path: None,
-            });
+            scene.frames.push(Frame::train(name, image_path, k, pose, depth));
         }
     }
     if !without_pose.is_empty() {

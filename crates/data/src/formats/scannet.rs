@@ -21,13 +21,13 @@
 //! # Ok::<(), data::DataError>(())
 //! ```
 
-use super::writing::{mm_png_depth, name_list};
+use super::writing::{mm_png_depth, warn_missing_depth};
 use super::{
     check_camera_matrix, check_intrinsics, drop_unaligned_depth, find_image, list_dir, natural_key, parse_mat4_rows,
     pose_from_c2w, read_numbers, warn_invalid_poses,
 };
 use crate::error::{DataError, Result};
-use crate::scene::{Format, Frame, Scene, Split};
+use crate::scene::{Format, Frame, Scene};
 use geom::{Convention, Intrinsics};
 use std::path::{Path, PathBuf};
 
@@ -107,16 +107,7 @@ pub fn read(path: &Path) -> Result<Scene> {
             }
             None
         };
-        scene.frames.push(Frame {
-            name: stem.clone(),
-            image_path,
-            intrinsics: k,
-            pose,
-            split: Split::Train,
-            depth,
-            normal_path: None,
-            mask_path: None,
-        });
+        scene.frames.push(Frame::train(stem.clone(), image_path, k, pose, depth));
     }
     if scene.frames.is_empty() {
         return Err(DataError::invalid(
@@ -125,15 +116,7 @@ pub fn read(path: &Path) -> Result<Scene> {
         ));
     }
     warn_invalid_poses(&mut scene, &pose_dir, &skipped);
-    if !without_depth.is_empty() {
-        scene.warnings.push(format!(
-            "{}: {} of {} frames have no depth file (N.png): {}",
-            depth_dir.display(),
-            without_depth.len(),
-            scene.frames.len(),
-            name_list(&without_depth)
-        ));
-    }
+    warn_missing_depth(&mut scene, &depth_dir, "N.png", &without_depth);
     drop_unaligned_depth(
         &mut scene,
         "ScanNet's depth camera records at its own size, with the intrinsics of intrinsic/intrinsic_depth.txt",

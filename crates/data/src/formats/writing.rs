@@ -20,6 +20,21 @@ pub(crate) fn png16_depth(path: PathBuf, world_per_unit: f64) -> DepthSource {
     DepthSource { path, encoding: DepthEncoding::Png16 { world_per_unit }, kind: DepthKind::Metric }
 }
 
+/// The warning for frames of a capture that has depth where some frames lack their depth
+/// file (`pattern` names the expected file, e.g. `N.png`); none when no frame lacks one.
+pub(crate) fn warn_missing_depth(scene: &mut Scene, depth_dir: &Path, pattern: &str, without_depth: &[String]) {
+    if without_depth.is_empty() {
+        return;
+    }
+    scene.warnings.push(format!(
+        "{}: {} of {} frames have no depth file ({pattern}): {}",
+        depth_dir.display(),
+        without_depth.len(),
+        scene.frames.len(),
+        name_list(without_depth)
+    ));
+}
+
 /// Up to ten names, then a count of the rest.
 pub(crate) fn name_list(names: &[String]) -> String {
     let shown: Vec<&str> = names.iter().take(10).map(String::as_str).collect();
