@@ -11,6 +11,7 @@
 //! above it). See [`cases`] for how the case table is derived.
 
 pub mod cases;
+pub mod quadric;
 pub mod simplify;
 
 use geom::TriMesh;

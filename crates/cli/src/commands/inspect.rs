@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 #[derive(clap::Args)]
 pub struct InspectArgs {
-    /// A dataset folder or file (transforms*.json, cameras.npz, COLMAP model, Neural RGB-D, 7-Scenes frames).
+    /// A dataset folder or file (transforms*.json, cameras.npz, COLMAP model, Neural RGB-D, 7-Scenes frames, ScanNet export, Replica, Record3D or Polycam export).
     path: PathBuf,
     /// Print one JSON object instead of the table.
     #[arg(long)]

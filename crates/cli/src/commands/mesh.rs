@@ -19,7 +19,8 @@ pub struct MeshArgs {
     /// Keep only the faces inside this world-frame box: `XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX`.
     #[arg(long, value_parser = parse_box)]
     crop: Option<geom::Aabb>,
-    /// Simplify to at most this many faces (vertex clustering; 0 keeps all).
+    /// Simplify to at most this many faces (quadric edge collapses: flat parts lose their
+    /// triangles first, edges and borders stay; 0 keeps all).
     #[arg(long, default_value_t = 0)]
     max_faces: usize,
     /// Output mesh, its format by the extension: .ply, .obj or .glb [default: RUN/mesh_RES.ply].
@@ -86,7 +87,7 @@ pub fn run(args: MeshArgs) -> Result<()> {
         anyhow::ensure!(!m.faces.is_empty(), "--crop: no face of the mesh lies inside the box {b:?}");
     }
     if max_faces > 0 && m.faces.len() > max_faces {
-        m = mesh::simplify::to_face_budget(&m, max_faces);
+        m = mesh::quadric::simplify(&m, max_faces);
     }
     geom::write_mesh(&out, &m)?;
     println!(

@@ -183,39 +183,12 @@ pub fn write(scene: &Scene, dir: &Path) -> Result<()> {
     );
     for (i, k) in cameras.iter().enumerate() {
         let d = k.distortion;
-        let line = if let Some(f) = k.fisheye {
-            format!(
-                "{} OPENCV_FISHEYE {} {} {} {} {} {} {} {} {} {}\n",
-                i + 1,
-                k.width,
-                k.height,
-                k.fx,
-                k.fy,
-                k.cx,
-                k.cy,
-                f.k1,
-                f.k2,
-                f.k3,
-                f.k4
-            )
-        } else if d.is_none() {
-            format!("{} PINHOLE {} {} {} {} {} {}\n", i + 1, k.width, k.height, k.fx, k.fy, k.cx, k.cy)
-        } else {
-            format!(
-                "{} OPENCV {} {} {} {} {} {} {} {} {} {}\n",
-                i + 1,
-                k.width,
-                k.height,
-                k.fx,
-                k.fy,
-                k.cx,
-                k.cy,
-                d.k1,
-                d.k2,
-                d.p1,
-                d.p2
-            )
+        let (model, extra) = match k.fisheye {
+            Some(f) => ("OPENCV_FISHEYE", format!(" {} {} {} {}", f.k1, f.k2, f.k3, f.k4)),
+            None if d.is_none() => ("PINHOLE", String::new()),
+            None => ("OPENCV", format!(" {} {} {} {}", d.k1, d.k2, d.p1, d.p2)),
         };
+        let line = format!("{} {model} {} {} {} {} {} {}{extra}\n", i + 1, k.width, k.height, k.fx, k.fy, k.cx, k.cy);
         cameras_txt.push_str(&line);
     }
 
