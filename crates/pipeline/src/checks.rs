@@ -6,14 +6,15 @@
 use serde::Serialize;
 
 /// Least share of the training rays a room's prior stops inside its box: seen from inside,
-/// nearly every ray meets a wall (the built-in rooms: 100 %; a prior whose box misses the
-/// scene: under 20 %).
+/// nearly every ray meets a wall, while a prior whose box misses the scene stops only a
+/// small share.
 pub const ROOM_MIN_COVERAGE: f64 = 0.5;
 /// The surface's held-out PSNR may lie this far below the prior's before it counts as not
-/// having learned (on the rooms measured the two are within a few dB).
+/// having learned (a surface that learned the images renders them about as well as its
+/// prior).
 pub const SURFACE_MAX_PSNR_GAP: f64 = 10.0;
-/// A prior whose held-out PSNR stays below this has not learned the images (an empty field
-/// renders its background: about 5 dB on the built-in rooms).
+/// A prior whose held-out PSNR stays below this has not learned the images (an empty field,
+/// which renders only its background, scores well below it).
 pub const PRIOR_MIN_PSNR: f64 = 10.0;
 /// Fewer faces than this is no reconstruction of a scene.
 pub const MIN_MESH_FACES: u64 = 100;
@@ -123,7 +124,7 @@ mod tests {
         let e = check_prior(data::SceneKind::Indoor, &good, Some(0.188)).unwrap_err();
         assert!(e.contains("18.8 %") && e.contains("misses the scene"), "{e}");
         assert!(check_prior(data::SceneKind::Indoor, &good, None).is_err(), "no survey: nothing stopped");
-        // An object before a background stops few rays (lego: 30 %).
+        // An object before a background stops few rays (here 30 %).
         assert!(check_prior(data::SceneKind::Object, &good, Some(0.3)).is_ok());
         let nan = json!({ "heldout_psnr": null });
         assert!(check_prior(data::SceneKind::Object, &nan, Some(0.3)).unwrap_err().contains("not a number"));

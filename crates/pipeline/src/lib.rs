@@ -49,10 +49,11 @@ pub struct Adapt {
     pub start: bool,
     /// The prior's geometry is trusted ([`surface::SurfaceConfig::trust_prior`]) when the
     /// rays it stops, it stops sharply ([`prior::survey::Survey::sharp`]). Off where the
-    /// surface gets sensor depth itself (there the preset measured better). In a closed
-    /// scene ([`prior::survey::Survey::closed`]) L_σ then matches only the prior's opaque
-    /// core ([`surface::SurfaceConfig::occupied_core_only`]) and the plane sweep's points
-    /// are held on the zero level ([`surface::SurfaceConfig::hold_sweep_points`]).
+    /// surface gets sensor depth itself: direct depth supervision does better than routing
+    /// the depth through the prior (docs/experiments/2026-12-13-7scenes-and-sensor-depth.md).
+    /// In a closed scene ([`prior::survey::Survey::closed`]) L_σ then matches only the
+    /// prior's opaque core ([`surface::SurfaceConfig::occupied_core_only`]) and the plane
+    /// sweep's points are held on the zero level ([`surface::SurfaceConfig::hold_sweep_points`]).
     pub trust: bool,
 }
 
@@ -406,7 +407,7 @@ impl std::fmt::Display for Report {
 /// keeps the same shape of schedule.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Quality {
-    /// The presets as measured in BENCHMARKS.md (the demo: about 9 minutes on 2 cores).
+    /// The presets' own iteration counts and mesh resolution.
     Fast,
     /// Twice the surface iterations, 1.5× the prior's, a 384³ mesh.
     Balanced,
@@ -504,7 +505,7 @@ mod tests {
         assert_eq!(Adapt::AUTO.apply(&survey(1.0, 0.01), &mut c).len(), 1);
         assert_eq!(c.lambda_sigma, 3.0);
         // Every ray stopped (a closed room): L_σ on the prior's opaque core only and the sweep
-        // points held; most but not all (a capture, like the fox's 89 %): neither.
+        // points held; most but not all (as in a capture): neither.
         assert_eq!((c.sigma_occupied_alpha, c.sweep_points.weight), (0.98, 1.0));
         let mut c = indoor.clone();
         Adapt::AUTO.apply(&survey(0.95, 0.01), &mut c);

@@ -53,7 +53,7 @@ pub struct PriorConfig {
     /// batch's rays) from `free_space_from` of the run on; 0 turns it off. The haze in front of a plain wall is
     /// crossed by rays to textured surfaces from other views, so carving it along them
     /// clears it for the plain rays too (space carving by the textured pixels). On in the
-    /// indoor preset with the stereo cut (BENCHMARKS.md, "Free space up to the stereo depth").
+    /// indoor preset with the stereo cut (docs/experiments/2026-12-18-free-space-carving.md).
     pub free_space_weight: f32,
     /// Normalised units.
     pub free_space_margin: f32,
@@ -65,8 +65,9 @@ pub struct PriorConfig {
     /// were composited on; never for indoor scenes, see `render::BackgroundModel`),
     /// `"fixed"` (the colour RGBA images were composited on, white unless told black) or
     /// `"learned"` (spherical harmonics of the ray direction, `render::environment`).
-    /// Learned, a sky or a far wall behind an object needs no haze in the box to paint it:
-    /// on the cow in the object scene the prior's depth error fell from 6.6 to 1.1 cm.
+    /// Learned, a sky or a far wall behind an object needs no haze in the box to paint it,
+    /// and the prior's depth comes out more accurate
+    /// (docs/experiments/2026-12-17-learned-background.md).
     pub background: render::BackgroundModel,
     /// Fraction of the run from which the learned background trains; before it, it holds
     /// the fixed colour. Learned from the first step it takes the images' mean colour while
@@ -88,7 +89,7 @@ pub struct PriorConfig {
     pub density_components: usize,
     pub appearance_components: usize,
     /// Hidden width of the colour MLP's two layers (TensoRF: 128). The MLP is most of a
-    /// training step's arithmetic (BENCHMARKS.md, "Where the prior's time goes").
+    /// training step's arithmetic (docs/experiments/2026-12-13-prior-on-the-built-in-room.md).
     pub mlp_hidden: usize,
     /// Cap on samples per ray.
     pub max_samples_per_ray: usize,

@@ -109,10 +109,9 @@ impl Survey {
     /// Stopped rays at the box's faces at least this often ([`Survey::at_faces`]): the
     /// scene runs on past the box (a ground, walls), whatever shows of a background.
     pub const AT_FACES: f64 = 0.5;
-    /// A median rise below this is a surface; above it, a haze. Measured (BENCHMARKS.md):
-    /// priors trained with depth and textured synthetic scenes 0.6–1.6 %, the fox capture
-    /// 5.7 % (its surface gains 2.9 dB from trusting it), the photometric priors of plain
-    /// rooms 18–38 %.
+    /// A median rise below this is a surface; above it, a haze. Priors trained with depth,
+    /// priors of textured scenes and of a real capture rise well below it, the photometric
+    /// priors of plain rooms well above (docs/experiments/2026-12-16-prior-survey.md).
     pub const SHARP: f64 = 0.10;
     /// Rays reaching opacity 0.9 needed before their rise is reported.
     pub const MIN_OPAQUE_RAYS: usize = 32;
@@ -126,8 +125,8 @@ impl Survey {
     /// opaque surface.
     pub const CLOSED: f64 = 0.99;
 
-    /// True when the prior stops essentially every training ray inside its box: the built-in
-    /// room 100 %, the fox capture 89 %.
+    /// True when the prior stops essentially every training ray inside its box, as in a
+    /// room seen from inside; a capture with open views falls short of it.
     pub fn closed(&self) -> bool {
         self.coverage >= Self::CLOSED
     }

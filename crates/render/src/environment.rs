@@ -21,10 +21,10 @@ pub enum BackgroundModel {
     /// channel, else the colour they were composited on.
     Auto,
     /// The colour RGBA images were composited on (white unless the loader was told black).
-    /// The surface stage's default: on the cow scene a learned background made the prior
-    /// six times more accurate (the prior's default is `Auto`), but the surface trained on
-    /// it learning its own lost the ground and the cow (F 0.107 against 0.666, and 0.691
-    /// keeping this colour; BENCHMARKS.md, "A learned background behind the box").
+    /// The surface stage's default: on an object scene a learned background makes the prior
+    /// more accurate (the prior's default is `Auto`), but a surface that learns its own as
+    /// well loses the ground and the object, while one keeping this colour does not
+    /// (docs/experiments/2026-12-17-learned-background.md).
     #[default]
     Fixed,
     /// An [`Environment`] trained with the field.
@@ -34,8 +34,8 @@ pub enum BackgroundModel {
 impl BackgroundModel {
     /// Whether to learn the background on `scene`. `Auto` does not for indoor scenes:
     /// from cameras inside a room every ray ends on a wall, and a learned background only
-    /// competes with the field — on the small built-in room the prior's held-out PSNR
-    /// fell from 29.0 to 21.4 dB with it, its rays left mostly transparent.
+    /// competes with the field, which then leaves its rays mostly transparent and renders
+    /// the held-out views worse (docs/experiments/2026-12-17-learned-background.md).
     pub fn learned_for(self, scene: &data::Scene) -> bool {
         match self {
             BackgroundModel::Auto => !scene.images_have_alpha && scene.kind != data::SceneKind::Indoor,

@@ -49,8 +49,8 @@ pub struct SurfaceConfig {
     /// ray drawn from its rendering weights, i.e. on the surface. It penalises bends the
     /// photometry does not ask for, which on plain walls is all of them. On the surface
     /// only: a room's distance field bends sharply on its medial axis, far from any wall,
-    /// and penalising that resists the walls moving out to the corners (measured in
-    /// BENCHMARKS.md).
+    /// and penalising that resists the walls moving out to the corners
+    /// (docs/experiments/2026-12-14-curvature.md).
     pub lambda_curvature: f32,
     /// The curvature weight falls linearly to 0 at this fraction of the run (0: constant),
     /// as the finer grid levels that carry edges come in.
@@ -75,8 +75,9 @@ pub struct SurfaceConfig {
     /// outside whose images have no alpha channel, else the colour they were composited
     /// on) or
     /// `"learned"` (spherical harmonics of the ray direction, `render::environment`,
-    /// started from the prior's when it learned one). Off by default: on the cow scene the
-    /// surface learning it lost the ground and the cow (F 0.107 against 0.666).
+    /// started from the prior's when it learned one). Off by default: a surface learning it
+    /// on an object scene loses the ground and the object
+    /// (docs/experiments/2026-12-17-learned-background.md).
     pub background: render::BackgroundModel,
     /// Degree of the learned background's spherical harmonics (0: one colour; at most 3).
     pub background_degree: usize,
@@ -154,8 +155,9 @@ pub enum FineSampler {
 #[serde(default, deny_unknown_fields)]
 pub struct SensorDepthConfig {
     pub enabled: bool,
-    /// Loss weight (0.5: on 7scenes-50, F @ 5 cm against the TSDF of the sensor depth was
-    /// 55.9 % at 0.1 and 84.8 % at 0.5, BENCHMARKS.md).
+    /// Loss weight (0.5: on a real RGB-D capture a weight of 0.1 left the mesh much further
+    /// from a TSDF fusion of the sensor depth;
+    /// docs/experiments/2026-12-13-7scenes-and-sensor-depth.md).
     pub weight: f32,
     /// Fraction of the run from which it applies.
     pub from: f64,
@@ -190,7 +192,8 @@ pub enum VisibilityMethod {
     /// The prior's geometry instead of its colour: visible when the prior's transmittance
     /// from the source camera to Δ before p* is at least ½ (the prior holds nothing in
     /// between). With a prior whose density sits on the surfaces it is the most accurate
-    /// check measured (BENCHMARKS.md, "Visibility check"); a hazy prior blocks every ray.
+    /// of these checks (docs/experiments/2026-12-13-visibility-checks.md); a hazy prior
+    /// blocks every ray.
     PriorTransmittance,
 }
 
@@ -378,7 +381,8 @@ impl SurfaceConfig {
     /// at each camera. For scenes that fill every
     /// view although the cameras look at them from outside (an object standing on a ground,
     /// a capture with a wall behind it): a sphere start there has no background to stand
-    /// for and the surface becomes a sheet (BENCHMARKS.md, "The bunny in the object scene").
+    /// for and the surface becomes a sheet
+    /// (docs/experiments/2026-12-16-bunny-in-the-object-scene.md).
     pub fn start_inside_scene(&mut self) {
         let indoor = SurfaceConfig::preset(Preset::Indoor);
         self.inverted = indoor.inverted;
@@ -391,7 +395,8 @@ impl SurfaceConfig {
     /// prior's rendering weights, no curvature term (`lambda_curvature` and `curvature_until`
     /// 0).
     /// For a prior whose rays stop sharply (a textured scene, or one trained with depth); on a
-    /// hazy prior the strong weight follows the haze (BENCHMARKS.md).
+    /// hazy prior the strong weight follows the haze
+    /// (docs/experiments/2026-12-14-what-the-surface-takes-from-the-prior.md).
     /// `configs/surface-trusted-prior.toml` is the indoor preset with this applied.
     pub fn trust_prior(&mut self) {
         self.lambda_sigma = 3.0;
@@ -407,7 +412,7 @@ impl SurfaceConfig {
     /// there the band of alpha 0.5–0.98 is the soft front of the walls, which otherwise
     /// becomes lumps, blobs and an inward offset of the surface. In a capture whose
     /// background shows (the fox) that band carries the geometry, so only closed scenes get
-    /// it (docs/experiments, "occupied threshold").
+    /// it (docs/experiments/2026-12-18-occupied-threshold.md).
     pub fn occupied_core_only(&mut self) {
         self.sigma_occupied_alpha = 0.98;
     }

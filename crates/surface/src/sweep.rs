@@ -15,9 +15,8 @@
 //! The loss at each drawn point p is `max(0, |f(p)| − margin)`, a mean over the points
 //! drawn per step, weighted by `weight`. The dead band leaves the fine placement to the
 //! photographs, since the sweep's depths carry an error of about a centimetre. The L1 keeps
-//! the pull of a wrong answer bounded: on the default room 5–21 % of a frame's answers lie
-//! more than 0.03 from the truth, most of them in front of a plain wall seen at a grazing
-//! angle.
+//! the pull of a wrong answer bounded: some of a frame's answers lie well off the truth,
+//! most of them in front of a plain wall seen at a grazing angle.
 
 use data::Scene;
 use render::RaySampler;
@@ -42,8 +41,9 @@ pub struct SweepPointsConfig {
     pub min_ncc: f32,
     /// Where the prior calls a sample empty but a sweep point lies in the sample's cell of
     /// this size (normalised units; 0: off), L_σ leaves the sample unsupervised: the sweep
-    /// has seen a surface there that the prior missed, and L_σ would hold it empty. On the
-    /// default room this is what lets the boxes in: objects F 0.506 → 0.684 (BENCHMARKS.md).
+    /// has seen a surface there that the prior missed, and L_σ would hold it empty. This is
+    /// what lets in objects the prior calls empty space
+    /// (docs/experiments/2026-12-21-sweep-points.md).
     pub override_cell: f32,
     /// Fraction of the run from which it applies.
     pub from: f64,
@@ -192,8 +192,8 @@ mod tests {
         }
     }
 
-    /// On a small built-in room, against its metric depth: most answers lie within 0.03
-    /// of the truth (measured: 70 % of 5,156).
+    /// On a small built-in room, against its metric depth: most answers (more than 60 % of
+    /// over 1,000) lie within 0.03 of the truth.
     #[test]
     fn sweep_points_lie_on_the_true_surfaces() {
         let mut sc = synth::SynthConfig::room();
