@@ -222,10 +222,10 @@ fn spread(x: u32) -> u32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::SplitMix64;
+    use geom::rng::Rng;
 
     fn random_points(n: usize, seed: u64) -> Vec<[f32; 3]> {
-        let mut g = SplitMix64::new(seed);
+        let mut g = Rng::from_state(seed);
         (0..n).map(|_| [g.next_f64() as f32, g.next_f64() as f32, (g.next_f64() * 0.1) as f32]).collect()
     }
 

@@ -36,7 +36,6 @@ mod error;
 pub mod kdtree;
 pub mod metrics;
 pub mod protocols;
-mod rng;
 pub mod sample;
 pub mod subdivide;
 pub mod view;

@@ -395,68 +395,7 @@ pub(crate) fn compare(pred: &PointSet, gt: &PointSet, spec: &CompareSpec) -> Met
     };
 
     if let Some(labels) = &gt.labels {
-        let near = 2.0 * spec.threshold;
-        // Per label (wall, floor, ceiling): sum of squared distances, of signed offsets, count.
-        let per_label = acc_nn
-            .par_iter()
-            .enumerate()
-            .filter_map(|(i, x)| {
-                let j = x.index as usize;
-                let l = *labels.get(j).filter(|&&l| label::is_structure(l))?;
-                if !(x.distance as f64 <= near) {
-                    return None;
-                }
-                let (p, q, n) = (pred.points.get(i)?, gt.points.get(j)?, gt.normals.get(j)?);
-                let along: f64 = (0..3).map(|a| (p[a] as f64 - q[a] as f64) * n[a] as f64).sum();
-                let mut acc = [(0.0f64, 0.0f64, 0usize); label::OBJECT as usize];
-                acc[l as usize] = ((x.distance as f64).powi(2), along, 1);
-                Some(acc)
-            })
-            .reduce(
-                || [(0.0, 0.0, 0); label::OBJECT as usize],
-                |mut a, b| {
-                    for (x, y) in a.iter_mut().zip(b) {
-                        *x = (x.0 + y.0, x.1 + y.1, x.2 + y.2);
-                    }
-                    a
-                },
-            );
-        let (ss, so, n_s) = per_label.iter().fold((0.0, 0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
-        m.structure_rms = (n_s > 0).then(|| (ss / n_s as f64).sqrt() * s);
-        m.structure_offset = (n_s > 0).then(|| so / n_s as f64 * s);
-        // Per label: ground-truth points, and those farther than the threshold (holes).
-        let gt_far = (0..comp_nn.len())
-            .into_par_iter()
-            .filter_map(|j| {
-                let l = *labels.get(j).filter(|&&l| label::is_structure(l))?;
-                let mut acc = [(0usize, 0usize); label::OBJECT as usize];
-                acc[l as usize] = (1, !within(comp_nn[j].distance, spec.threshold, spec.inclusive) as usize);
-                Some(acc)
-            })
-            .reduce(
-                || [(0, 0); label::OBJECT as usize],
-                |mut a, b| {
-                    for (x, y) in a.iter_mut().zip(b) {
-                        *x = (x.0 + y.0, x.1 + y.1);
-                    }
-                    a
-                },
-            );
-        let (n_gt_s, far_s) = gt_far.iter().fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
-        m.structure_holes = (n_gt_s > 0).then(|| fraction(far_s, n_gt_s));
-        m.structure_parts = per_label
-            .iter()
-            .zip(gt_far)
-            .zip([label::WALL, label::FLOOR, label::CEILING])
-            .filter(|((a, _), _)| a.2 > 0)
-            .map(|((a, g), l)| StructurePart {
-                part: label::name(l).to_string(),
-                rms: (a.0 / a.2 as f64).sqrt() * s,
-                offset: a.1 / a.2 as f64 * s,
-                points: a.2,
-                holes: fraction(g.1, g.0),
-            })
-            .collect();
+        structure_figures(&mut m, pred, gt, labels, (&acc_nn, &comp_nn), spec);
         let gt_obj = |i: usize| labels[i] == label::OBJECT;
         let n_gt_obj = (0..labels.len()).into_par_iter().filter(|&i| gt_obj(i)).count();
         if n_gt_obj > 0 {
@@ -474,6 +413,82 @@ pub(crate) fn compare(pred: &PointSet, gt: &PointSet, spec: &CompareSpec) -> Met
         }
     }
     m
+}
+
+/// The walls', floor's and ceiling's figures: RMS and mean signed offset of the predicted
+/// points near them (within twice the threshold), and the share of their ground truth
+/// farther than the threshold from the prediction (holes), per part and together.
+fn structure_figures(
+    m: &mut Metrics,
+    pred: &PointSet,
+    gt: &PointSet,
+    labels: &[u8],
+    (acc_nn, comp_nn): (&[Neighbor], &[Neighbor]),
+    spec: &CompareSpec,
+) {
+    let s = spec.report_scale;
+    let near = 2.0 * spec.threshold;
+    // Per label (wall, floor, ceiling): sum of squared distances, of signed offsets, count.
+    let per_label = acc_nn
+        .par_iter()
+        .enumerate()
+        .filter_map(|(i, x)| {
+            let j = x.index as usize;
+            let l = *labels.get(j).filter(|&&l| label::is_structure(l))?;
+            if !(x.distance as f64 <= near) {
+                return None;
+            }
+            let (p, q, n) = (pred.points.get(i)?, gt.points.get(j)?, gt.normals.get(j)?);
+            let along: f64 = (0..3).map(|a| (p[a] as f64 - q[a] as f64) * n[a] as f64).sum();
+            let mut acc = [(0.0f64, 0.0f64, 0usize); label::OBJECT as usize];
+            acc[l as usize] = ((x.distance as f64).powi(2), along, 1);
+            Some(acc)
+        })
+        .reduce(
+            || [(0.0, 0.0, 0); label::OBJECT as usize],
+            |mut a, b| {
+                for (x, y) in a.iter_mut().zip(b) {
+                    *x = (x.0 + y.0, x.1 + y.1, x.2 + y.2);
+                }
+                a
+            },
+        );
+    let (ss, so, n_s) = per_label.iter().fold((0.0, 0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
+    m.structure_rms = (n_s > 0).then(|| (ss / n_s as f64).sqrt() * s);
+    m.structure_offset = (n_s > 0).then(|| so / n_s as f64 * s);
+    // Per label: ground-truth points, and those farther than the threshold (holes).
+    let gt_far = (0..comp_nn.len())
+        .into_par_iter()
+        .filter_map(|j| {
+            let l = *labels.get(j).filter(|&&l| label::is_structure(l))?;
+            let mut acc = [(0usize, 0usize); label::OBJECT as usize];
+            acc[l as usize] = (1, !within(comp_nn[j].distance, spec.threshold, spec.inclusive) as usize);
+            Some(acc)
+        })
+        .reduce(
+            || [(0, 0); label::OBJECT as usize],
+            |mut a, b| {
+                for (x, y) in a.iter_mut().zip(b) {
+                    *x = (x.0 + y.0, x.1 + y.1);
+                }
+                a
+            },
+        );
+    let (n_gt_s, far_s) = gt_far.iter().fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    m.structure_holes = (n_gt_s > 0).then(|| fraction(far_s, n_gt_s));
+    m.structure_parts = per_label
+        .iter()
+        .zip(gt_far)
+        .zip([label::WALL, label::FLOOR, label::CEILING])
+        .filter(|((a, _), _)| a.2 > 0)
+        .map(|((a, g), l)| StructurePart {
+            part: label::name(l).to_string(),
+            rms: (a.0 / a.2 as f64).sqrt() * s,
+            offset: a.1 / a.2 as f64 * s,
+            points: a.2,
+            holes: fraction(g.1, g.0),
+        })
+        .collect();
 }
 
 #[cfg(test)]

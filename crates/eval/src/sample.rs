@@ -19,7 +19,7 @@
 //! assert_eq!(s.normals[0], [0.0, 0.0, 1.0]);
 //! ```
 
-use crate::rng::SplitMix64;
+use geom::rng::Rng;
 use geom::TriMesh;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -80,7 +80,7 @@ pub fn sample_surface(mesh: &TriMesh, count: usize, seed: u64) -> SurfaceSamples
     let chunks: Vec<(Vec<[f32; 3]>, Vec<u32>)> = (0..count.div_ceil(CHUNK))
         .into_par_iter()
         .map(|c| {
-            let mut rng = SplitMix64::stream(seed, c as u64);
+            let mut rng = Rng::stream(seed, c as u64);
             let n = CHUNK.min(count - c * CHUNK);
             let mut pts = Vec::with_capacity(n);
             let mut fs = Vec::with_capacity(n);

@@ -647,18 +647,14 @@ mod tests {
     use super::*;
     use glam::DVec3;
 
-    /// A small deterministic generator for the tests (SplitMix64).
-    struct Rng(u64);
+    /// The workspace's generator with the draws these tests use.
+    struct Rng(crate::rng::Rng);
     impl Rng {
         fn next(&mut self) -> f64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+            self.0.next_f64()
         }
         fn range(&mut self, a: f64, b: f64) -> f64 {
-            a + (b - a) * self.next()
+            self.0.range_f64(a, b)
         }
         fn dir(&mut self) -> DVec3 {
             loop {
@@ -781,7 +777,7 @@ mod tests {
 
     #[test]
     fn agrees_with_brute_force() {
-        let mut rng = Rng(7);
+        let mut rng = Rng(crate::rng::Rng::from_state(7));
         let mesh = random_mesh(&mut rng, 3000);
         let bvh = Bvh::build(&mesh);
         assert_eq!(bvh.len(), mesh.faces.len());
@@ -833,7 +829,7 @@ mod tests {
     #[test]
     fn large_mesh_builds_in_parallel_and_agrees() {
         // Above the parallel threshold, so the concatenated subtrees are exercised.
-        let mut rng = Rng(11);
+        let mut rng = Rng(crate::rng::Rng::from_state(11));
         let mesh = random_mesh(&mut rng, 3 * PARALLEL_THRESHOLD);
         let bvh = Bvh::build(&mesh);
         for _ in 0..500 {

@@ -29,6 +29,7 @@ pub mod obj;
 pub mod ply;
 pub mod pose;
 pub mod ray;
+pub mod rng;
 
 pub use aabb::Aabb;
 pub use bvh::{Bvh, Hit};

@@ -274,144 +274,18 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<TriMesh, MeshIoError> {
     let mut have_vertices = false;
     let mut face_labels: Option<Vec<u8>> = None;
     for el in &header.elements {
-        let err = |i: usize, what: &str| {
-            let why = if what == "truncated" { "the file is truncated" } else { "a value is not a number" };
-            MeshIoError::invalid(path, format!("{why} in element '{}' (item {i} of {})", el.name, el.count))
-        };
+        let read = ElementReader { el, path, cap: el.count.min(bytes.len()) };
         match el.name.as_str() {
             "vertex" if !have_vertices => {
                 have_vertices = true;
-                let slot_of = |p: &Property| match p.name.as_str() {
-                    _ if p.list.is_some() => VertexSlot::Skip,
-                    "x" => VertexSlot::Pos(0),
-                    "y" => VertexSlot::Pos(1),
-                    "z" => VertexSlot::Pos(2),
-                    "nx" => VertexSlot::Normal(0),
-                    "ny" => VertexSlot::Normal(1),
-                    "nz" => VertexSlot::Normal(2),
-                    "red" | "r" | "diffuse_red" => VertexSlot::Color(0, p.ty),
-                    "green" | "g" | "diffuse_green" => VertexSlot::Color(1, p.ty),
-                    "blue" | "b" | "diffuse_blue" => VertexSlot::Color(2, p.ty),
-                    _ => VertexSlot::Skip,
-                };
-                let slots: Vec<VertexSlot> = el.props.iter().map(slot_of).collect();
-                let has = |f: fn(&VertexSlot) -> Option<usize>| {
-                    let mut seen = [false; 3];
-                    for s in &slots {
-                        if let Some(k) = f(s) {
-                            seen[k] = true;
-                        }
-                    }
-                    seen
-                };
-                if has(|s| if let VertexSlot::Pos(k) = s { Some(*k) } else { None }) != [true; 3] {
-                    return Err(MeshIoError::invalid(path, "bad PLY header: the vertex element lacks x, y or z"));
-                }
-                let with_normals = has(|s| if let VertexSlot::Normal(k) = s { Some(*k) } else { None }) == [true; 3];
-                let with_colors = has(|s| if let VertexSlot::Color(k, _) = s { Some(*k) } else { None }) == [true; 3];
-                // Counts come from the file: cap the reservation so a lying header cannot
-                // allocate gigabytes before the truncation is noticed.
-                let cap = el.count.min(bytes.len());
-                mesh.vertices.reserve(cap);
-                let mut normals = Vec::with_capacity(if with_normals { cap } else { 0 });
-                let mut colors = Vec::with_capacity(if with_colors { cap } else { 0 });
-                for i in 0..el.count {
-                    let mut p = [0f32; 3];
-                    let mut n = [0f32; 3];
-                    let mut c = [0u8; 3];
-                    for (prop, slot) in el.props.iter().zip(&slots) {
-                        if let Some(count_ty) = prop.list {
-                            skip_list(&mut body, count_ty, prop.ty).map_err(|e| err(i, e))?;
-                            continue;
-                        }
-                        let v = body.value(prop.ty).map_err(|e| err(i, e))?;
-                        match *slot {
-                            VertexSlot::Pos(k) => p[k] = v as f32,
-                            VertexSlot::Normal(k) => n[k] = v as f32,
-                            VertexSlot::Color(k, ty) => c[k] = color_to_u8(v, ty),
-                            VertexSlot::Skip => {}
-                        }
-                    }
-                    mesh.vertices.push(p);
-                    if with_normals {
-                        normals.push(n);
-                    }
-                    if with_colors {
-                        colors.push(c);
-                    }
-                }
-                mesh.normals = with_normals.then_some(normals);
-                mesh.colors = with_colors.then_some(colors);
+                read.vertices(&mut body, &mut mesh)?;
             }
             "face" => {
-                let index_prop = el
-                    .props
-                    .iter()
-                    .position(|p| p.list.is_some() && (p.name == "vertex_indices" || p.name == "vertex_index"));
-                let Some(index_prop) = index_prop else {
-                    return Err(MeshIoError::invalid(
-                        path,
-                        "bad PLY header: the face element has no 'vertex_indices' list",
-                    ));
-                };
-                if el.props[index_prop].ty.is_float() {
-                    return Err(MeshIoError::invalid(path, "bad PLY header: face vertex indices must be integers"));
-                }
-                let label_prop = el.props.iter().position(|p| p.list.is_none() && p.name == "label");
-                let mut labels = Vec::new();
-                mesh.faces.reserve(el.count.min(bytes.len()));
-                let mut poly: Vec<u32> = Vec::new();
-                for i in 0..el.count {
-                    let mut label = 0u8;
-                    poly.clear();
-                    for (j, prop) in el.props.iter().enumerate() {
-                        match prop.list {
-                            Some(count_ty) if j == index_prop => {
-                                let n = body.value(count_ty).map_err(|e| err(i, e))?;
-                                for _ in 0..n.max(0.0) as usize {
-                                    let v = body.value(prop.ty).map_err(|e| err(i, e))?;
-                                    if v < 0.0 || v >= u32::MAX as f64 || v.fract() != 0.0 {
-                                        return Err(MeshIoError::invalid(
-                                            path,
-                                            format!("face {i} has an invalid vertex index {v}"),
-                                        ));
-                                    }
-                                    poly.push(v as u32);
-                                }
-                            }
-                            Some(count_ty) => skip_list(&mut body, count_ty, prop.ty).map_err(|e| err(i, e))?,
-                            None => {
-                                let v = body.value(prop.ty).map_err(|e| err(i, e))?;
-                                if Some(j) == label_prop {
-                                    label = v.clamp(0.0, 255.0) as u8;
-                                }
-                            }
-                        }
-                    }
-                    // Fan triangulation keeps the polygon's winding.
-                    for k in 1..poly.len().saturating_sub(1) {
-                        mesh.faces.push([poly[0], poly[k], poly[k + 1]]);
-                        if label_prop.is_some() {
-                            labels.push(label);
-                        }
-                    }
-                }
-                if label_prop.is_some() {
+                if let Some(labels) = read.faces(&mut body, &mut mesh.faces)? {
                     face_labels = Some(labels);
                 }
             }
-            _ => {
-                for i in 0..el.count {
-                    for prop in &el.props {
-                        match prop.list {
-                            Some(count_ty) => skip_list(&mut body, count_ty, prop.ty).map_err(|e| err(i, e))?,
-                            None => {
-                                body.value(prop.ty).map_err(|e| err(i, e))?;
-                            }
-                        }
-                    }
-                }
-            }
+            _ => read.skip(&mut body)?,
         }
     }
     mesh.face_labels = face_labels;
@@ -426,6 +300,160 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<TriMesh, MeshIoError> {
         ));
     }
     Ok(mesh)
+}
+
+/// Reads one element of the body. Counts come from the file: reservations are capped by
+/// the file's size so that a lying header cannot allocate gigabytes before the truncation
+/// is noticed.
+struct ElementReader<'a> {
+    el: &'a Element,
+    path: &'a Path,
+    cap: usize,
+}
+
+impl ElementReader<'_> {
+    fn err(&self, i: usize, what: &str) -> MeshIoError {
+        let why = if what == "truncated" { "the file is truncated" } else { "a value is not a number" };
+        MeshIoError::invalid(self.path, format!("{why} in element '{}' (item {i} of {})", self.el.name, self.el.count))
+    }
+
+    /// Positions, and normals and colours when the element has all three components.
+    fn vertices(&self, body: &mut Body, mesh: &mut TriMesh) -> Result<(), MeshIoError> {
+        let (el, path) = (self.el, self.path);
+        let err = |i: usize, what: &str| self.err(i, what);
+        let slot_of = |p: &Property| match p.name.as_str() {
+            _ if p.list.is_some() => VertexSlot::Skip,
+            "x" => VertexSlot::Pos(0),
+            "y" => VertexSlot::Pos(1),
+            "z" => VertexSlot::Pos(2),
+            "nx" => VertexSlot::Normal(0),
+            "ny" => VertexSlot::Normal(1),
+            "nz" => VertexSlot::Normal(2),
+            "red" | "r" | "diffuse_red" => VertexSlot::Color(0, p.ty),
+            "green" | "g" | "diffuse_green" => VertexSlot::Color(1, p.ty),
+            "blue" | "b" | "diffuse_blue" => VertexSlot::Color(2, p.ty),
+            _ => VertexSlot::Skip,
+        };
+        let slots: Vec<VertexSlot> = el.props.iter().map(slot_of).collect();
+        let has = |f: fn(&VertexSlot) -> Option<usize>| {
+            let mut seen = [false; 3];
+            for s in &slots {
+                if let Some(k) = f(s) {
+                    seen[k] = true;
+                }
+            }
+            seen
+        };
+        if has(|s| if let VertexSlot::Pos(k) = s { Some(*k) } else { None }) != [true; 3] {
+            return Err(MeshIoError::invalid(path, "bad PLY header: the vertex element lacks x, y or z"));
+        }
+        let with_normals = has(|s| if let VertexSlot::Normal(k) = s { Some(*k) } else { None }) == [true; 3];
+        let with_colors = has(|s| if let VertexSlot::Color(k, _) = s { Some(*k) } else { None }) == [true; 3];
+        let cap = self.cap;
+        mesh.vertices.reserve(cap);
+        let mut normals = Vec::with_capacity(if with_normals { cap } else { 0 });
+        let mut colors = Vec::with_capacity(if with_colors { cap } else { 0 });
+        for i in 0..el.count {
+            let mut p = [0f32; 3];
+            let mut n = [0f32; 3];
+            let mut c = [0u8; 3];
+            for (prop, slot) in el.props.iter().zip(&slots) {
+                if let Some(count_ty) = prop.list {
+                    skip_list(body, count_ty, prop.ty).map_err(|e| err(i, e))?;
+                    continue;
+                }
+                let v = body.value(prop.ty).map_err(|e| err(i, e))?;
+                match *slot {
+                    VertexSlot::Pos(k) => p[k] = v as f32,
+                    VertexSlot::Normal(k) => n[k] = v as f32,
+                    VertexSlot::Color(k, ty) => c[k] = color_to_u8(v, ty),
+                    VertexSlot::Skip => {}
+                }
+            }
+            mesh.vertices.push(p);
+            if with_normals {
+                normals.push(n);
+            }
+            if with_colors {
+                colors.push(c);
+            }
+        }
+        mesh.normals = with_normals.then_some(normals);
+        mesh.colors = with_colors.then_some(colors);
+        Ok(())
+    }
+
+    /// Triangles (polygons fanned) into `faces`; their labels when the element has a
+    /// `label` property.
+    fn faces(&self, body: &mut Body, faces: &mut Vec<[u32; 3]>) -> Result<Option<Vec<u8>>, MeshIoError> {
+        let (el, path) = (self.el, self.path);
+        let err = |i: usize, what: &str| self.err(i, what);
+        let index_prop =
+            el.props.iter().position(|p| p.list.is_some() && (p.name == "vertex_indices" || p.name == "vertex_index"));
+        let Some(index_prop) = index_prop else {
+            return Err(MeshIoError::invalid(path, "bad PLY header: the face element has no 'vertex_indices' list"));
+        };
+        if el.props[index_prop].ty.is_float() {
+            return Err(MeshIoError::invalid(path, "bad PLY header: face vertex indices must be integers"));
+        }
+        let label_prop = el.props.iter().position(|p| p.list.is_none() && p.name == "label");
+        let mut labels = Vec::new();
+        faces.reserve(self.cap);
+        let mut poly: Vec<u32> = Vec::new();
+        for i in 0..el.count {
+            let mut label = 0u8;
+            poly.clear();
+            for (j, prop) in el.props.iter().enumerate() {
+                match prop.list {
+                    Some(count_ty) if j == index_prop => {
+                        let n = body.value(count_ty).map_err(|e| err(i, e))?;
+                        for _ in 0..n.max(0.0) as usize {
+                            let v = body.value(prop.ty).map_err(|e| err(i, e))?;
+                            if v < 0.0 || v >= u32::MAX as f64 || v.fract() != 0.0 {
+                                return Err(MeshIoError::invalid(
+                                    path,
+                                    format!("face {i} has an invalid vertex index {v}"),
+                                ));
+                            }
+                            poly.push(v as u32);
+                        }
+                    }
+                    Some(count_ty) => skip_list(body, count_ty, prop.ty).map_err(|e| err(i, e))?,
+                    None => {
+                        let v = body.value(prop.ty).map_err(|e| err(i, e))?;
+                        if Some(j) == label_prop {
+                            label = v.clamp(0.0, 255.0) as u8;
+                        }
+                    }
+                }
+            }
+            // Fan triangulation keeps the polygon's winding.
+            for k in 1..poly.len().saturating_sub(1) {
+                faces.push([poly[0], poly[k], poly[k + 1]]);
+                if label_prop.is_some() {
+                    labels.push(label);
+                }
+            }
+        }
+        Ok(label_prop.is_some().then_some(labels))
+    }
+
+    /// An element this reader does not use.
+    fn skip(&self, body: &mut Body) -> Result<(), MeshIoError> {
+        let el = self.el;
+        let err = |i: usize, what: &str| self.err(i, what);
+        for i in 0..el.count {
+            for prop in &el.props {
+                match prop.list {
+                    Some(count_ty) => skip_list(body, count_ty, prop.ty).map_err(|e| err(i, e))?,
+                    None => {
+                        body.value(prop.ty).map_err(|e| err(i, e))?;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
 }
 
 fn skip_list(body: &mut Body, count_ty: Scalar, ty: Scalar) -> Result<(), &'static str> {

@@ -92,6 +92,10 @@ impl Default for PrepareOptions {
 pub struct Prepared {
     pub input: PathBuf,
     pub video: bool,
+    /// Frames per second at which a video's frames were extracted: frame `NNNNNN.jpg` is
+    /// the video at (NNNNNN − 1) / rate seconds.
+    #[serde(default)]
+    pub video_rate: Option<f64>,
     /// Images given to COLMAP.
     pub images: usize,
     /// Images COLMAP posed (in the kept model).
@@ -150,6 +154,7 @@ pub fn prepare(input: &Path, out: &Path, opts: &PrepareOptions) -> Result<Prepar
     };
 
     let list = work.join("images.txt");
+    let rate_file = work.join("frame_rate.txt");
     let (image_dir, video) = match &input_kind {
         Input::Photos { dir, .. } => (dir.clone(), false),
         Input::Video(_) => (work.join("frames"), true),
@@ -160,7 +165,13 @@ pub fn prepare(input: &Path, out: &Path, opts: &PrepareOptions) -> Result<Prepar
                 report_blurred(dir, names, opts.quiet)?;
                 names.clone()
             }
-            Input::Video(path) => extract_video_frames(path, &image_dir, opts)?,
+            Input::Video(path) => {
+                let names = extract_video_frames(path, &image_dir, opts)?;
+                let rate = opts.fps * VIDEO_OVERSAMPLING as f64;
+                geom::write_atomic(&rate_file, format!("{rate}\n").as_bytes())
+                    .with_context(|| format!("writing {}", rate_file.display()))?;
+                names
+            }
         };
         geom::write_atomic(&list, (names.join("\n") + "\n").as_bytes())
             .with_context(|| format!("writing {}", list.display()))
@@ -180,79 +191,16 @@ pub fn prepare(input: &Path, out: &Path, opts: &PrepareOptions) -> Result<Prepar
     let database = work.join("database.db");
 
     run_stage("features", &mut || {
-        let _ = std::fs::remove_file(&database);
         let single = video || one_image_size(&image_dir, &names)?;
-        colmap.run(
-            "feature_extractor",
-            &[
-                ("database_path", database.display().to_string()),
-                ("image_path", image_dir.display().to_string()),
-                ("image_list_path", list.display().to_string()),
-                ("ImageReader.camera_model", "OPENCV".into()),
-                ("ImageReader.single_camera", (single as u8).to_string()),
-                ("SiftExtraction.use_gpu", "0".into()),
-                ("SiftExtraction.max_image_size", SIFT_MAX_IMAGE_SIZE.to_string()),
-                ("SiftExtraction.max_num_features", SIFT_MAX_FEATURES.to_string()),
-            ],
-        )
+        colmap.extract_features(&database, &image_dir, &list, single)
     })?;
-    run_stage("matching", &mut || {
-        let mut args = vec![("database_path", database.display().to_string()), ("SiftMatching.use_gpu", "0".into())];
-        let command = match matcher {
-            Matcher::Exhaustive => {
-                // Blocks of 20 images: the same pairs, but progress every few hundred of them.
-                args.push(("ExhaustiveMatching.block_size", "20".into()));
-                "exhaustive_matcher"
-            }
-            Matcher::Sequential => {
-                args.push(("SequentialMatching.overlap", SEQUENTIAL_OVERLAP.to_string()));
-                args.push(("SequentialMatching.quadratic_overlap", "1".into()));
-                // Loop detection needs a vocabulary tree, which is not shipped with COLMAP.
-                args.push(("SequentialMatching.loop_detection", "0".into()));
-                "sequential_matcher"
-            }
-        };
-        colmap.run(command, &args)
-    })?;
+    run_stage("matching", &mut || colmap.match_features(&database, matcher))?;
     let sparse = work.join("sparse");
-    run_stage("mapping", &mut || {
-        let _ = std::fs::remove_dir_all(&sparse);
-        std::fs::create_dir_all(&sparse).with_context(|| format!("creating {}", sparse.display()))?;
-        let mapped = colmap.run(
-            "mapper",
-            &[
-                ("database_path", database.display().to_string()),
-                ("image_path", image_dir.display().to_string()),
-                ("output_path", sparse.display().to_string()),
-            ],
-        );
-        // The mapper fails when it finds no pair to start from: say what helps.
-        largest_model(&sparse)?;
-        mapped
-    })?;
+    run_stage("mapping", &mut || colmap.map(&database, &image_dir, &sparse))?;
     let (model, registered) = largest_model(&sparse)?;
     check_registered(registered, names.len(), matcher)?;
     let undistorted = work.join("undistorted");
-    run_stage("undistortion", &mut || {
-        let _ = std::fs::remove_dir_all(&undistorted);
-        colmap.run(
-            "image_undistorter",
-            &[
-                ("image_path", image_dir.display().to_string()),
-                ("input_path", model.display().to_string()),
-                ("output_path", undistorted.display().to_string()),
-                ("output_type", "COLMAP".into()),
-            ],
-        )?;
-        for (from, to) in
-            [(undistorted.join("images"), out.join("images")), (undistorted.join("sparse"), out.join("sparse/0"))]
-        {
-            let _ = std::fs::remove_dir_all(&to);
-            std::fs::create_dir_all(to.parent().unwrap_or(out))?;
-            std::fs::rename(&from, &to).with_context(|| format!("moving {} to {}", from.display(), to.display()))?;
-        }
-        Ok(())
-    })?;
+    run_stage("undistortion", &mut || colmap.undistort(&image_dir, &model, &undistorted, out))?;
 
     // The result must read as a dataset before it is declared done.
     let scene = data::formats::colmap::read(out)
@@ -260,6 +208,7 @@ pub fn prepare(input: &Path, out: &Path, opts: &PrepareOptions) -> Result<Prepar
     let prepared = Prepared {
         input: input.to_path_buf(),
         video,
+        video_rate: video.then(|| read_seconds(&rate_file)),
         images: names.len(),
         registered: scene.frames.len(),
         sparse_points: scene.points.len(),
@@ -280,6 +229,7 @@ pub fn prepare(input: &Path, out: &Path, opts: &PrepareOptions) -> Result<Prepar
     Ok(prepared)
 }
 
+/// The number in a marker file (seconds of a stage, or the video's frame rate).
 fn read_seconds(marker: &Path) -> f64 {
     std::fs::read_to_string(marker).ok().and_then(|s| s.trim().parse().ok()).unwrap_or(0.0)
 }
@@ -530,6 +480,85 @@ struct Colmap<'a> {
 }
 
 impl Colmap<'_> {
+    /// SIFT features of every listed image, on the CPU, into a fresh database; one OPENCV
+    /// camera for all when `single` (one image size, or a video).
+    fn extract_features(&self, database: &Path, image_dir: &Path, list: &Path, single: bool) -> Result<()> {
+        let _ = std::fs::remove_file(database);
+        self.run(
+            "feature_extractor",
+            &[
+                ("database_path", database.display().to_string()),
+                ("image_path", image_dir.display().to_string()),
+                ("image_list_path", list.display().to_string()),
+                ("ImageReader.camera_model", "OPENCV".into()),
+                ("ImageReader.single_camera", (single as u8).to_string()),
+                ("SiftExtraction.use_gpu", "0".into()),
+                ("SiftExtraction.max_image_size", SIFT_MAX_IMAGE_SIZE.to_string()),
+                ("SiftExtraction.max_num_features", SIFT_MAX_FEATURES.to_string()),
+            ],
+        )
+    }
+
+    fn match_features(&self, database: &Path, matcher: Matcher) -> Result<()> {
+        let mut args = vec![("database_path", database.display().to_string()), ("SiftMatching.use_gpu", "0".into())];
+        let command = match matcher {
+            Matcher::Exhaustive => {
+                // Blocks of 20 images: the same pairs, but progress every few hundred of them.
+                args.push(("ExhaustiveMatching.block_size", "20".into()));
+                "exhaustive_matcher"
+            }
+            Matcher::Sequential => {
+                args.push(("SequentialMatching.overlap", SEQUENTIAL_OVERLAP.to_string()));
+                args.push(("SequentialMatching.quadratic_overlap", "1".into()));
+                // Loop detection needs a vocabulary tree, which is not shipped with COLMAP.
+                args.push(("SequentialMatching.loop_detection", "0".into()));
+                "sequential_matcher"
+            }
+        };
+        self.run(command, &args)
+    }
+
+    /// The incremental mapper into a fresh `sparse`; an error that says what helps when it
+    /// made no model.
+    fn map(&self, database: &Path, image_dir: &Path, sparse: &Path) -> Result<()> {
+        let _ = std::fs::remove_dir_all(sparse);
+        std::fs::create_dir_all(sparse).with_context(|| format!("creating {}", sparse.display()))?;
+        let mapped = self.run(
+            "mapper",
+            &[
+                ("database_path", database.display().to_string()),
+                ("image_path", image_dir.display().to_string()),
+                ("output_path", sparse.display().to_string()),
+            ],
+        );
+        // The mapper fails when it finds no pair to start from: say what helps.
+        largest_model(sparse)?;
+        mapped
+    }
+
+    /// Undistorts the images of `model` into pinhole images and moves them and the model to
+    /// `out/images` and `out/sparse/0`.
+    fn undistort(&self, image_dir: &Path, model: &Path, undistorted: &Path, out: &Path) -> Result<()> {
+        let _ = std::fs::remove_dir_all(undistorted);
+        self.run(
+            "image_undistorter",
+            &[
+                ("image_path", image_dir.display().to_string()),
+                ("input_path", model.display().to_string()),
+                ("output_path", undistorted.display().to_string()),
+                ("output_type", "COLMAP".into()),
+            ],
+        )?;
+        for (from, to) in
+            [(undistorted.join("images"), out.join("images")), (undistorted.join("sparse"), out.join("sparse/0"))]
+        {
+            let _ = std::fs::remove_dir_all(&to);
+            std::fs::create_dir_all(to.parent().unwrap_or(out))?;
+            std::fs::rename(&from, &to).with_context(|| format!("moving {} to {}", from.display(), to.display()))?;
+        }
+        Ok(())
+    }
+
     fn run(&self, command: &str, args: &[(&str, String)]) -> Result<()> {
         let log_path = self.work.join(format!("{command}.log"));
         let mut log = std::fs::File::create(&log_path).with_context(|| format!("creating {}", log_path.display()))?;
@@ -660,7 +689,7 @@ fn check_registered(registered: usize, images: usize, matcher: Matcher) -> Resul
 /// (structure from motion poses a scene in its own frame and scale).
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct PoseComparison {
-    /// Frames matched by image file name.
+    /// Frames paired with one of the reference.
     pub matched: usize,
     /// Frames of the reference with no match.
     pub unmatched: usize,
@@ -675,18 +704,56 @@ pub struct PoseComparison {
     pub scale: f64,
 }
 
-/// Compares `scene`'s poses with `reference`'s, frames matched by image file name.
-pub fn compare_poses(scene: &data::Scene, reference: &data::Scene) -> Result<PoseComparison> {
-    let key = |f: &data::Frame| f.image_path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let by_name: std::collections::HashMap<String, &data::Frame> = scene.frames.iter().map(|f| (key(f), f)).collect();
-    let pairs: Vec<(&data::Frame, &data::Frame)> =
-        reference.frames.iter().filter_map(|r| by_name.get(&key(r)).map(|s| (*s, r))).collect();
+/// How the frames of a dataset and of its reference are paired.
+#[derive(Clone, Copy, Debug)]
+pub enum Pairing {
+    /// By image file name.
+    ByName,
+    /// `scene` was prepared from a video made of the reference's frames, shown
+    /// `reference_fps` per second in the reference's order, and extracted at `rate` per
+    /// second: its frame `NNNNNN.jpg` shows the reference's frame ⌊(NNNNNN − 1) / rate ·
+    /// reference_fps⌋.
+    ByTime { rate: f64, reference_fps: f64 },
+}
+
+/// Compares `scene`'s poses with `reference`'s after the best similarity transform.
+pub fn compare_poses(scene: &data::Scene, reference: &data::Scene, pairing: Pairing) -> Result<PoseComparison> {
+    let pairs: Vec<(&data::Frame, &data::Frame)> = match pairing {
+        Pairing::ByName => {
+            let key = |f: &data::Frame| {
+                f.image_path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+            };
+            let by_name: std::collections::HashMap<String, &data::Frame> =
+                scene.frames.iter().map(|f| (key(f), f)).collect();
+            reference.frames.iter().filter_map(|r| by_name.get(&key(r)).map(|s| (*s, r))).collect()
+        }
+        Pairing::ByTime { rate, reference_fps } => {
+            ensure!(
+                rate.is_finite() && rate > 0.0 && reference_fps.is_finite() && reference_fps > 0.0,
+                "frame rates {rate} and {reference_fps}: both must be positive"
+            );
+            scene
+                .frames
+                .iter()
+                .filter_map(|s| {
+                    let n: usize = s.image_path.file_stem()?.to_str()?.parse().ok()?;
+                    // Half an extracted frame's time absorbs the encoder's rounding of timestamps.
+                    let t = (n.checked_sub(1)? as f64 + 0.5) / rate;
+                    reference.frames.get((t * reference_fps).floor() as usize).map(|r| (s, r))
+                })
+                .collect()
+        }
+    };
     ensure!(
         pairs.len() >= 3,
-        "{} and {}: only {} frames share an image file name; at least 3 are needed to align the poses",
+        "{} and {}: only {} frames could be paired ({}); at least 3 are needed to align the poses",
         scene.source.display(),
         reference.source.display(),
-        pairs.len()
+        pairs.len(),
+        match pairing {
+            Pairing::ByName => "by image file name",
+            Pairing::ByTime { .. } => "by their time in the video",
+        }
     );
     let src: Vec<_> = pairs.iter().map(|(s, _)| s.pose.center()).collect();
     let dst: Vec<_> = pairs.iter().map(|(_, r)| r.pose.center()).collect();
@@ -705,7 +772,7 @@ pub fn compare_poses(scene: &data::Scene, reference: &data::Scene) -> Result<Pos
     angle.sort_by(f64::total_cmp);
     Ok(PoseComparison {
         matched: pairs.len(),
-        unmatched: reference.frames.len() - pairs.len(),
+        unmatched: reference.frames.len().saturating_sub(pairs.len()),
         median_centre_error: median(&centre),
         max_centre_error: centre.last().copied().unwrap_or(0.0),
         median_rotation_deg: median(&angle),

@@ -49,12 +49,13 @@ fn the_foxs_photographs_are_posed_as_its_own_poses() {
     let Some(truth) = fox_photos(&images) else { return };
     let out = tmp.path().join("prepared");
     let prepared = prepare(&images, &out, &quiet()).unwrap();
+    assert_eq!(prepared.video_rate, None);
     assert_eq!(prepared.images, 16);
     assert_eq!(prepared.matcher, Matcher::Exhaustive);
     assert!(prepared.registered >= 14, "{prepared:?}");
     assert!(prepared.sparse_points > 500, "{prepared:?}");
     let scene = data::formats::colmap::read(&out).unwrap();
-    let cmp = compare_poses(&scene, &truth).unwrap();
+    let cmp = compare_poses(&scene, &truth, Pairing::ByName).unwrap();
     assert_eq!(cmp.matched, prepared.registered);
     assert!(cmp.median_centre_error < 0.02, "{cmp:?}");
     assert!(cmp.median_rotation_deg < 2.0, "{cmp:?}");
@@ -76,9 +77,10 @@ fn a_video_is_cut_into_its_sharpest_frames_and_posed() {
     }
     let tmp = tempfile::tempdir().unwrap();
     let images = tmp.path().join("photos");
-    if fox_photos(&images).is_none() {
-        return;
-    }
+    let Some(mut truth) = fox_photos(&images) else { return };
+    // The video's photographs, in the order it shows them.
+    truth.frames.retain(|f| images.join(f.image_path.file_name().unwrap()).is_file());
+    truth.frames.sort_by(|a, b| a.image_path.cmp(&b.image_path));
     // 16 photographs shown for a third of a second each: 48 frames at 9 fps, of which
     // one per photograph is kept at --fps 3 (16 frames; the duplicates are alike).
     let video = tmp.path().join("walk.mp4");
@@ -96,6 +98,14 @@ fn a_video_is_cut_into_its_sharpest_frames_and_posed() {
     assert_eq!(prepared.matcher, Matcher::Sequential);
     assert!((15..=17).contains(&prepared.images), "{prepared:?}");
     assert!(prepared.registered >= 13, "{prepared:?}");
+    // Each kept frame is paired with the photograph the video showed at its time.
+    assert_eq!(prepared.video_rate, Some(9.0));
+    let scene = data::formats::colmap::read(&out).unwrap();
+    let cmp = compare_poses(&scene, &truth, Pairing::ByTime { rate: 9.0, reference_fps: 3.0 }).unwrap();
+    assert_eq!(cmp.matched, prepared.registered);
+    assert!(cmp.median_centre_error < 0.02, "{cmp:?}");
+    assert!(cmp.median_rotation_deg < 2.0, "{cmp:?}");
+    assert!(compare_poses(&scene, &truth, Pairing::ByName).is_err(), "the frames' names are not the photographs'");
 }
 
 #[test]
@@ -151,7 +161,7 @@ fn photographs_without_overlap_fail_with_what_helps() {
     let tmp = tempfile::tempdir().unwrap();
     let photos = tmp.path().join("noise");
     std::fs::create_dir_all(&photos).unwrap();
-    let mut rng = synth::rng::SplitMix64::new(7);
+    let mut rng = geom::rng::Rng::from_state(7);
     for i in 0..4 {
         let img = image::RgbImage::from_fn(96, 96, |_, _| {
             let v = (rng.next_f64() * 255.0) as u8;

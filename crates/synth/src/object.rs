@@ -6,10 +6,10 @@
 //! World frame: metres, z up, the ground at z = 0, the object centred on the z axis.
 
 use crate::render::{Light, World};
-use crate::rng::SplitMix64;
 use crate::shapes::{Builder, Cuboid};
 use crate::texture::{Albedo, Material};
 use crate::{Layout, SynthError};
+use geom::rng::Rng;
 use geom::{label, Aabb, Intrinsics, Pose, TriMesh};
 use glam::{DMat3, DVec3};
 use serde::{Deserialize, Serialize};
@@ -146,7 +146,7 @@ pub(crate) fn build(
     elevation_deg: (f64, f64),
     object: Option<&ObjectMesh>,
 ) -> Layout {
-    let mut rng = SplitMix64::new(seed ^ 0x4F42_4A45);
+    let mut rng = Rng::from_state(seed ^ 0x4F42_4A45);
     let mut b = Builder::new(seed, 0.1);
     let tiles = b.material(mat(Albedo::Tiles { tile: 0.3, base: [0.40, 0.38, 0.34] }, 0.03, 15.0));
     let g = GROUND_HALF;
@@ -180,7 +180,7 @@ pub(crate) fn build(
 }
 
 /// The composite object; returns the boxes and spheres cameras must keep out of.
-fn composite(b: &mut Builder, rng: &mut SplitMix64) -> (Vec<Cuboid>, Vec<(DVec3, f64)>) {
+fn composite(b: &mut Builder, rng: &mut Rng) -> (Vec<Cuboid>, Vec<(DVec3, f64)>) {
     // Finer cells on the object so it has a dense vertex sampling of its own.
     b.cell = 0.04;
     let yaw = rng.jitter(0.25);
@@ -231,10 +231,10 @@ fn object_bounds(mesh: &geom::TriMesh) -> Aabb {
 /// Cameras spread evenly over the cap between the elevations `elevation_deg` by a
 /// Fibonacci spiral (uniform in height, golden angle in azimuth), jittered, each looking at
 /// the object's centre.
-fn cameras(views: usize, target: DVec3, elevation_deg: (f64, f64), rng: &mut SplitMix64) -> Vec<Pose> {
+fn cameras(views: usize, target: DVec3, elevation_deg: (f64, f64), rng: &mut Rng) -> Vec<Pose> {
     let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
     let (s0, s1) = (elevation_deg.0.to_radians().sin(), elevation_deg.1.to_radians().sin());
-    let az0 = rng.range(0.0, std::f64::consts::TAU);
+    let az0 = rng.range_f64(0.0, std::f64::consts::TAU);
     (0..views)
         .map(|i| {
             let s = s0 + (s1 - s0) * (i as f64 + 0.5) / views.max(1) as f64;

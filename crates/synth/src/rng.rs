@@ -1,43 +1,6 @@
-//! Deterministic randomness: a SplitMix64 stream for layout and camera jitter, and
-//! stateless lattice hashes for procedural textures (so a texture value depends only on
-//! the point and the seed, never on the order pixels are rendered in).
-
-/// SplitMix64 (Steele, Lea & Flood 2014): tiny, fast, and good enough for jitter.
-#[derive(Debug, Clone)]
-pub struct SplitMix64(u64);
-
-impl SplitMix64 {
-    pub fn new(seed: u64) -> Self {
-        SplitMix64(seed)
-    }
-
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        mix(self.0)
-    }
-
-    /// Uniform in [0, 1).
-    pub fn next_f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    /// Uniform in [a, b).
-    pub fn range(&mut self, a: f64, b: f64) -> f64 {
-        a + (b - a) * self.next_f64()
-    }
-
-    /// Uniform in [−s, s).
-    pub fn jitter(&mut self, s: f64) -> f64 {
-        self.range(-s, s)
-    }
-
-    /// Standard normal (Box–Muller, one of the pair).
-    pub fn normal(&mut self) -> f64 {
-        let u = 1.0 - self.next_f64();
-        let v = self.next_f64();
-        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
-    }
-}
+//! Stateless lattice hashes for procedural textures (so a texture value depends only on
+//! the point and the seed, never on the order pixels are rendered in). Layout and camera
+//! jitter draw from the workspace's generator, [`geom::rng::Rng`].
 
 /// The SplitMix64 finaliser: a bijective 64-bit mixer.
 #[inline]
@@ -68,13 +31,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn streams_are_reproducible_and_spread() {
-        let a: Vec<u64> = (0..5).scan(SplitMix64::new(3), |r, _| Some(r.next_u64())).collect();
-        let b: Vec<u64> = (0..5).scan(SplitMix64::new(3), |r, _| Some(r.next_u64())).collect();
-        assert_eq!(a, b);
-        let mut r = SplitMix64::new(1);
-        let mean = (0..10_000).map(|_| r.next_f64()).sum::<f64>() / 10_000.0;
-        assert!((mean - 0.5).abs() < 0.02);
+    fn hashes_spread() {
         let m = (0..10_000).map(|i| hash3(i, -i, i * 7, 9) as f64).sum::<f64>() / 10_000.0;
         assert!((m - 0.5).abs() < 0.02);
     }

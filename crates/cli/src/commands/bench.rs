@@ -30,12 +30,18 @@ enum BenchWhat {
     Suite(SuiteArgs),
     /// How well a dataset's camera poses (e.g. from `prepare`) match a reference's, after
     /// the best similarity transform: camera-centre error as a share of the reference
-    /// cameras' spread, and orientation error; frames matched by image file name.
+    /// cameras' spread, and orientation error; frames paired by image file name or, with
+    /// --reference-fps, by their time in the video.
     Poses {
         /// The dataset whose poses are measured.
         data: PathBuf,
         /// The dataset with the reference poses.
         reference: PathBuf,
+        /// DATA was prepared from a video made of the reference's frames at this many per
+        /// second (in the reference's order): frames are paired by their time in the video
+        /// instead of by file name.
+        #[arg(long, value_name = "FPS")]
+        reference_fps: Option<f64>,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -176,7 +182,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let (threads, json, scale) = match args.what {
         BenchWhat::Engine { threads, json, scale } => (threads, json, scale),
         BenchWhat::Suite(s) => return suite(s),
-        BenchWhat::Poses { data, reference, json } => return poses(&data, &reference, json),
+        BenchWhat::Poses { data, reference, reference_fps, json } => {
+            return poses(&data, &reference, reference_fps, json)
+        }
     };
     if let Some(t) = threads {
         anyhow::ensure!(
@@ -210,16 +218,35 @@ pub fn run(args: BenchArgs) -> Result<()> {
     Ok(())
 }
 
-fn poses(data: &std::path::Path, reference: &std::path::Path, json: bool) -> Result<()> {
+fn poses(data: &std::path::Path, reference: &std::path::Path, reference_fps: Option<f64>, json: bool) -> Result<()> {
+    let pairing = match reference_fps {
+        None => pipeline::prepare::Pairing::ByName,
+        Some(fps) => {
+            anyhow::ensure!(fps.is_finite() && fps > 0.0, "--reference-fps {fps}: frames per second must be positive");
+            let summary = data.join("prepare.json");
+            let text = std::fs::read_to_string(&summary).with_context(|| {
+                format!("--reference-fps needs {} (DATA as `prepare` wrote it from a video)", summary.display())
+            })?;
+            let prepared: pipeline::prepare::Prepared =
+                serde_json::from_str(&text).with_context(|| format!("{}: not a prepare summary", summary.display()))?;
+            let rate = prepared.video_rate.with_context(|| {
+                format!(
+                    "--reference-fps: {} was prepared from photographs, not a video; pair by name instead",
+                    data.display()
+                )
+            })?;
+            pipeline::prepare::Pairing::ByTime { rate, reference_fps: fps }
+        }
+    };
     let opts = data::LoadOptions { decode: false, ..Default::default() };
     let scene = data::load(data, &opts).with_context(|| format!("loading {}", data.display()))?;
     let truth = data::load(reference, &opts).with_context(|| format!("loading {}", reference.display()))?;
-    let c = pipeline::prepare::compare_poses(&scene, &truth)?;
+    let c = pipeline::prepare::compare_poses(&scene, &truth, pairing)?;
     if json {
         println!("{}", serde_json::to_string_pretty(&c)?);
     } else {
         println!(
-            "{} frames matched ({} of the reference unmatched)\ncamera centres: median {:.2} %, max {:.2} % of the reference cameras' spread\norientations: median {:.2}°, max {:.2}°\nscale: {:.4} reference units per unit",
+            "{} frames paired ({} of the reference unpaired)\ncamera centres: median {:.2} %, max {:.2} % of the reference cameras' spread\norientations: median {:.2}°, max {:.2}°\nscale: {:.4} reference units per unit",
             c.matched,
             c.unmatched,
             100.0 * c.median_centre_error,

@@ -67,47 +67,5 @@ pub(crate) fn grid_coord(x: f32, res: u32) -> (u32, f32, bool) {
     (i, p - i as f32, true)
 }
 
-/// Deterministic small PRNG (SplitMix64) for parameter initialisation.
-#[derive(Debug, Clone)]
-pub struct Rng(u64);
-
-impl Rng {
-    /// The generator's state, to save in a checkpoint.
-    pub fn state(&self) -> u64 {
-        self.0
-    }
-
-    /// A generator resumed from [`Rng::state`].
-    pub fn from_state(state: u64) -> Self {
-        Rng(state)
-    }
-
-    pub fn new(seed: u64) -> Self {
-        Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
-    }
-
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1).
-    pub fn uniform(&mut self) -> f32 {
-        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
-    }
-
-    /// Uniform in [lo, hi).
-    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * self.uniform()
-    }
-
-    /// Standard normal (Box–Muller).
-    pub fn normal(&mut self) -> f32 {
-        let u1 = self.uniform().max(1e-12);
-        let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
-    }
-}
+/// The workspace's random number generator, for parameter initialisation and sampling.
+pub use geom::rng::Rng;
