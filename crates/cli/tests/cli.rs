@@ -245,12 +245,46 @@ fn prior_resumes_after_a_kill_and_writes_its_run_folder() {
     // to have a rendered depth, as after these few iterations).
     assert!(m.get("depth_median_abs_error").is_some(), "{m}");
     assert_eq!(m["iterations"], 60);
+    // The prior belongs to its capture: surface and survey refuse it for another one.
+    let other = dir.path().join("other");
+    let o = nerfprior(&[
+        "synth",
+        "room",
+        "--out",
+        other.to_str().unwrap(),
+        "--views",
+        "9",
+        "--width",
+        "32",
+        "--height",
+        "24",
+        "--seed",
+        "5",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let surface_out = dir.path().join("surface-other");
+    for args in [
+        vec![
+            "surface",
+            other.to_str().unwrap(),
+            "--prior",
+            out.to_str().unwrap(),
+            "--out",
+            surface_out.to_str().unwrap(),
+        ],
+        vec!["survey", other.to_str().unwrap(), "--prior", out.to_str().unwrap()],
+    ] {
+        let o = nerfprior(&args);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains("another capture") && stderr(&o).contains("prior"), "{args:?}: {}", stderr(&o));
+    }
+    assert!(!surface_out.join("metrics.json").exists());
     // A refused run into the finished folder leaves it as it was (its config.toml still
     // describes prior.safetensors), and a file given as the output folder is named as such.
     let config_before = std::fs::read_to_string(out.join("config.toml")).unwrap();
     let o = nerfprior(&["prior", scene.to_str().unwrap(), "--out", out.to_str().unwrap(), "--iters", "0"]);
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
-    assert!(stderr(&o).contains("at least 1"), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--iters") && stderr(&o).contains("at least 1"), "{}", stderr(&o));
     assert_eq!(std::fs::read_to_string(out.join("config.toml")).unwrap(), config_before);
     let file = out.join("metrics.json");
     let o = nerfprior(&["prior", scene.to_str().unwrap(), "--out", file.to_str().unwrap(), "--iters", "1"]);

@@ -28,6 +28,17 @@ impl Aabb {
         points.into_iter().fold(Aabb::EMPTY, |b, p| b.grow(*p))
     }
 
+    /// A box read from a file must be finite and have volume: `Err` says what is wrong.
+    pub fn check_solid(&self) -> Result<(), String> {
+        if !(self.min.is_finite() && self.max.is_finite()) {
+            return Err(format!("the box {:?} – {:?} is not finite", self.min.to_array(), self.max.to_array()));
+        }
+        if !(self.min.x < self.max.x && self.min.y < self.max.y && self.min.z < self.max.z) {
+            return Err(format!("the box {:?} – {:?} has no volume", self.min.to_array(), self.max.to_array()));
+        }
+        Ok(())
+    }
+
     pub fn is_empty(&self) -> bool {
         self.min.x > self.max.x || self.min.y > self.max.y || self.min.z > self.max.z
     }

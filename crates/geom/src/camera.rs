@@ -178,6 +178,11 @@ impl Fisheye {
 /// model stay within about 1.5 (a fisheye is another model).
 pub const MAX_DISTORTION_SCALE: f64 = 4.0;
 
+/// The field of view [`Intrinsics::check_plausible`] accepts along each image axis,
+/// degrees: from a long telephoto lens to a strong rectilinear wide-angle (wider views are
+/// fisheyes, whose own model has its own check).
+pub const PINHOLE_FOV_DEG: (f64, f64) = (0.1, 160.0);
+
 /// Pinhole intrinsics of one image, in pixels, with the image size they belong to.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Intrinsics {
@@ -255,6 +260,18 @@ impl Intrinsics {
                 "the principal point (cx, cy) = ({}, {}) lies outside the {}×{} image",
                 self.cx, self.cy, self.width, self.height
             ));
+        }
+        let (lo, hi) = PINHOLE_FOV_DEG;
+        for (axis, size, f) in [("horizontal", w, self.fx), ("vertical", h, self.fy)] {
+            let fov = 2.0 * (0.5 * size / f).atan().to_degrees();
+            let wide_ok = self.fisheye.is_some() || fov <= hi;
+            if !(fov >= lo && wide_ok) {
+                return Err(format!(
+                    "the focal lengths (fx, fy) = ({}, {}) give a {axis} field of view of {fov:.3}° over {size} pixels; \
+                     a camera's is between {lo}° and {hi}° (focal lengths are in pixels)",
+                    self.fx, self.fy
+                ));
+            }
         }
         if let Some(f) = &self.fisheye {
             return self.check_plausible_fisheye(f);
@@ -460,6 +477,13 @@ mod tests {
         let e = Intrinsics { cx: -5000.0, ..k }.check_plausible().unwrap_err();
         assert!(e.contains("principal point") && e.contains("-5000") && e.contains("64×48"), "{e}");
         assert!(Intrinsics { cy: 49.0, ..k }.check_plausible().is_err());
+        // Focal lengths of no camera: a field of view of 0° or of nearly 180°.
+        let e = Intrinsics { fx: 1e30, ..k }.check_plausible().unwrap_err();
+        assert!(e.contains("horizontal field of view"), "{e}");
+        let e = Intrinsics { fy: 1e-30, ..k }.check_plausible().unwrap_err();
+        assert!(e.contains("vertical field of view"), "{e}");
+        assert!(Intrinsics { fx: 3.0, fy: 3.0, ..k }.check_plausible().is_err());
+        assert!(Intrinsics { fx: 2000.0, fy: 2000.0, ..k }.check_plausible().is_ok());
         // Real lenses: a strong wide-angle and a mild one, with tangential terms.
         for d in [
             Distortion { k1: -0.28, k2: 0.07, p1: 1e-3, p2: -5e-4, k3: 0.0 },

@@ -21,6 +21,19 @@ pub struct Normalization {
 impl Normalization {
     pub const IDENTITY: Normalization = Normalization { center: DVec3::ZERO, scale: 1.0 };
 
+    /// A normalisation read from a file must have a finite centre and a finite scale above
+    /// zero: `Err` says what is wrong.
+    pub fn check(&self) -> Result<(), String> {
+        if !(self.center.is_finite() && self.scale.is_finite() && self.scale > 0.0) {
+            return Err(format!(
+                "the normalisation (centre {:?}, scale {}) needs a finite centre and a finite scale above 0",
+                self.center.to_array(),
+                self.scale
+            ));
+        }
+        Ok(())
+    }
+
     /// The transform that maps `roi` (world) into the cube `[-1, 1]³`, its longest side
     /// spanning `2 / (1 + margin)`: a margin of 0.1 leaves 10 % free space around it.
     pub fn fit_box(roi: &Aabb, margin: f64) -> Self {

@@ -41,7 +41,13 @@ pub enum PoseError {
     Reflection(f64),
     #[error("the pose's last row is {0:?}, expected [0, 0, 0, 1]")]
     BadLastRow([f64; 4]),
+    #[error("the camera centre is {0:e} units from the origin, beyond any capture (at most {MAX_CENTRE_DISTANCE:e})")]
+    FarAway(f64),
 }
+
+/// The farthest a camera centre may be from the world origin: well beyond an Earth-centred
+/// frame (about 6.4e6 metres), far below where a float loses the millimetres.
+pub const MAX_CENTRE_DISTANCE: f64 = 1e9;
 
 /// A rigid camera-to-world transform, OpenCV camera convention.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -89,6 +95,10 @@ impl Pose {
         let err = orthonormality_error(r);
         if err > ORTHONORMAL_TOLERANCE {
             return Err(PoseError::NotOrthonormal(err));
+        }
+        let centre = m.w_axis.truncate();
+        if centre.length() > MAX_CENTRE_DISTANCE {
+            return Err(PoseError::FarAway(centre.length()));
         }
         let r = orthonormalize(r);
         let rotation = match convention {

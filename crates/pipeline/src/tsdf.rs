@@ -57,11 +57,19 @@ pub fn fuse(scene: &data::Scene, opts: &TsdfOptions) -> Result<TsdfVolume> {
     }
     let b = scene.bounds;
     let ext = b.extent();
-    let dims = [ext.x, ext.y, ext.z].map(|e| ((e / opts.voxel).ceil() as usize).max(2));
+    // Float to integer casts saturate, so an absurd voxel gives huge sides, not a wrap.
+    let sides = [ext.x, ext.y, ext.z].map(|e| ((e / opts.voxel).ceil() as u64).max(2));
+    // A signed distance and a weight per voxel, 4 bytes each.
+    geom::MemoryBudget::get()
+        .and_then(|b| {
+            b.check(
+                &format!("a {}×{}×{} TSDF volume at voxel {}", sides[0], sides[1], sides[2], opts.voxel),
+                geom::memory::checked_product(&[sides[0], sides[1], sides[2], 8]),
+            )
+        })
+        .map_err(|m| anyhow::anyhow!("{m}; use a larger voxel"))?;
+    let dims = sides.map(|d| d as usize);
     let count = dims[0] * dims[1] * dims[2];
-    if count > 400_000_000 {
-        bail!("a {}×{}×{} TSDF volume is too large: use a larger voxel", dims[0], dims[1], dims[2]);
-    }
     let origin = [b.min.x + 0.5 * opts.voxel, b.min.y + 0.5 * opts.voxel, b.min.z + 0.5 * opts.voxel];
     let mut tsdf = vec![0.0f32; count];
     let mut weight = vec![0.0f32; count];

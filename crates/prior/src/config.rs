@@ -236,9 +236,14 @@ impl PriorConfig {
         if self.voxels_init < 8 || self.voxels_final < self.voxels_init {
             return Err("voxels_init must be ≥ 8 and voxels_final ≥ voxels_init".into());
         }
-        for f in self.upsample_at.iter().chain(&self.mask_update_at) {
+        for (key, f) in self
+            .upsample_at
+            .iter()
+            .map(|f| ("upsample_at", f))
+            .chain(self.mask_update_at.iter().map(|f| ("mask_update_at", f)))
+        {
             if !(0.0..1.0).contains(f) {
-                return Err(format!("schedule fraction {f} is outside [0, 1)"));
+                return Err(format!("{key}: schedule fraction {f} is outside [0, 1) (a fraction of the run)"));
             }
         }
         for (name, v) in [
@@ -252,7 +257,10 @@ impl PriorConfig {
             }
         }
         if self.density_components == 0 || self.appearance_components == 0 {
-            return Err("component counts must be at least 1".into());
+            return Err(format!(
+                "density_components and appearance_components must be at least 1, got {} and {}",
+                self.density_components, self.appearance_components
+            ));
         }
         if self.mlp_hidden == 0 {
             return Err("mlp_hidden must be at least 1".into());

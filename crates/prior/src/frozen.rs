@@ -102,9 +102,11 @@ impl Prior {
         let normalization: Normalization =
             serde_json::from_str(meta("normalization")?).map_err(|e| bad(format!("bad normalization: {e}")))?;
         let step: f32 = meta("step")?.parse().map_err(|_| bad("bad step".into()))?;
-        if !(step > 0.0) || bbox.is_empty() {
-            return Err(bad("step must be positive and the box non-empty".into()));
+        if !(step > 0.0 && step.is_finite()) {
+            return Err(bad(format!("step {step} must be a finite number above 0")));
         }
+        bbox.check_solid().map_err(|m| bad(format!("bbox: {m}")))?;
+        normalization.check().map_err(&bad)?;
         let mut field = RadianceField::new(config, bbox, 0);
         field.read_tensors(&t, path)?;
         let mut prior = Prior::new(field, step, normalization);

@@ -218,3 +218,29 @@ fn a_prior_is_refused_for_another_capture() {
     moved.normalization.scale *= 1.5;
     assert!(p.check_scene(&moved).unwrap_err().contains("normalised frame"));
 }
+
+#[test]
+fn a_prior_file_with_a_box_or_frame_that_cannot_be_is_refused_naming_it() {
+    let p = Prior::new(field_with_constant_density(1.0), 0.004, Normalization { center: DVec3::ZERO, scale: 0.5 });
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("prior.safetensors");
+    p.save(&path).unwrap();
+    for (key, value, expect) in [
+        ("bbox", r#"{"min":[0.0,0.0,0.0],"max":[0.0,1.0,1.0]}"#, "no volume"),
+        ("bbox", r#"{"min":[1.0,1.0,1.0],"max":[-1.0,-1.0,-1.0]}"#, "no volume"),
+        ("bbox", r#"{"min":[null,0.0,0.0],"max":[1.0,1.0,1.0]}"#, "bbox"),
+        ("bbox", r#"{"min":[-1e309,0.0,0.0],"max":[1.0,1.0,1.0]}"#, "bbox"),
+        ("normalization", r#"{"center":[0.0,0.0,0.0],"scale":0.0}"#, "scale above 0"),
+        ("normalization", r#"{"center":[0.0,0.0,0.0],"scale":-2.0}"#, "scale above 0"),
+        ("normalization", r#"{"center":[null,0.0,0.0],"scale":1.0}"#, "normalization"),
+        ("step", "0", "step"),
+        ("step", "NaN", "step"),
+    ] {
+        let mut t = engine::checkpoint::Tensors::load(&path).unwrap();
+        t.metadata.insert(key.into(), value.into());
+        let bad = dir.path().join("bad.safetensors");
+        t.save(&bad).unwrap();
+        let e = Prior::load(&bad).err().unwrap_or_else(|| panic!("{key} = {value} was accepted")).to_string();
+        assert!(e.contains("bad.safetensors") && e.contains(expect), "{key} = {value}: {e}");
+    }
+}

@@ -312,19 +312,14 @@ impl SurfaceConfig {
         if self.batch_rays > prior::config::MAX_BATCH_RAYS {
             return Err(format!("batch_rays is at most {}, got {}", prior::config::MAX_BATCH_RAYS, self.batch_rays));
         }
-        let rates = [
-            self.lr_grid,
-            self.lr_mlp,
-            self.lr_s,
-            self.lambda_sigma,
-            self.lambda_color,
-            self.lambda_eikonal,
-            self.lambda_curvature,
-        ];
-        if rates.iter().any(|v| !v.is_finite() || *v < 0.0) {
-            return Err("learning rates and loss weights must be finite and ≥ 0".into());
-        }
         let other = [
+            ("lr_grid", self.lr_grid),
+            ("lr_mlp", self.lr_mlp),
+            ("lr_s", self.lr_s),
+            ("lambda_sigma", self.lambda_sigma),
+            ("lambda_color", self.lambda_color),
+            ("lambda_eikonal", self.lambda_eikonal),
+            ("lambda_curvature", self.lambda_curvature),
             ("lr_min_factor", self.lr_min_factor),
             ("prior_final_factor", self.prior_final_factor),
             ("sigma_occupied_alpha", self.sigma_occupied_alpha),
@@ -345,6 +340,12 @@ impl SurfaceConfig {
         let mv = &self.multiview;
         if !(0.0..=1.0).contains(&mv.from) || !(mv.delta > 0.0) || !(mv.t0 > 0.0) {
             return Err("multiview: from is a fraction of the run (0–1); delta and t0 must be > 0".into());
+        }
+        if mv.enabled && (mv.k == 0 || mv.rays == 0) {
+            return Err(format!(
+                "multiview: k (source views per reference view) and rays must be ≥ 1 when it is enabled, got k = {}, rays = {}",
+                mv.k, mv.rays
+            ));
         }
         let dc = &self.depth;
         if !(0.0..=1.0).contains(&dc.from) || dc.size < 2 || dc.stride == 0 || dc.patches == 0 || !(dc.weight >= 0.0) {
@@ -428,5 +429,34 @@ impl SurfaceConfig {
     /// λ(progress) of the prior terms: exponential decay from λ to λ·final_factor.
     pub fn prior_weight(&self, lambda: f32, progress: f64) -> f32 {
         lambda * self.prior_final_factor.max(1e-12).powf(progress.clamp(0.0, 1.0) as f32)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn values_no_run_can_use_are_refused_by_name() {
+        let ok = SurfaceConfig::preset(Preset::Indoor);
+        assert!(ok.validate().is_ok());
+        let cases: [(&str, fn(&mut SurfaceConfig)); 7] = [
+            ("mesh_resolution", |c| c.mesh_resolution = 100_000),
+            ("mesh_resolution", |c| c.mesh_resolution = 0),
+            ("batch_rays", |c| c.batch_rays = 100_000_000),
+            ("lr_grid", |c| c.lr_grid = -1.0),
+            ("lambda_eikonal", |c| c.lambda_eikonal = f32::NAN),
+            ("grid_log2_size", |c| c.grid_log2_size = 64),
+            ("multiview", |c| {
+                c.multiview.enabled = true;
+                c.multiview.k = 0;
+            }),
+        ];
+        for (name, change) in cases {
+            let mut c = ok.clone();
+            change(&mut c);
+            let e = c.validate().unwrap_err();
+            assert!(e.contains(name), "{name}: {e}");
+        }
     }
 }

@@ -94,6 +94,7 @@ pub fn load_model(path: &Path) -> Result<(SdfField, Normalization), TrainError> 
     let norm: Normalization =
         serde_json::from_str(t.metadata.get("normalization").ok_or_else(|| bad("normalization"))?)
             .map_err(|_| bad("normalization"))?;
+    norm.check().map_err(|m| TrainError::Invalid(format!("{}: {m}", path.display())))?;
     let mut f = SdfField::new(cfg, [-1.0; 3], [1.0; 3], 0);
     f.read_tensors(&t, path)?;
     Ok((f, norm))

@@ -360,3 +360,25 @@ fn learned_background_starts_from_the_prior_and_takes_the_sky() {
     assert!(learned && !fixed);
     assert!(e_l < 0.7 * e_f, "the sky is rendered closer to its colour: {e_l} vs {e_f}");
 }
+
+#[test]
+fn a_model_file_with_a_frame_that_cannot_be_is_refused_naming_it() {
+    let field = surface::SdfField::new(surface::FieldConfig::default(), [-1.0; 3], [1.0; 3], 0);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("model.safetensors");
+    surface::save_model(&field, &geom::Normalization { center: glam::DVec3::ZERO, scale: 0.5 }, &path).unwrap();
+    assert!(surface::load_model(&path).is_ok());
+    for value in [
+        r#"{"center":[0.0,0.0,0.0],"scale":0.0}"#,
+        r#"{"center":[0.0,0.0,0.0],"scale":-1.0}"#,
+        r#"{"center":[null,0.0,0.0],"scale":1.0}"#,
+        r#"{"center":[1e309,0.0,0.0],"scale":1.0}"#,
+    ] {
+        let mut t = engine::checkpoint::Tensors::load(&path).unwrap();
+        t.metadata.insert("normalization".into(), value.into());
+        let bad = dir.path().join("bad.safetensors");
+        t.save(&bad).unwrap();
+        let e = surface::load_model(&bad).err().unwrap_or_else(|| panic!("{value} was accepted")).to_string();
+        assert!(e.contains("bad.safetensors") && e.contains("normali"), "{value}: {e}");
+    }
+}

@@ -11,7 +11,7 @@ pub struct InspectArgs {
     #[arg(long)]
     json: bool,
     /// Integer image downscale factor (1 = full resolution).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     downscale: u32,
     /// Hold out every N-th frame for evaluation (0 = none) unless the dataset has a test split.
     #[arg(long, default_value_t = 8)]

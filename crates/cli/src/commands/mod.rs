@@ -23,6 +23,24 @@ use anyhow::{Context, Result};
 use clap::ValueEnum;
 use std::path::{Path, PathBuf};
 
+/// A count of at least one (iterations, rays, views).
+pub fn at_least_one(s: &str) -> std::result::Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        Ok(_) => Err("must be at least 1".into()),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+/// A finite number above zero (a length, a rate).
+pub fn positive(s: &str) -> std::result::Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        Ok(x) => Err(format!("{x} is not a finite number above 0")),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
 /// The dataset a training stage reads, the scale of its images and the stage's seed
 /// (`prior`, `surface`, `reconstruct`).
 #[derive(clap::Args)]
@@ -30,7 +48,7 @@ pub struct StageData {
     /// The dataset (any supported format).
     pub data: PathBuf,
     /// Integer image downscale factor.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     pub downscale: u32,
     /// Random seed.
     #[arg(long, default_value_t = 0)]
@@ -41,10 +59,10 @@ pub struct StageData {
 #[derive(clap::Args)]
 pub struct Training {
     /// Training iterations [default: the preset's].
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one)]
     pub iters: Option<usize>,
     /// Rays per batch [default: the preset's].
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one)]
     pub batch: Option<usize>,
     /// Continue from the checkpoint in the output folder.
     #[arg(long)]

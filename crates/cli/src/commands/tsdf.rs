@@ -11,13 +11,13 @@ pub struct TsdfArgs {
     #[arg(long)]
     out: PathBuf,
     /// Voxel edge (world units, metres for rooms).
-    #[arg(long, default_value_t = 0.02)]
+    #[arg(long, default_value_t = 0.02, value_parser = super::positive)]
     voxel: f64,
     /// Truncation distance (world units) [default: 3 voxels].
-    #[arg(long)]
+    #[arg(long, value_parser = super::positive)]
     truncation: Option<f64>,
     /// Integer downscale factor of the depth maps.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     downscale: u32,
 }
 

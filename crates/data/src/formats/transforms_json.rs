@@ -250,17 +250,25 @@ fn depth_source(
     json_path: &Path,
     name: &str,
 ) -> Result<Option<DepthSource>> {
-    let (path, key) =
-        match (f.get("depth_file_path").and_then(Value::as_str), f.get("depth_path").and_then(Value::as_str)) {
-            (Some(p), _) => (p, "depth_unit_scale_factor"),
-            (None, Some(p)) => (p, "integer_depth_scale"),
-            (None, None) => return Ok(None),
-        };
+    let path_of = |key: &str| match f.get(key).filter(|v| !v.is_null()) {
+        None => Ok(None),
+        Some(Value::String(p)) => Ok(Some(p.as_str())),
+        Some(v) => Err(DataError::invalid(json_path, format!("frame {name}: '{key}' must be a path, found {v}"))),
+    };
+    let (path, key) = match (path_of("depth_file_path")?, path_of("depth_path")?) {
+        (Some(p), _) => (p, "depth_unit_scale_factor"),
+        (None, Some(p)) => (p, "integer_depth_scale"),
+        (None, None) => return Ok(None),
+    };
     let world_per_unit = match number(f, top, key, json_path, name)? {
-        Some(v) if !(v > 0.0 && v.is_finite()) => {
+        // The largest stored value, 65535, must still be a finite depth.
+        Some(v) if !(v > 0.0 && v * 65535.0 < f32::MAX as f64) => {
             return Err(DataError::invalid(
                 json_path,
-                format!("frame {name}: '{key}' = {v} must be positive (world units per stored depth unit)"),
+                format!(
+                    "frame {name}: '{key}' = {v} must be positive and small enough that a 16-bit depth is a finite \
+                     number (world units per stored depth unit)"
+                ),
             ))
         }
         v => v.unwrap_or(NERFSTUDIO_DEPTH_UNIT),
@@ -301,7 +309,7 @@ fn read_file(json_path: &Path, split: Split, scene: &mut Scene) -> Result<()> {
         .and_then(Value::as_array)
         .ok_or_else(|| DataError::invalid(json_path, "missing the 'frames' array"))?;
     let base = json_path.parent().unwrap_or(Path::new("."));
-    if let Some(s) = top.get("aabb_scale").and_then(Value::as_f64) {
+    if let Some(s) = json_number(top, "aabb_scale", json_path, "the file")? {
         scene.aabb_scale = Some(s);
         scene.declared_bounds = Some(ngp_box(top, s, json_path)?);
     }
