@@ -217,6 +217,27 @@ impl PriorConfig {
         toml::to_string(self).expect("the configuration serialises")
     }
 
+    /// Bytes of the grid at its final resolution with its gradients and Adam's two moments
+    /// (four `f32` per parameter); a lower bound, since a cube of `voxels_final` cells has
+    /// the fewest plane cells. `None` where the count overflows.
+    pub fn grid_bytes(&self) -> Option<u64> {
+        let r = (self.voxels_final as f64).cbrt().ceil() as u64;
+        let components = (self.density_components + self.appearance_components) as u64;
+        // Three planes of r² and three lines of r cells per component.
+        geom::memory::checked_product(&[3, r, r + 1, components, 16])
+    }
+
+    /// Refuses a grid that `budget` cannot hold, saying how much it needs.
+    pub fn check_memory(&self, budget: &geom::MemoryBudget) -> Result<(), String> {
+        budget.check(
+            &format!(
+                "the prior's grid (voxels_final = {} with {} + {} components, its gradients and Adam's moments)",
+                self.voxels_final, self.density_components, self.appearance_components
+            ),
+            self.grid_bytes(),
+        )
+    }
+
     /// Checks ranges; returns a description of the first problem.
     pub fn validate(&self) -> Result<(), String> {
         if self.iterations == 0 || self.batch_rays == 0 {
@@ -339,6 +360,21 @@ mod tests {
     use super::*;
 
     /// Sizes no CPU trains are refused by name before any memory is taken; the presets pass.
+    #[test]
+    fn a_grid_beyond_the_memory_budget_is_refused_saying_what_it_needs() {
+        let budget = geom::MemoryBudget::from_sources(Some("1G"), None).unwrap();
+        for preset in [Preset::Indoor, Preset::Object] {
+            PriorConfig::preset(preset).check_memory(&budget).unwrap();
+        }
+        let big = PriorConfig { voxels_final: 1 << 30, ..PriorConfig::preset(Preset::Indoor) };
+        big.validate().unwrap();
+        let e = big.check_memory(&budget).unwrap_err();
+        assert!(
+            e.contains("voxels_final = 1073741824") && e.contains("would need") && e.contains("memory budget"),
+            "{e}"
+        );
+    }
+
     #[test]
     fn absurd_sizes_are_refused() {
         for preset in [Preset::Indoor, Preset::Object] {

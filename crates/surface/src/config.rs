@@ -298,6 +298,25 @@ impl SurfaceConfig {
         toml::to_string(self).expect("the configuration serialises")
     }
 
+    /// Bytes of the hash grid with its gradients and Adam's two moments (four `f32` per
+    /// parameter), every level at its full table: an upper bound (coarse levels hold fewer
+    /// rows). `None` where the count overflows.
+    pub fn grid_bytes(&self) -> Option<u64> {
+        let g = engine::encodings::hash_grid::HashGridConfig::default();
+        geom::memory::checked_product(&[g.levels as u64, 1u64.checked_shl(self.grid_log2_size)?, g.features as u64, 16])
+    }
+
+    /// Refuses a hash grid that `budget` cannot hold, saying how much it needs.
+    pub fn check_memory(&self, budget: &geom::MemoryBudget) -> Result<(), String> {
+        budget.check(
+            &format!(
+                "the surface's hash grid (grid_log2_size = {}, its gradients and Adam's moments)",
+                self.grid_log2_size
+            ),
+            self.grid_bytes(),
+        )
+    }
+
     pub fn validate(&self) -> Result<(), String> {
         if self.background_degree > render::environment::MAX_DEGREE {
             return Err(format!(
@@ -435,6 +454,17 @@ impl SurfaceConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_hash_grid_beyond_the_memory_budget_is_refused_saying_what_it_needs() {
+        let budget = geom::MemoryBudget::from_sources(Some("1G"), None).unwrap();
+        let ok = SurfaceConfig::preset(Preset::Indoor);
+        ok.check_memory(&budget).unwrap();
+        let big = SurfaceConfig { grid_log2_size: 24, ..ok };
+        big.validate().unwrap();
+        let e = big.check_memory(&budget).unwrap_err();
+        assert!(e.contains("grid_log2_size = 24") && e.contains("would need"), "{e}");
+    }
 
     #[test]
     fn values_no_run_can_use_are_refused_by_name() {

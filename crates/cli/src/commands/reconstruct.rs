@@ -123,6 +123,9 @@ fn check_before_training(args: &ReconstructArgs, opts: &pipeline::Options, scene
     }
     opts.prior.config.validate().map_err(|e| anyhow::anyhow!("the prior's configuration: {e}"))?;
     opts.surface.config.validate().map_err(|e| anyhow::anyhow!("the surface's configuration: {e}"))?;
+    let budget = geom::MemoryBudget::get().map_err(anyhow::Error::msg)?;
+    opts.prior.config.check_memory(&budget).map_err(anyhow::Error::msg)?;
+    opts.surface.config.check_memory(&budget).map_err(anyhow::Error::msg)?;
     if let Some(gt) = &opts.gt {
         let m = geom::read_mesh(gt).context("--gt")?;
         m.validate().map_err(|e| anyhow::anyhow!("--gt {}: {e}", gt.display()))?;

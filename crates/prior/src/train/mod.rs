@@ -139,6 +139,7 @@ impl<'a> Trainer<'a> {
     /// A fresh trainer over the scene's region of interest (normalised frame).
     pub fn new(scene: &'a Scene, config: PriorConfig, seed: u64) -> Result<Self, TrainError> {
         config.validate().map_err(TrainError::Invalid)?;
+        geom::MemoryBudget::get().and_then(|b| config.check_memory(&b)).map_err(TrainError::Invalid)?;
         let sampler = RaySampler::new(scene)?;
         let bbox = scene.normalization.box_to_normalized(&scene.bounds);
         let res = resolution_for(config.voxels_init, bbox.extent().to_array());

@@ -242,6 +242,7 @@ impl<'a> Trainer<'a> {
         seed: u64,
     ) -> Result<Self, TrainError> {
         config.validate().map_err(TrainError::Invalid)?;
+        geom::MemoryBudget::get().and_then(|b| config.check_memory(&b)).map_err(TrainError::Invalid)?;
         let sampler = RaySampler::new(scene)?;
         let b = scene.normalization.box_to_normalized(&scene.bounds);
         let bbox = Aabb32::from_aabb(&b);
