@@ -232,7 +232,8 @@ impl Page {
             "<div class=\"viewer\"><canvas id=\"viewer\" width=\"800\" height=\"560\"></canvas>\
              <div class=\"controls\"><button id=\"reset\">Reset view</button>\
              <label><input type=\"checkbox\" id=\"colors\" checked> vertex colours</label>\
-             <label><input type=\"checkbox\" id=\"cull\" checked> hide back faces (see into rooms)</label></div>\
+             <label><input type=\"checkbox\" id=\"cull\" checked> hide back faces (see into rooms)</label>\
+             <a id=\"download\" download=\"mesh-preview.glb\" hidden>download the mesh shown (.glb)</a></div>\
              <p id=\"viewer-status\">The 3D view needs JavaScript and WebGL 2.</p>\
              <p class=\"hint\">Drag to rotate, wheel to zoom, shift-drag or right-drag to pan, double-click to reset.</p></div>",
         );

@@ -4,8 +4,10 @@
 //! views (ground truth beside the prior's and the surface's renders, depth, opacity and
 //! the mesh's normals), the resolved configurations, and the mesh in an interactive 3D
 //! view drawn by a small WebGL 2 viewer of our own ([`VIEWER_JS`]). Everything is embedded
-//! (images as PNG data URIs, the mesh as base64 arrays, reduced by vertex clustering to a
-//! face budget), so the page works offline and nothing is fetched when it is opened.
+//! (images as PNG data URIs; the mesh, reduced by vertex clustering to a face budget, as
+//! a base64 binary glTF, the format `--export X.glb` writes, which the viewer parses and
+//! offers for download), so the page works offline and nothing is fetched when it is
+//! opened.
 //!
 //! The page reads the pipeline's run folder (`metrics.json`, `prior/`, `surface/`) and
 //! tolerates missing parts: a stage that has not run yet is simply absent from the page.
@@ -115,8 +117,9 @@ fn png_uri(path: &Path) -> Option<String> {
     Some(format!("data:image/png;base64,{}", base64::encode(&bytes)))
 }
 
-/// The mesh for the viewer: positions quantised to 16 bits over its bounds, 8-bit colours,
-/// 32-bit indices, each base64; `{}` when there is no mesh.
+/// The mesh for the viewer: a binary glTF (`.glb`, as `mesh --out X.glb` and
+/// `reconstruct --export X.glb` write it) of the mesh reduced to the face budget, base64,
+/// with its counts and the scene's up axis; `{}` when there is no mesh.
 fn mesh_payload(path: &Path, opts: &Options) -> Result<(serde_json::Value, Option<(usize, usize)>)> {
     if !path.exists() {
         return Ok((serde_json::json!({}), None));
@@ -126,32 +129,14 @@ fn mesh_payload(path: &Path, opts: &Options) -> Result<(serde_json::Value, Optio
         return Ok((serde_json::json!({}), None));
     }
     let m = mesh::simplify::to_face_budget(&full, opts.max_faces);
-    let b = m.bounds();
-    let size = b.extent().max(glam::DVec3::splat(1e-12));
-    let mut pos = Vec::with_capacity(m.vertices.len() * 6);
-    for v in &m.vertices {
-        for a in 0..3 {
-            let q = ((v[a] as f64 - b.min[a]) / size[a] * 65535.0).round().clamp(0.0, 65535.0) as u16;
-            pos.extend_from_slice(&q.to_le_bytes());
-        }
-    }
-    let colors: Vec<u8> = match &m.colors {
-        Some(c) => c.iter().flatten().copied().collect(),
-        None => vec![190; m.vertices.len() * 3],
-    };
-    let idx: Vec<u8> = m.faces.iter().flatten().flat_map(|i| i.to_le_bytes()).collect();
     let up = opts.up.unwrap_or([0.0, 0.0, 1.0]);
     let payload = serde_json::json!({
         "vertices": m.vertices.len(),
         "faces": m.faces.len(),
         "full_faces": full.faces.len(),
         "has_colors": m.colors.is_some(),
-        "min": [b.min.x, b.min.y, b.min.z],
-        "size": [size.x, size.y, size.z],
         "up": up,
-        "positions": base64::encode(&pos),
-        "colors": base64::encode(&colors),
-        "indices": base64::encode(&idx),
+        "glb": base64::encode(&geom::glb::to_bytes(&m)),
     });
     Ok((payload, Some((m.faces.len(), full.faces.len()))))
 }

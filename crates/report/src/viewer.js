@@ -1,7 +1,9 @@
-// The report's mesh viewer: WebGL 2, an orbit camera around the mesh's centre with the
-// scene's "up" kept vertical, flat shading from screen-space derivatives (no normals to
-// ship), vertex colours or grey, optional back-face culling (a room's walls face inwards,
-// so culling lets the orbit look into it). It draws on demand, after each interaction.
+// The report's mesh viewer: it reads a binary glTF (.glb, the format `--export` writes:
+// float positions, optional COLOR_0 as normalised bytes, 32-bit indices) and draws it with
+// WebGL 2: an orbit camera around the mesh's centre with the scene's "up" kept vertical,
+// flat shading from screen-space derivatives, vertex colours or grey, optional back-face
+// culling (a room's walls face inwards, so culling lets the orbit look into it). It draws
+// on demand, after each interaction.
 (function () {
   'use strict';
   var status = document.getElementById('viewer-status');
@@ -31,11 +33,48 @@
     for (var i = 0; i < b.length; i++) u[i] = b.charCodeAt(i);
     return u;
   }
+  // The one mesh of a .glb: each attribute's bytes and the position accessor's bounds.
+  function readGlb(u8) {
+    var dv = new DataView(u8.buffer, u8.byteOffset, u8.byteLength);
+    if (u8.length < 28 || dv.getUint32(0, true) !== 0x46546C67 || dv.getUint32(4, true) !== 2) {
+      throw new Error('not a binary glTF 2.0 file');
+    }
+    var jsonLength = dv.getUint32(12, true);
+    if (dv.getUint32(16, true) !== 0x4E4F534A) throw new Error('the first chunk is not JSON');
+    var doc = JSON.parse(new TextDecoder().decode(u8.subarray(20, 20 + jsonLength)));
+    var binAt = 20 + jsonLength;
+    if (dv.getUint32(binAt + 4, true) !== 0x004E4942) throw new Error('the second chunk is not the buffer');
+    var bin = u8.subarray(binAt + 8, binAt + 8 + dv.getUint32(binAt, true));
+    var prim = doc.meshes[0].primitives[0];
+    function accessor(i) {
+      var a = doc.accessors[i], v = doc.bufferViews[a.bufferView], at = (v.byteOffset || 0) + (a.byteOffset || 0);
+      return { info: a, bytes: bin.slice(at, (v.byteOffset || 0) + v.byteLength) };
+    }
+    var pos = accessor(prim.attributes.POSITION);
+    return {
+      positions: pos.bytes,
+      min: pos.info.min,
+      max: pos.info.max,
+      colors: prim.attributes.COLOR_0 === undefined ? null : accessor(prim.attributes.COLOR_0),
+      indices: accessor(prim.indices)
+    };
+  }
+  var glb;
+  try {
+    var file = bytes(data.glb);
+    glb = readGlb(file);
+    var link = document.getElementById('download');
+    link.href = URL.createObjectURL(new Blob([file], { type: 'model/gltf-binary' }));
+    link.hidden = false;
+  } catch (e) {
+    report('The mesh could not be read: ' + e.message, 0);
+    return;
+  }
 
   var VS = '#version 300 es\n' +
-    'layout(location=0) in vec3 q; layout(location=1) in vec3 c;\n' +
-    'uniform vec3 lo, size; uniform mat4 mv, proj; out vec3 vp; out vec3 vc;\n' +
-    'void main() { vec4 p = mv * vec4(lo + q * size, 1.0); vp = p.xyz; vc = c; gl_Position = proj * p; }\n';
+    'layout(location=0) in vec3 q; layout(location=1) in vec4 c;\n' +
+    'uniform mat4 mv, proj; out vec3 vp; out vec3 vc;\n' +
+    'void main() { vec4 p = mv * vec4(q, 1.0); vp = p.xyz; vc = c.rgb; gl_Position = proj * p; }\n';
   var FS = '#version 300 es\nprecision highp float;\n' +
     'in vec3 vp; in vec3 vc; uniform int useColor; out vec4 o;\n' +
     'void main() { vec3 n = normalize(cross(dFdx(vp), dFdy(vp))); float l = abs(dot(n, normalize(-vp)));\n' +
@@ -59,21 +98,26 @@
   }
   var vao = gl.createVertexArray();
   gl.bindVertexArray(vao);
-  function attribute(loc, array, type) {
+  function attribute(loc, array, size, type, normalized) {
     var b = gl.createBuffer();
     gl.bindBuffer(gl.ARRAY_BUFFER, b);
     gl.bufferData(gl.ARRAY_BUFFER, array, gl.STATIC_DRAW);
     gl.enableVertexAttribArray(loc);
-    gl.vertexAttribPointer(loc, 3, type, true, 0, 0);
+    gl.vertexAttribPointer(loc, size, type, normalized, 0, 0);
   }
-  attribute(0, bytes(data.positions), gl.UNSIGNED_SHORT);
-  attribute(1, bytes(data.colors), gl.UNSIGNED_BYTE);
+  attribute(0, glb.positions, 3, gl.FLOAT, false);
+  if (glb.colors) {
+    var ci = glb.colors.info;
+    attribute(1, glb.colors.bytes, ci.type === 'VEC4' ? 4 : 3, ci.componentType, !!ci.normalized);
+  } else {
+    gl.vertexAttrib4f(1, 0.75, 0.75, 0.75, 1);
+  }
   var ib = gl.createBuffer();
   gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, ib);
-  gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, bytes(data.indices), gl.STATIC_DRAW);
-  var count = data.faces * 3;
+  gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, glb.indices.bytes, gl.STATIC_DRAW);
+  var count = glb.indices.info.count;
   var u = {};
-  ['lo', 'size', 'mv', 'proj', 'useColor'].forEach(function (n) { u[n] = gl.getUniformLocation(prog, n); });
+  ['mv', 'proj', 'useColor'].forEach(function (n) { u[n] = gl.getUniformLocation(prog, n); });
 
   // Vector helpers on plain arrays.
   function add(a, b) { return [a[0] + b[0], a[1] + b[1], a[2] + b[2]]; }
@@ -87,8 +131,9 @@
   // Two horizontal directions completing `up` to a basis.
   var e1 = unit(cross(up, Math.abs(up[0]) < 0.9 ? [1, 0, 0] : [0, 1, 0]));
   var e2 = cross(up, e1);
-  var centre = add(data.min, mul(data.size, 0.5));
-  var radius = 0.5 * Math.sqrt(dot(data.size, data.size));
+  var extent = sub(glb.max, glb.min);
+  var centre = add(glb.min, mul(extent, 0.5));
+  var radius = Math.max(0.5 * Math.sqrt(dot(extent, extent)), 1e-9);
   var FOV = 45 * Math.PI / 180;
   var view;
   function reset() {
@@ -115,7 +160,7 @@
   }
   var colors = document.getElementById('colors');
   var cull = document.getElementById('cull');
-  if (!data.has_colors) colors.checked = false;
+  if (!glb.colors) colors.checked = false;
   var BG = [0.125, 0.141, 0.165];
 
   function draw() {
@@ -129,8 +174,6 @@
     gl.useProgram(prog);
     gl.bindVertexArray(vao);
     var from = eye();
-    gl.uniform3fv(u.lo, data.min);
-    gl.uniform3fv(u.size, data.size);
     gl.uniformMatrix4fv(u.mv, false, lookAt(from));
     gl.uniformMatrix4fv(u.proj, false, perspective(canvas.width / canvas.height, view.dist * 0.01, view.dist + 4 * radius));
     gl.uniform1i(u.useColor, colors.checked ? 1 : 0);
@@ -151,7 +194,7 @@
   for (var i = 0; i < px.length; i += 4) {
     if (Math.abs(px[i] - BG[0] * 255) + Math.abs(px[i + 1] - BG[1] * 255) + Math.abs(px[i + 2] - BG[2] * 255) > 12) covered++;
   }
-  report(data.faces + ' faces, ' + data.vertices + ' vertices; the mesh covers ' +
+  report(count / 3 + ' faces, ' + data.vertices + ' vertices; the mesh covers ' +
     (100 * covered / (canvas.width * canvas.height)).toFixed(1) + ' % of the view.', covered);
 
   var drag = null;

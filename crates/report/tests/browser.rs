@@ -154,6 +154,10 @@ fn report_draws_the_mesh_and_shows_the_metrics_in_chromium() {
     println!("viewer: {text} ({nonblank} pixels)");
     // 800 × 560 canvas; the torus fills a good part of it.
     assert!(nonblank > 800 * 560 / 20, "the 3D view is (nearly) blank: {nonblank} pixels drawn; status: {text}");
+    // The viewer read the page's .glb and offers the same bytes for download.
+    let link = dom.split("id=\"download\"").nth(1).expect("the download link is in the page");
+    let link = &link[..link.find('>').unwrap_or(link.len())];
+    assert!(link.contains("href=\"blob:") && !link.contains("hidden"), "the .glb is offered: {link}");
     let row = dom.split("data-key=\"evaluation.fscore\"").nth(1).expect("the F-score row is in the page");
     assert!(row[..200.min(row.len())].contains("0.4321"), "the F-score value is shown: {:.200}", row);
     assert!(dom.contains("prior held-out PSNR <b>29.25 dB</b>"), "headline with the prior's PSNR");
