@@ -359,6 +359,34 @@ fn surface_mesh_and_view_run_and_reject_bad_input() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(&std::fs::read(&glb).unwrap()[..4], b"glTF");
+    // A standard reader (assimp, where installed; CI installs it) opens the .glb and the
+    // .obj with the vertex count and colours of the mesh written.
+    let coloured = run.join("coloured.glb");
+    let o = nerfprior(&["mesh", run.to_str().unwrap(), "--res", "32", "--colors", "--out", coloured.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    if Command::new("assimp").arg("version").output().is_ok() {
+        for (file, colours) in [(&coloured, true), (&obj, false)] {
+            let back = run.join(format!("{}.assimp.ply", file.file_name().unwrap().to_str().unwrap()));
+            let o = Command::new("assimp").arg("export").arg(file).arg(&back).output().unwrap();
+            assert!(o.status.success(), "assimp export {}: {}", file.display(), String::from_utf8_lossy(&o.stdout));
+            let read = geom::read_mesh(&back).unwrap();
+            let ours = if colours { &full } else { &half };
+            assert_eq!(read.faces.len(), ours.faces.len(), "{}", file.display());
+            // assimp's OBJ importer gives each face corner its own vertex: count positions.
+            let distinct = |m: &geom::TriMesh| {
+                m.vertices.iter().map(|v| v.map(f32::to_bits)).collect::<std::collections::HashSet<_>>().len()
+            };
+            assert_eq!(distinct(&read), distinct(ours), "{}", file.display());
+            if colours {
+                assert_eq!(read.vertices.len(), ours.vertices.len(), "{}", file.display());
+            }
+            if colours {
+                assert_eq!(read.colors, ours.colors, "{}", file.display());
+            }
+        }
+    } else {
+        eprintln!("skipping the standard reader: assimp is not installed (apt-get install assimp-utils)");
+    }
     let o = nerfprior(&["mesh", run.to_str().unwrap(), "--res", "32", "--out", run.join("m.stl").to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("m.stl") && stderr(&o).contains(".glb"), "{}", stderr(&o));
