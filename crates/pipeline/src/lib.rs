@@ -327,11 +327,11 @@ pub fn camera_up(scene: &data::Scene) -> [f64; 3] {
     }
 }
 
-/// `RENDERS/NAME_normals.png`: the mesh's normals seen from each held-out camera, for the
-/// report (views already there are kept).
+/// `RENDERS/NAME_normals.png`: the mesh's normals seen from each held-out camera the
+/// stages rendered ([`render::heldout::plan`]), for the report (views already there are
+/// kept).
 fn mesh_normal_views(scene: &data::Scene, mesh: &Path, renders: &Path) -> Result<()> {
-    let todo: Vec<usize> = scene
-        .heldout
+    let todo: Vec<usize> = render::heldout::frames(scene)
         .iter()
         .copied()
         .filter(|&i| !renders.join(format!("{}_normals.png", scene.frames[i].name)).exists())

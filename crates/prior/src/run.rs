@@ -36,7 +36,11 @@ pub struct PriorMetrics {
     pub train_seconds: f64,
     pub rays_per_s: f64,
     pub samples_per_s: f64,
+    /// Held-out views the figures are computed on ([`render::heldout::plan`]: at most 12,
+    /// evenly spread), each seen at `1/heldout_bin` of its size (their rays within a fifth
+    /// of the rays trained).
     pub heldout_views: usize,
+    pub heldout_bin: u32,
     pub final_train_psnr: f64,
     pub resolution: [usize; 3],
     /// Whether the background behind the box was learned (`background` in the config).
@@ -117,29 +121,27 @@ fn evaluate(scene: &Scene, t: &Trainer, opts: &RunOptions) -> Result<PriorMetric
     if opts.renders {
         geom::create_dir_all(&renders).map_err(|e| io_err(&renders, e))?;
     }
-    for &i in &scene.heldout {
-        let fr = t.render_frame(i)?;
-        let k = &scene.frames[i].intrinsics;
-        let (w, h) = (k.width as usize, k.height as usize);
+    let plan = render::heldout::plan(scene, rays);
+    let mut bar = opts.progress("held-out views", plan.frames.len(), 0, "views");
+    for (done, &i) in plan.frames.iter().enumerate() {
+        let fr = t.render_frame_at(i, plan.bin)?;
+        let (w, h) = (fr.width as usize, fr.height as usize);
         let mse = fr.color.iter().zip(&fr.target).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>()
             / fr.color.len().max(1) as f64;
         psnrs.push(-10.0 * mse.max(1e-12).log10());
         ssims.push(render::losses::ssim(&fr.color, &fr.target, w, h)? as f64);
         if let Some(Some(d)) = scene.depths.get(i) {
             if d.kind == data::DepthKind::Metric {
-                for row in 0..h as u32 {
-                    for col in 0..w as u32 {
-                        let j = row as usize * w + col as usize;
-                        if let (Some(gt), true) = (d.get(col, row), fr.depth[j] > 0.0) {
-                            let signed = fr.depth[j] as f64 - gt;
-                            let e = signed.abs();
-                            depth_err.push(e);
-                            depth_signed.push(signed);
-                            if scene.images[i].texture_std(col, row) > TEXTURED_STD {
-                                err_textured.push(e);
-                            } else {
-                                err_plain.push(e);
-                            }
+                for (j, &[col, row]) in fr.pixels.iter().enumerate() {
+                    if let (Some(gt), true) = (d.get(col, row), fr.depth[j] > 0.0) {
+                        let signed = fr.depth[j] as f64 - gt;
+                        let e = signed.abs();
+                        depth_err.push(e);
+                        depth_signed.push(signed);
+                        if scene.images[i].texture_std(col, row) > TEXTURED_STD {
+                            err_textured.push(e);
+                        } else {
+                            err_plain.push(e);
                         }
                     }
                 }
@@ -165,6 +167,7 @@ fn evaluate(scene: &Scene, t: &Trainer, opts: &RunOptions) -> Result<PriorMetric
                 data::image::Image8 { width: w as u32, height: h as u32, data: to8(&gray(&fr.opacity, 1.0)) },
             )?;
         }
+        bar.update(done + 1, (done + 1) as f64, &[("PSNR", psnrs[done])]);
     }
     let mean = |v: &[f64]| if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
     let median = |mut v: Vec<f64>| {
@@ -188,7 +191,8 @@ fn evaluate(scene: &Scene, t: &Trainer, opts: &RunOptions) -> Result<PriorMetric
         train_seconds,
         rays_per_s: rays as f64 / train_seconds.max(1e-9),
         samples_per_s: samples as f64 / train_seconds.max(1e-9),
-        heldout_views: scene.heldout.len(),
+        heldout_views: plan.frames.len(),
+        heldout_bin: plan.bin,
         final_train_psnr: last_psnr,
         resolution: t.field.config.resolution,
         learned_background: t.field.environment.is_some(),

@@ -33,6 +33,7 @@
 
 pub mod environment;
 pub mod error;
+pub mod heldout;
 pub mod losses;
 pub mod rays;
 pub mod samplers;

@@ -338,14 +338,27 @@ impl<'a> RaySampler<'a> {
     /// Every pixel-centre ray of frame `index` (any frame, held-out ones included), in
     /// row-major order, with the image's colours as targets.
     pub fn frame_rays(&self, index: usize) -> Result<RayBatch, RenderError> {
+        self.frame_rays_binned(index, 1)
+    }
+
+    /// Frame `index` seen at `1/bin` of its size: one ray through the centre of each
+    /// `bin`×`bin` block of pixels (the image cropped to whole blocks), row-major over the
+    /// blocks, with the block's mean colour as the target and its centre pixel in
+    /// `pixels`. `bin` 1 is [`RaySampler::frame_rays`].
+    pub fn frame_rays_binned(&self, index: usize, bin: u32) -> Result<RayBatch, RenderError> {
         let cam = self.camera(index)?;
-        let (w, h) = (cam.intrinsics.width, cam.intrinsics.height);
+        let bin = bin.max(1);
+        let (w, h) = (cam.intrinsics.width / bin, cam.intrinsics.height / bin);
         let rows: Vec<RayBatch> = (0..h)
             .into_par_iter()
             .map(|row| {
                 let mut b = RayBatch::with_capacity(w as usize);
                 for col in 0..w {
-                    self.push_ray(&mut b, index, col, row);
+                    if bin == 1 {
+                        self.push_ray(&mut b, index, col, row);
+                    } else {
+                        self.push_block_ray(&mut b, index, col, row, bin);
+                    }
                 }
                 b
             })
@@ -391,6 +404,34 @@ impl<'a> RaySampler<'a> {
 
     fn camera(&self, index: usize) -> Result<&FrameCamera, RenderError> {
         self.cameras.get(index).ok_or(RenderError::FrameOutOfRange { index, frames: self.cameras.len() })
+    }
+
+    /// The ray through the centre of block (col, row) of `bin`×`bin` pixels, its target the
+    /// block's mean colour.
+    fn push_block_ray(&self, batch: &mut RayBatch, frame: usize, col: u32, row: u32, bin: u32) {
+        let cam = &self.cameras[frame];
+        let (x0, y0) = (col * bin, row * bin);
+        let centre = glam::DVec2::new(x0 as f64 + 0.5 * bin as f64, y0 as f64 + 0.5 * bin as f64);
+        let ray = geom::pixel_ray(&cam.intrinsics, &cam.pose, centre);
+        let o = self.scene.normalization.to_normalized(ray.origin);
+        let d = ray.direction;
+        let img = &self.scene.images[frame];
+        let mut mean = [0.0f32; 3];
+        for y in y0..y0 + bin {
+            for x in x0..x0 + bin {
+                let c = img.get(x, y);
+                (0..3).for_each(|k| mean[k] += c[k]);
+            }
+        }
+        let n = (bin * bin) as f32;
+        batch.push(
+            [o.x as f32, o.y as f32, o.z as f32],
+            [d.x as f32, d.y as f32, d.z as f32],
+            mean.map(|v| v / n),
+            ray.z_scale as f32,
+            frame as u32,
+            [x0 + bin / 2, y0 + bin / 2],
+        );
     }
 
     /// Appends the ray of a pixel already known to lie inside frame `frame`.

@@ -69,6 +69,39 @@ fn frame_rays_are_row_major_and_cover_held_out_frames() {
 }
 
 #[test]
+fn binned_frame_rays_pass_through_block_centres_with_block_mean_colours() {
+    let scene = scene();
+    let sampler = RaySampler::new(&scene).unwrap();
+    let held = scene.heldout[0];
+    let full = sampler.frame_rays(held).unwrap();
+    let w = scene.frames[held].intrinsics.width;
+    // 24 × 16 in blocks of 5: 4 × 3 blocks, the rest cropped.
+    let binned = sampler.frame_rays_binned(held, 5).unwrap();
+    assert_eq!(binned.len(), 12);
+    for (i, &[col, row]) in binned.pixels.iter().enumerate() {
+        let (bc, br) = (i as u32 % 4, i as u32 / 4);
+        // An odd block's centre is its middle pixel's centre: the same ray as that pixel's.
+        assert_eq!([col, row], [5 * bc + 2, 5 * br + 2]);
+        let j = (row * w + col) as usize;
+        for k in 0..3 {
+            assert!((binned.origin(i)[k] - full.origin(j)[k]).abs() < 1e-6);
+            assert!((binned.direction(i)[k] - full.direction(j)[k]).abs() < 1e-6);
+        }
+        let mut mean = [0.0f32; 3];
+        for y in 5 * br..5 * br + 5 {
+            for x in 5 * bc..5 * bc + 5 {
+                let c = scene.images[held].get(x, y);
+                (0..3).for_each(|k| mean[k] += c[k] / 25.0);
+            }
+        }
+        for k in 0..3 {
+            assert!((binned.color(i)[k] - mean[k]).abs() < 1e-5, "block {i}: colour");
+        }
+    }
+    assert_eq!(sampler.frame_rays_binned(held, 1).unwrap(), full);
+}
+
+#[test]
 fn patches_are_strided_squares_inside_training_frames() {
     let scene = scene();
     let sampler = RaySampler::new(&scene).unwrap();

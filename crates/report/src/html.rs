@@ -24,6 +24,7 @@ fn label(key: &str) -> Option<&'static str> {
         "heldout_psnr" => "held-out PSNR (dB)",
         "heldout_ssim" => "held-out SSIM",
         "heldout_views" => "held-out views",
+        "heldout_bin" => "held-out views seen at 1/n of their size",
         "final_train_psnr" => "final training PSNR (dB)",
         "depth_median_abs_error" => "depth median |error| (world units)",
         "depth_median_abs_error_rel_diagonal" => "depth median |error| / scene diagonal",

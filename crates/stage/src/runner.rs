@@ -66,6 +66,18 @@ pub struct RunOptions<C> {
     pub quiet: bool,
 }
 
+impl<C> RunOptions<C> {
+    /// A progress report of `total` steps from `start_step`, silent when `quiet`.
+    pub fn progress(&self, label: &str, total: usize, start_step: usize, unit: &'static str) -> Progress {
+        let p = Progress::new(label, total, start_step, unit);
+        if self.quiet {
+            p.quiet()
+        } else {
+            p
+        }
+    }
+}
+
 /// Refuses to start over on a folder holding a checkpoint unless resuming (the earlier
 /// run would be lost), creates the run folder, resumes, writes `config.toml`, trains to the last step with
 /// its log, checkpoints and progress, and writes the last checkpoint. The trainer was
@@ -97,10 +109,7 @@ pub fn train<T: Trainable, C: Serialize + DeserializeOwned + Clone>(
     let log_path = o.out.join("log.jsonl");
     let mut log =
         std::fs::OpenOptions::new().create(true).append(true).open(&log_path).map_err(|e| T::io_error(&log_path, e))?;
-    let mut progress = Progress::new(name, total, t.step(), "rays");
-    if o.quiet {
-        progress = progress.quiet();
-    }
+    let mut progress = o.progress(name, total, t.step(), "rays");
     let start = Instant::now();
     // The figures of the run before this process (zero unless resumed).
     let before = t.ledger();

@@ -34,6 +34,9 @@ use std::time::Instant;
 /// A rendered frame.
 #[derive(Debug, Clone, Default)]
 pub struct FrameRender {
+    /// Size of the render (the frame's, or a `1/bin` of it).
+    pub width: u32,
+    pub height: u32,
     pub color: Vec<f32>,
     pub depth: Vec<f32>,
     pub opacity: Vec<f32>,
@@ -107,6 +110,10 @@ pub type RunOptions = stage::runner::RunOptions<SurfaceConfig>;
 #[derive(Debug, Clone, Serialize)]
 pub struct SurfaceMetrics {
     pub heldout_psnr: f64,
+    /// Held-out views the PSNR is computed on, each seen at `1/heldout_bin` of its size
+    /// ([`render::heldout::plan`]).
+    pub heldout_views: usize,
+    pub heldout_bin: u32,
     pub iterations: usize,
     pub train_seconds: f64,
     pub rays_per_s: f64,
@@ -187,12 +194,15 @@ pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Re
     let train_seconds = trainer.ledger.train_seconds;
     let model = opts.out.join("model.safetensors");
     save_model(&trainer.field, &scene.normalization, &model)?;
-    let heldout_psnr = evaluate(scene, &trainer, opts)?;
+    let plan = render::heldout::plan(scene, trainer.ledger.rays);
+    let heldout_psnr = evaluate(scene, &trainer, &plan, opts)?;
     let m = trainer.mesh(opts.config.config.mesh_resolution, true).map_err(|e| TrainError::Invalid(e.to_string()))?;
     let mesh_path = opts.out.join("mesh.ply");
     geom::ply::write(&mesh_path, &m).map_err(|e| TrainError::Invalid(e.to_string()))?;
     let metrics = SurfaceMetrics {
         heldout_psnr,
+        heldout_views: plan.frames.len(),
+        heldout_bin: plan.bin,
         iterations: trainer.step,
         train_seconds,
         rays_per_s: trainer.ledger.rays as f64 / train_seconds.max(1e-9),
@@ -208,31 +218,32 @@ pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Re
     Ok(metrics)
 }
 
-/// Mean held-out PSNR; writes renders when asked.
-fn evaluate(scene: &Scene, t: &Trainer, opts: &RunOptions) -> Result<f64, TrainError> {
+/// Mean PSNR over the held-out views of `plan`; writes renders when asked.
+fn evaluate(scene: &Scene, t: &Trainer, plan: &render::heldout::Plan, opts: &RunOptions) -> Result<f64, TrainError> {
     let renders = opts.out.join("renders");
     if opts.renders {
         geom::create_dir_all(&renders).map_err(|e| io_err(&renders, e))?;
     }
     let mut psnrs = Vec::new();
-    for &i in &scene.heldout {
-        let fr = t.render_frame(i)?;
+    let mut bar = opts.progress("held-out views", plan.frames.len(), 0, "views");
+    for (done, &i) in plan.frames.iter().enumerate() {
+        let fr = t.render_frame_at(i, plan.bin)?;
         let mse = fr.color.iter().zip(&fr.target).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>()
             / fr.color.len().max(1) as f64;
         psnrs.push(-10.0 * mse.max(1e-12).log10());
         if opts.renders {
-            let k = &scene.frames[i].intrinsics;
             let to8 = |v: &[f32]| v.iter().map(|x| (x.clamp(0.0, 1.0) * 255.0).round() as u8).collect::<Vec<u8>>();
             let name = &scene.frames[i].name;
             let p = renders.join(format!("{name}_rgb.png"));
-            let img = data::image::Image8 { width: k.width, height: k.height, data: to8(&fr.color) };
+            let img = data::image::Image8 { width: fr.width, height: fr.height, data: to8(&fr.color) };
             geom::write_atomic(&p, &img.to_png()).map_err(|e| io_err(&p, e))?;
             let dmax = fr.depth.iter().cloned().fold(0.0f32, f32::max).max(1e-6);
             let gray: Vec<f32> = fr.depth.iter().flat_map(|x| [x / dmax; 3]).collect();
             let p = renders.join(format!("{name}_depth.png"));
-            let img = data::image::Image8 { width: k.width, height: k.height, data: to8(&gray) };
+            let img = data::image::Image8 { width: fr.width, height: fr.height, data: to8(&gray) };
             geom::write_atomic(&p, &img.to_png()).map_err(|e| io_err(&p, e))?;
         }
+        bar.update(done + 1, (done + 1) as f64, &[("PSNR", psnrs[done])]);
     }
     Ok(if psnrs.is_empty() { f64::NAN } else { psnrs.iter().sum::<f64>() / psnrs.len() as f64 })
 }

@@ -15,7 +15,13 @@ impl Trainer<'_> {
     /// Renders one frame (any index: held-out views too): colour (H·W × 3), z-depth in
     /// world units where the accumulated opacity is above 0.5 (else 0), opacity.
     pub fn render_frame(&self, index: usize) -> Result<FrameRender, TrainError> {
-        let rays = self.sampler.frame_rays(index)?;
+        self.render_frame_at(index, 1)
+    }
+
+    /// [`Trainer::render_frame`] at `1/bin` of the frame's size, one ray per block of
+    /// `bin`×`bin` pixels, the block's mean colour as the target.
+    pub fn render_frame_at(&self, index: usize, bin: u32) -> Result<FrameRender, TrainError> {
+        let rays = self.sampler.frame_rays_binned(index, bin)?;
         let mut rng = Rng::new(0);
         let s = self.march(&rays, false, &mut rng)?;
         let w = self.field.mlp.effective_weights();
@@ -42,11 +48,16 @@ impl Trainer<'_> {
                 (out.color, depth, out.opacity)
             })
             .collect();
+        let k = &self.sampler.scene().frames[index].intrinsics;
+        let bin = bin.max(1);
         let mut fr = FrameRender {
+            width: k.width / bin,
+            height: k.height / bin,
             color: Vec::with_capacity(n * 3),
             depth: Vec::with_capacity(n),
             opacity: Vec::with_capacity(n),
             target: rays.colors.clone(),
+            pixels: rays.pixels.clone(),
         };
         for (c, d, o) in parts {
             fr.color.extend(c);
@@ -160,10 +171,15 @@ impl Trainer<'_> {
 /// A rendered frame.
 #[derive(Debug, Clone)]
 pub struct FrameRender {
+    /// Size of the render (the frame's, or a `1/bin` of it).
+    pub width: u32,
+    pub height: u32,
     pub color: Vec<f32>,
     /// z-depth in world units, 0 where the opacity is below 0.5.
     pub depth: Vec<f32>,
     pub opacity: Vec<f32>,
     /// The frame's pixels, for comparison.
     pub target: Vec<f32>,
+    /// The frame's pixel (col, row) each render pixel stands for (a block's centre).
+    pub pixels: Vec<[u32; 2]>,
 }

@@ -16,7 +16,13 @@ impl Trainer<'_> {
     /// Renders one frame (any index): colour (H·W × 3), z-depth in world units where the
     /// opacity is above 0.5 (else 0), opacity, and the target colours.
     pub fn render_frame(&self, index: usize) -> Result<crate::FrameRender, TrainError> {
-        let rays = self.sampler.frame_rays(index)?;
+        self.render_frame_at(index, 1)
+    }
+
+    /// [`Trainer::render_frame`] at `1/bin` of the frame's size, one ray per block of
+    /// `bin`×`bin` pixels, the block's mean colour as the target.
+    pub fn render_frame_at(&self, index: usize, bin: u32) -> Result<crate::FrameRender, TrainError> {
+        let rays = self.sampler.frame_rays_binned(index, bin)?;
         let n = rays.len();
         let jitter = vec![0.5f32; n];
         let (ends, ts) = self.ray_points(&rays.origins, &rays.directions, &jitter);
@@ -84,7 +90,14 @@ impl Trainer<'_> {
                 (r_out.color, depth, r_out.opacity)
             })
             .collect();
-        let mut fr = crate::FrameRender { target: rays.colors.clone(), ..Default::default() };
+        let k = &self.scene().frames[index].intrinsics;
+        let bin = bin.max(1);
+        let mut fr = crate::FrameRender {
+            width: k.width / bin,
+            height: k.height / bin,
+            target: rays.colors.clone(),
+            ..Default::default()
+        };
         for (c, d, o) in parts {
             fr.color.extend(c);
             fr.depth.extend(d);
