@@ -17,6 +17,16 @@ use geom::rng::Rng;
 use geom::{label, Aabb, Intrinsics, Pose};
 use glam::{DVec2, DVec3};
 
+/// Colours of the shelf's books (the procedural rooms' books take the same).
+pub(crate) const BOOK_COLORS: [[f32; 3]; 6] = [
+    [0.45, 0.06, 0.05],
+    [0.05, 0.18, 0.35],
+    [0.55, 0.45, 0.10],
+    [0.08, 0.28, 0.12],
+    [0.50, 0.48, 0.44],
+    [0.25, 0.08, 0.25],
+];
+
 /// Room size along x, y, z (metres).
 pub const SIZE: DVec3 = DVec3::new(5.0, 4.0, 2.6);
 /// Horizontal field of view of the room cameras.
@@ -145,15 +155,7 @@ fn shelf(b: &mut Builder, rng: &mut Rng, obstacles: &mut Vec<Cuboid>) {
         );
     }
     obstacles.push(Cuboid::standing(shelf_x, yc, 0.0, DVec3::new(sw, depth, sh), 0.0));
-    let book_colors: [[f32; 3]; 6] = [
-        [0.45, 0.06, 0.05],
-        [0.05, 0.18, 0.35],
-        [0.55, 0.45, 0.10],
-        [0.08, 0.28, 0.12],
-        [0.50, 0.48, 0.44],
-        [0.25, 0.08, 0.25],
-    ];
-    let book_mats: Vec<u16> = book_colors.iter().map(|&c| b.material(mat(Albedo::Plain(c), 0.06, 25.0))).collect();
+    let book_mats: Vec<u16> = BOOK_COLORS.iter().map(|&c| b.material(mat(Albedo::Plain(c), 0.06, 25.0))).collect();
     for (row, &z) in boards[..3].iter().enumerate() {
         let mut x = shelf_x - 0.5 * sw + th + 0.03 + rng.range_f64(0.0, 0.1);
         let end = shelf_x + 0.5 * sw - th - 0.02 - if row == 1 { 0.35 } else { 0.0 };

@@ -17,14 +17,8 @@ const WOODS: [(Rgb, Rgb); 3] = [
 ];
 const FABRICS: [Rgb; 5] =
     [[0.10, 0.16, 0.22], [0.30, 0.12, 0.10], [0.22, 0.24, 0.16], [0.35, 0.33, 0.30], [0.12, 0.12, 0.13]];
-const BOOKS: [Rgb; 6] = [
-    [0.45, 0.06, 0.05],
-    [0.05, 0.18, 0.35],
-    [0.55, 0.45, 0.10],
-    [0.08, 0.28, 0.12],
-    [0.50, 0.48, 0.44],
-    [0.25, 0.08, 0.25],
-];
+/// The built-in room's book colours.
+const BOOKS: [Rgb; 6] = crate::room::BOOK_COLORS;
 
 /// The four walls: inner point on the floor, direction along the wall, inward normal.
 fn walls(size: DVec3) -> [(DVec3, DVec3, DVec3); 4] {
