@@ -413,8 +413,6 @@ impl<'a> RaySampler<'a> {
         let (x0, y0) = (col * bin, row * bin);
         let centre = glam::DVec2::new(x0 as f64 + 0.5 * bin as f64, y0 as f64 + 0.5 * bin as f64);
         let ray = geom::pixel_ray(&cam.intrinsics, &cam.pose, centre);
-        let o = self.scene.normalization.to_normalized(ray.origin);
-        let d = ray.direction;
         let img = &self.scene.images[frame];
         let mut mean = [0.0f32; 3];
         for y in y0..y0 + bin {
@@ -424,29 +422,28 @@ impl<'a> RaySampler<'a> {
             }
         }
         let n = (bin * bin) as f32;
-        batch.push(
-            [o.x as f32, o.y as f32, o.z as f32],
-            [d.x as f32, d.y as f32, d.z as f32],
-            mean.map(|v| v / n),
-            ray.z_scale as f32,
-            frame as u32,
-            [x0 + bin / 2, y0 + bin / 2],
-        );
+        self.push_world_ray(batch, frame, &ray, mean.map(|v| v / n), [x0 + bin / 2, y0 + bin / 2]);
     }
 
     /// Appends the ray of a pixel already known to lie inside frame `frame`.
     fn push_ray(&self, batch: &mut RayBatch, frame: usize, col: u32, row: u32) {
         let cam = &self.cameras[frame];
         let ray = geom::pixel_center_ray(&cam.intrinsics, &cam.pose, col, row);
+        self.push_world_ray(batch, frame, &ray, self.scene.images[frame].get(col, row), [col, row]);
+    }
+
+    /// Appends a world-frame ray of frame `frame`, mapped into the normalised frame, with
+    /// its target colour and the pixel it stands for.
+    fn push_world_ray(&self, batch: &mut RayBatch, frame: usize, ray: &geom::Ray, color: [f32; 3], pixel: [u32; 2]) {
         let o = self.scene.normalization.to_normalized(ray.origin);
         let d = ray.direction;
         batch.push(
             [o.x as f32, o.y as f32, o.z as f32],
             [d.x as f32, d.y as f32, d.z as f32],
-            self.scene.images[frame].get(col, row),
+            color,
             ray.z_scale as f32,
             frame as u32,
-            [col, row],
+            pixel,
         );
     }
 }
