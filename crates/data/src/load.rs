@@ -4,7 +4,9 @@
 //! **Bounds** (the region of interest, world frame), in order of preference:
 //! 1. metric depth: back-projected depth of up to 24 frames (every 4th pixel), the
 //!    0.2–99.8 % range per axis, padded by 2 % of its size;
-//! 2. sparse points (COLMAP): the 1–99 % range per axis;
+//! 2. sparse points (COLMAP): the 1–99 % range per axis, grown to hold every camera: the
+//!    points' range cuts the background the cameras see, and a face of the box between a
+//!    camera and its subject would receive that background as a sheet;
 //! 3. the photographs: surface points a plane sweep finds in up to 32 frames
 //!    ([`crate::stereo::points_from_photographs`]), their 1–99 % range grown by 5 %, when
 //!    that box holds most cameras or the cameras' axes do not converge;
@@ -16,7 +18,8 @@
 //!
 //! The **kind** is indoor when most cameras lie inside the bounds (seen from inside) or all
 //! look roughly the same way (mean viewing direction longer than 0.9: a stretch of a room
-//! scan), and then the camera positions are added to the bounds. The **normalisation** maps the
+//! scan), and then the camera positions are added to the bounds (for sparse points they
+//! are added whatever the kind, after it is decided). The **normalisation** maps the
 //! bounds into [-1, 1]³ with a 10 % margin, unless the dataset brings its own (IDR's
 //! `scale_mat`). The **held-out split** is the dataset's own test split when it has one,
 //! else every `holdout_every`-th frame starting with frame 0 (the LLFF/NeRF convention).
@@ -423,6 +426,7 @@ fn estimate_bounds(scene: &mut Scene, factor: u32, warn_empty: bool) -> Result<(
         warn_empty_depth(scene, &empty);
     }
     let mut photo_kind = None;
+    let mut hold_cameras = false;
     let (mut bounds, how) = if dp.len() >= 100 {
         // Quantiles drop sensor outliers; the 2 % pad gives back the rarely seen extremes
         // (a ceiling seen in few views).
@@ -431,7 +435,8 @@ fn estimate_bounds(scene: &mut Scene, factor: u32, warn_empty: bool) -> Result<(
     } else if let Some(b) = scene.declared_bounds {
         (b, "the dataset's declared box (instant-ngp aabb_scale)".to_string())
     } else if scene.points.len() >= 20 {
-        (quantile_box(&scene.points, 0.01, 0.99), "sparse points (1–99 %)".to_string())
+        hold_cameras = true;
+        (quantile_box(&scene.points, 0.01, 0.99), "sparse points (1–99 %) and the cameras".to_string())
     } else if let Some((b, how, kind)) = photo_bounds(scene, &centers, factor)? {
         photo_kind = Some(kind);
         (b, how)
@@ -468,8 +473,9 @@ fn estimate_bounds(scene: &mut Scene, factor: u32, warn_empty: bool) -> Result<(
         }
         _ => KIND_FROM_CAMERAS.into(),
     };
+    // The kind is read from the surfaces' box before it grows to the cameras.
     let kind = photo_kind.unwrap_or_else(|| kind_from_cameras(scene, &bounds, FORWARD_ALIKE));
-    if kind == SceneKind::Indoor {
+    if kind == SceneKind::Indoor || hold_cameras {
         for c in &centers {
             bounds = bounds.grow(*c);
         }

@@ -315,3 +315,26 @@ fn bad_text_models_are_reported() {
     let err = read(tmp.path()).expect_err("no images").to_string();
     assert!(err.contains("images.txt") && err.contains("no registered images"), "{err}");
 }
+
+/// Sparse points on an object seen from a ring of cameras: the kind is read from the
+/// points' box (cameras outside it: an object), and the box then grows to hold every
+/// camera, so that no face of it lies between a camera and the object.
+#[test]
+fn sparse_point_bounds_hold_the_cameras() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut scene = sample();
+    let target = DVec3::new(0.1, -0.2, 0.3);
+    scene.points = (0..40)
+        .map(|i| {
+            let a = i as f64 * 0.7;
+            target + 0.3 * DVec3::new(a.cos(), a.sin(), ((i % 5) as f64 - 2.0) / 2.0)
+        })
+        .collect();
+    write(&scene, tmp.path()).expect("write");
+    let back = crate::load(tmp.path(), &crate::LoadOptions::default()).expect("load");
+    assert_eq!(back.kind, crate::SceneKind::Object);
+    for f in &back.frames {
+        assert!(back.bounds.contains(f.pose.center()), "{:?} outside {:?}", f.pose.center(), back.bounds);
+    }
+    assert!(back.normalization_source.contains("sparse points") && back.normalization_source.contains("cameras"));
+}
