@@ -29,6 +29,10 @@ pub struct SuiteOptions {
     pub prior_iters: Option<usize>,
     pub surface_iters: Option<usize>,
     pub mesh_res: Option<usize>,
+    /// Configuration overlays (a name for messages, the TOML text of the keys to change)
+    /// applied to every scene's prior and surface on top of its kind's preset.
+    pub prior_overlay: Option<(String, String)>,
+    pub surface_overlay: Option<(String, String)>,
     pub seed: u64,
     pub quiet: bool,
 }
@@ -91,6 +95,12 @@ fn scene_options(scene: &SuiteScene, kind: data::SceneKind, opts: &SuiteOptions)
     let mut surface = surface::SurfaceConfig::layered(surface_preset);
     opts.quality.apply_prior(&mut prior);
     opts.quality.apply_surface(&mut surface);
+    if let Some((name, text)) = &opts.prior_overlay {
+        prior.overlay(name, text).map_err(anyhow::Error::msg)?;
+    }
+    if let Some((name, text)) = &opts.surface_overlay {
+        surface.overlay(name, text).map_err(anyhow::Error::msg)?;
+    }
     if let Some(n) = opts.prior_iters {
         prior.change("--prior-iters", |c| c.iterations = n);
     }

@@ -95,6 +95,12 @@ struct SuiteArgs {
     /// Marching-cubes resolution of every scene [default: the preset's].
     #[arg(long)]
     mesh_res: Option<usize>,
+    /// Prior keys to change in every scene, on top of its kind's preset (a TOML file).
+    #[arg(long)]
+    prior_config: Option<PathBuf>,
+    /// Surface keys to change in every scene, on top of its kind's preset (a TOML file).
+    #[arg(long)]
+    surface_config: Option<PathBuf>,
     /// Print one JSON object {"scenes": [...], "mean": {...}, "worst": {...}}.
     #[arg(long)]
     json: bool,
@@ -122,6 +128,31 @@ fn suite(args: SuiteArgs) -> Result<()> {
     }
     if let Some(n) = args.mesh_res {
         anyhow::ensure!(n >= 8, "--mesh-res {n}: the mesh needs at least 8 grid points along the box's longest side");
+    }
+    let overlay = |flag: &str, path: &Option<PathBuf>| -> Result<Option<(String, String)>> {
+        path.as_ref()
+            .map(|p| {
+                let text = std::fs::read_to_string(p).with_context(|| format!("{flag} {}", p.display()))?;
+                Ok((format!("{flag} {}", p.display()), text))
+            })
+            .transpose()
+    };
+    let prior_overlay = overlay("--prior-config", &args.prior_config)?;
+    let surface_overlay = overlay("--surface-config", &args.surface_config)?;
+    // Each overlay must apply to both kinds' presets before any scene runs.
+    for kind in [::prior::config::Preset::Indoor, ::prior::config::Preset::Object] {
+        if let Some((name, text)) = &prior_overlay {
+            let mut c = ::prior::config::PriorConfig::layered(kind);
+            c.overlay(name, text).map_err(anyhow::Error::msg)?;
+            c.config.validate().map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+        }
+    }
+    for kind in [::surface::Preset::Indoor, ::surface::Preset::Object] {
+        if let Some((name, text)) = &surface_overlay {
+            let mut c = ::surface::SurfaceConfig::layered(kind);
+            c.overlay(name, text).map_err(anyhow::Error::msg)?;
+            c.config.validate().map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+        }
     }
     let dirs = match &args.from {
         Some(dir) => {
@@ -159,6 +190,8 @@ fn suite(args: SuiteArgs) -> Result<()> {
         prior_iters: args.prior_iters,
         surface_iters: args.surface_iters,
         mesh_res: args.mesh_res,
+        prior_overlay,
+        surface_overlay,
         seed: args.seed,
         quiet: false,
     };
