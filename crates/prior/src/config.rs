@@ -61,8 +61,9 @@ pub struct PriorConfig {
     /// The sweep's least score (mean NCC of the best two source views).
     pub free_space_min_ncc: f32,
     /// What rays that leave the box unstopped see: `"auto"` (the default: learned for a
-    /// scene seen from outside whose images have no alpha channel, else the colour they
-    /// were composited on; never for indoor scenes, see `render::BackgroundModel`),
+    /// scene seen from outside, most cameras outside its box, whose images have no alpha
+    /// channel, else the colour they were composited on; never for indoor scenes, see
+    /// `render::BackgroundModel`),
     /// `"fixed"` (the colour RGBA images were composited on, white unless told black) or
     /// `"learned"` (spherical harmonics of the ray direction, `render::environment`).
     /// Learned, a sky or a far wall behind an object needs no haze in the box to paint it,

@@ -17,8 +17,8 @@
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum BackgroundModel {
-    /// Learned for a scene seen from outside (not indoor) whose images have no alpha
-    /// channel, else the colour they were composited on.
+    /// Learned for a scene seen from outside (not indoor, most cameras outside its box)
+    /// whose images have no alpha channel, else the colour they were composited on.
     Auto,
     /// The colour RGBA images were composited on (white unless the loader was told black).
     /// The surface stage's default: on an object scene a learned background makes the prior
@@ -35,10 +35,16 @@ impl BackgroundModel {
     /// Whether to learn the background on `scene`. `Auto` does not for indoor scenes:
     /// from cameras inside a room every ray ends on a wall, and a learned background only
     /// competes with the field, which then leaves its rays mostly transparent and renders
-    /// the held-out views worse (docs/experiments/2026-12-17-learned-background.md).
+    /// the held-out views worse (docs/experiments/2026-12-17-learned-background.md). Nor
+    /// where most cameras are inside the box (an object capture whose box holds the
+    /// background the sparse points show, and the cameras): what they see is in the box,
+    /// and a prior that left it to a background the surface does not learn would leave the
+    /// surface to paint it as sheets in front of the cameras.
     pub fn learned_for(self, scene: &data::Scene) -> bool {
+        let inside = scene.frames.iter().filter(|f| scene.bounds.contains(f.pose.center())).count();
+        let seen_from_outside = scene.kind != data::SceneKind::Indoor && inside * 2 <= scene.frames.len();
         match self {
-            BackgroundModel::Auto => !scene.images_have_alpha && scene.kind != data::SceneKind::Indoor,
+            BackgroundModel::Auto => !scene.images_have_alpha && seen_from_outside,
             BackgroundModel::Fixed => false,
             BackgroundModel::Learned => true,
         }

@@ -111,3 +111,22 @@ fn composite_backward_matches_finite_differences() {
     )
     .unwrap();
 }
+
+/// `auto` learns the background of an object seen from outside, and not once the box
+/// holds most cameras (what they see is then inside it), nor indoors or behind alpha.
+#[test]
+fn auto_learns_the_background_only_seen_from_outside() {
+    let mut sc = synth::SynthConfig::object();
+    (sc.views, sc.width, sc.height) = (6, 16, 12);
+    let mut scene = synth::generate(&sc).to_scene();
+    assert!(!scene.images_have_alpha && scene.kind == data::SceneKind::Object);
+    assert!(render::BackgroundModel::Auto.learned_for(&scene));
+    let mut holding = scene.clone();
+    for f in &scene.frames {
+        holding.bounds = holding.bounds.grow(f.pose.center());
+    }
+    assert!(!render::BackgroundModel::Auto.learned_for(&holding));
+    assert!(render::BackgroundModel::Learned.learned_for(&holding));
+    scene.images_have_alpha = true;
+    assert!(!render::BackgroundModel::Auto.learned_for(&scene));
+}
