@@ -21,6 +21,22 @@ impl Image8 {
         Image8 { width, height, data: vec![0; width as usize * height as usize * 3] }
     }
 
+    /// An image of RGB values in [0, 1] (row-major, `width·height·3`; clamped, rounded).
+    pub fn from_unit(width: u32, height: u32, rgb: &[f32]) -> Self {
+        Image8 { width, height, data: rgb.iter().map(|x| (x.clamp(0.0, 1.0) * 255.0).round() as u8).collect() }
+    }
+
+    /// A grey image of `values / scale` (one value a pixel, row-major).
+    pub fn grey(width: u32, height: u32, values: &[f32], scale: f32) -> Self {
+        let rgb: Vec<f32> = values.iter().flat_map(|v| [v / scale; 3]).collect();
+        Self::from_unit(width, height, &rgb)
+    }
+
+    /// A grey image of a depth map scaled by its largest value (near dark, far light).
+    pub fn depth(width: u32, height: u32, depth: &[f32]) -> Self {
+        Self::grey(width, height, depth, depth.iter().cloned().fold(0.0f32, f32::max).max(1e-6))
+    }
+
     /// RGB of pixel (col, row) in [0, 1].
     pub fn get(&self, col: u32, row: u32) -> [f32; 3] {
         let i = (row as usize * self.width as usize + col as usize) * 3;

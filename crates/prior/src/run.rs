@@ -148,24 +148,18 @@ fn evaluate(scene: &Scene, t: &Trainer, opts: &RunOptions) -> Result<PriorMetric
             }
         }
         if opts.renders {
+            use data::image::Image8;
+            let (w, h) = (fr.width, fr.height);
             let name = &scene.frames[i].name;
-            let to8 = |v: &[f32]| v.iter().map(|x| (x.clamp(0.0, 1.0) * 255.0).round() as u8).collect::<Vec<u8>>();
-            let save = |suffix: &str, img: data::image::Image8| {
+            for (suffix, img) in [
+                ("rgb", Image8::from_unit(w, h, &fr.color)),
+                ("gt", Image8::from_unit(w, h, &fr.target)),
+                ("depth", Image8::depth(w, h, &fr.depth)),
+                ("opacity", Image8::grey(w, h, &fr.opacity, 1.0)),
+            ] {
                 let p = renders.join(format!("{name}_{suffix}.png"));
-                geom::write_atomic(&p, &img.to_png()).map_err(|e| io_err(&p, e))
-            };
-            save("rgb", data::image::Image8 { width: w as u32, height: h as u32, data: to8(&fr.color) })?;
-            save("gt", data::image::Image8 { width: w as u32, height: h as u32, data: to8(&fr.target) })?;
-            let dmax = fr.depth.iter().cloned().fold(0.0f32, f32::max).max(1e-6);
-            let gray = |v: &[f32], s: f32| v.iter().flat_map(|x| [(x / s).clamp(0.0, 1.0); 3]).collect::<Vec<f32>>();
-            save(
-                "depth",
-                data::image::Image8 { width: w as u32, height: h as u32, data: to8(&gray(&fr.depth, dmax)) },
-            )?;
-            save(
-                "opacity",
-                data::image::Image8 { width: w as u32, height: h as u32, data: to8(&gray(&fr.opacity, 1.0)) },
-            )?;
+                geom::write_atomic(&p, &img.to_png()).map_err(|e| io_err(&p, e))?;
+            }
         }
         bar.update(done + 1, (done + 1) as f64, &[("PSNR", psnrs[done])]);
     }

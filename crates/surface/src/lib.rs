@@ -232,16 +232,15 @@ fn evaluate(scene: &Scene, t: &Trainer, plan: &render::heldout::Plan, opts: &Run
             / fr.color.len().max(1) as f64;
         psnrs.push(-10.0 * mse.max(1e-12).log10());
         if opts.renders {
-            let to8 = |v: &[f32]| v.iter().map(|x| (x.clamp(0.0, 1.0) * 255.0).round() as u8).collect::<Vec<u8>>();
+            use data::image::Image8;
             let name = &scene.frames[i].name;
-            let p = renders.join(format!("{name}_rgb.png"));
-            let img = data::image::Image8 { width: fr.width, height: fr.height, data: to8(&fr.color) };
-            geom::write_atomic(&p, &img.to_png()).map_err(|e| io_err(&p, e))?;
-            let dmax = fr.depth.iter().cloned().fold(0.0f32, f32::max).max(1e-6);
-            let gray: Vec<f32> = fr.depth.iter().flat_map(|x| [x / dmax; 3]).collect();
-            let p = renders.join(format!("{name}_depth.png"));
-            let img = data::image::Image8 { width: fr.width, height: fr.height, data: to8(&gray) };
-            geom::write_atomic(&p, &img.to_png()).map_err(|e| io_err(&p, e))?;
+            for (suffix, img) in [
+                ("rgb", Image8::from_unit(fr.width, fr.height, &fr.color)),
+                ("depth", Image8::depth(fr.width, fr.height, &fr.depth)),
+            ] {
+                let p = renders.join(format!("{name}_{suffix}.png"));
+                geom::write_atomic(&p, &img.to_png()).map_err(|e| io_err(&p, e))?;
+            }
         }
         bar.update(done + 1, (done + 1) as f64, &[("PSNR", psnrs[done])]);
     }
