@@ -272,3 +272,62 @@ fn learned_background_takes_the_sky() {
     assert!(err_l < 0.5 * err_f, "the sky is rendered closer to its colour: error {err_l} vs {err_f}");
     assert!(op_l < 0.5 * op_f, "sky rays leave the box emptier: opacity {op_l} vs {op_f}");
 }
+
+/// Frames taken at three exposures (gains 0.7, 1, 1.3 on their pixels): with a colour
+/// transform per frame (`frame_colors`) the field fits the photographs better than without,
+/// each frame's learned gain follows its exposure, their mean stays the identity, and a
+/// run resumed from its checkpoint continues with the same transforms.
+#[test]
+fn frame_colors_take_exposure_changes() {
+    let mut scene = tiny_room();
+    let gains = [0.7f32, 1.0, 1.3];
+    for (f, img) in scene.images.iter_mut().enumerate() {
+        let g = gains[f % 3];
+        for v in img.data.iter_mut() {
+            *v = (*v as f32 * g).round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    let run = |on: bool| {
+        let (logs, t) = train(&scene, PriorConfig { frame_colors: on, ..tiny_config(150) });
+        let psnr = logs[140..].iter().map(|l| l.psnr).sum::<f32>() / 10.0;
+        (psnr, t)
+    };
+    let (with, t) = run(true);
+    let (without, _) = run(false);
+    println!("training PSNR {with:.2} dB with frame colours, {without:.2} dB without");
+    assert!(with > without + 0.2, "frame colours fit the exposures: {with} vs {without}");
+    let fc = t.field.frame_colors.as_ref().expect("the field has frame colours");
+    // The mean of each frame's diagonal gains, by exposure, over the training frames.
+    let train = t.field.config.frame_colors.unwrap();
+    assert_eq!(train, scene.frames.len());
+    let gain = |f: usize| (fc.params[f * 12] + fc.params[f * 12 + 4] + fc.params[f * 12 + 8]) / 3.0;
+    let by_exposure: Vec<f32> = (0..3)
+        .map(|e| {
+            let fs: Vec<usize> = (1..scene.frames.len()).filter(|f| f % 3 == e).collect();
+            fs.iter().map(|&f| gain(f)).sum::<f32>() / fs.len() as f32
+        })
+        .collect();
+    println!("learned gains by exposure {by_exposure:?}; frame 0 (held out) {}", gain(0));
+    assert!(by_exposure[0] < by_exposure[1] && by_exposure[1] < by_exposure[2], "{by_exposure:?}");
+    assert_eq!(gain(0), 1.0, "the held-out frame keeps the identity");
+    let mean: f32 = (1..scene.frames.len()).map(gain).sum::<f32>() / (scene.frames.len() - 1) as f32;
+    assert!((mean - 1.0).abs() < 1e-4, "the mean transform is the identity: {mean}");
+    // Resume.
+    let cfg = PriorConfig { frame_colors: true, ..tiny_config(40) };
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("checkpoint.safetensors");
+    let mut a = Trainer::new(&scene, cfg.clone(), 2).unwrap();
+    for _ in 0..25 {
+        a.train_step().unwrap();
+    }
+    a.save_checkpoint(&ckpt).unwrap();
+    let mut b = Trainer::new(&scene, cfg.clone(), 9).unwrap();
+    b.load_checkpoint(&ckpt).unwrap();
+    assert_eq!(a.field.frame_colors, b.field.frame_colors);
+    let (x, y) = (a.train_step().unwrap().loss, b.train_step().unwrap().loss);
+    assert!((x - y).abs() <= 1e-3 * x.abs().max(1e-6), "{x} vs {y}");
+    // A run without frame colours does not continue one with them.
+    let mut c = Trainer::new(&scene, PriorConfig { frame_colors: false, ..cfg }, 0).unwrap();
+    let e = c.load_checkpoint(&ckpt).expect_err("frame colours differ").to_string();
+    assert!(e.contains("different configuration"), "{e}");
+}
