@@ -103,15 +103,10 @@ impl Tensors {
         }
     }
 
-    /// Reads moments written by [`Tensors::insert_adam_moments`] into optimisers of the same
-    /// sizes. An empty optimiser reads nothing (a group added since the checkpoint was
-    /// written, and unused by its run).
+    /// Reads moments written by [`Tensors::insert_adam_moments`] into optimisers of the same sizes.
     pub fn read_adam_moments(&self, opts: &mut [crate::Adam], path: &Path) -> Result<(), CheckpointError> {
         for (i, o) in opts.iter_mut().enumerate() {
             let n = o.m.len();
-            if n == 0 {
-                continue;
-            }
             o.m.copy_from_slice(self.values(&format!("adam{i}.m"), n, path)?);
             o.v.copy_from_slice(self.values(&format!("adam{i}.v"), n, path)?);
         }

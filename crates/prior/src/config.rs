@@ -75,11 +75,6 @@ pub struct PriorConfig {
     /// the field is still empty, and a field in front of a background that already matches
     /// the average gets next to no gradient.
     pub background_from: f64,
-    /// A colour transform per training frame (`render::appearance`: an affine map of the
-    /// rendered colour, 12 parameters a frame, their mean held at the identity), for
-    /// cameras that change exposure and white balance between frames. Held-out views,
-    /// whose transform is not trained, are then scored colour-corrected.
-    pub frame_colors: bool,
     /// Distance from the camera (normalised units) within which the gradients of each
     /// sample are scaled by (t / d)² (the gradient scaling of "Floaters No More", EGSR
     /// 2023): the volume just in front of a camera is crossed by all of its rays and
@@ -124,7 +119,6 @@ impl Default for PriorConfig {
             free_space_min_ncc: 0.8,
             background: default_background(),
             background_from: default_background_from(),
-            frame_colors: false,
             near_gradient_distance: 0.0,
             depth_weight: 0.0,
             step_ratio: 0.5,

@@ -49,10 +49,6 @@ pub struct FieldConfig {
     /// rays that leave the box see the scene's fixed background colour.
     #[serde(default)]
     pub environment_degree: Option<usize>,
-    /// Frames of the scene given a colour transform each ([`render::FrameColors`]);
-    /// `None`: every frame is compared with the field's colour as it is.
-    #[serde(default)]
-    pub frame_colors: Option<usize>,
 }
 
 impl Default for FieldConfig {
@@ -69,7 +65,6 @@ impl Default for FieldConfig {
             distance_scale: 25.0,
             init_scale: 0.1,
             environment_degree: None,
-            frame_colors: None,
         }
     }
 }
@@ -104,9 +99,6 @@ pub struct RadianceField {
     pub mlp: Mlp,
     /// The learned background, when [`FieldConfig::environment_degree`] asks for one.
     pub environment: Option<render::Environment>,
-    /// The training frames' colour transforms, when [`FieldConfig::frame_colors`] asks
-    /// for them. Renders are in the field's own colour; the transforms apply to the loss.
-    pub frame_colors: Option<render::FrameColors>,
 }
 
 /// Gradients of every parameter group, laid out like the parameters (MLP: effective-weight
@@ -118,8 +110,6 @@ pub struct FieldGrads {
     pub basis: Vec<f32>,
     pub mlp: Vec<f32>,
     pub environment: Vec<f32>,
-    /// The frame colour transforms (`frames × render::appearance::PARAMS`; empty: none).
-    pub frame_colors: Vec<f32>,
 }
 
 /// Scratch memory of one chunk, kept from the forward to the backward pass.
@@ -193,14 +183,12 @@ impl RadianceField {
             seed + 3,
         );
         let environment = config.environment_degree.map(|d| render::Environment::uniform(d, [0.5; 3]));
-        let frame_colors = config.frame_colors.map(render::FrameColors::identity);
-        RadianceField { config, bbox, density, appearance, basis, mlp, environment, frame_colors }
+        RadianceField { config, bbox, density, appearance, basis, mlp, environment }
     }
 
     /// Adds the field's parameters to a checkpoint as tensors `density`, `appearance`,
     /// `basis` (app_features × 3·C_c), `mlp` and, when learned, `environment` (basis
-    /// functions × 3) and `frame_colors` (frames × 12); [`RadianceField::read_tensors`]
-    /// reads them.
+    /// functions × 3); [`RadianceField::read_tensors`] reads them.
     pub fn write_tensors(&self, t: &mut engine::checkpoint::Tensors) {
         t.insert("density", vec![self.density.params.len()], self.density.params.clone());
         t.insert("appearance", vec![self.appearance.params.len()], self.appearance.params.clone());
@@ -208,9 +196,6 @@ impl RadianceField {
         t.insert("mlp", vec![self.mlp.params.len()], self.mlp.params.clone());
         if let Some(e) = &self.environment {
             t.insert("environment", vec![e.coeffs.len() / 3, 3], e.coeffs.clone());
-        }
-        if let Some(fc) = &self.frame_colors {
-            t.insert("frame_colors", vec![fc.frames(), render::appearance::PARAMS], fc.params.clone());
         }
     }
 
@@ -234,10 +219,6 @@ impl RadianceField {
             let n = e.coeffs.len();
             e.coeffs.copy_from_slice(t.values("environment", n, path)?);
         }
-        if let Some(fc) = &mut self.frame_colors {
-            let n = fc.params.len();
-            fc.params.copy_from_slice(t.values("frame_colors", n, path)?);
-        }
         Ok(())
     }
 
@@ -254,7 +235,6 @@ impl RadianceField {
             basis: vec![0.0; self.basis.len()],
             mlp: vec![0.0; self.mlp.grad_len()],
             environment: vec![0.0; render::Environment::param_count(self.environment.as_ref())],
-            frame_colors: vec![0.0; self.frame_colors.as_ref().map_or(0, |f| f.params.len())],
         }
     }
 

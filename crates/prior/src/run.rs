@@ -41,10 +41,6 @@ pub struct PriorMetrics {
     /// of the rays trained).
     pub heldout_views: usize,
     pub heldout_bin: u32,
-    /// Whether each held-out render was mapped by its least-squares affine colour transform
-    /// onto the photograph before scoring (`frame_colors`: a held-out camera's exposure is
-    /// not trained; `render::appearance`).
-    pub heldout_color_corrected: bool,
     pub final_train_psnr: f64,
     pub resolution: [usize; 3],
     /// Whether the background behind the box was learned (`background` in the config).
@@ -128,11 +124,7 @@ fn evaluate(scene: &Scene, t: &Trainer, opts: &RunOptions) -> Result<PriorMetric
     let plan = render::heldout::plan(scene, rays);
     let mut bar = opts.progress("held-out views", plan.frames.len(), 0, "views");
     for (done, &i) in plan.frames.iter().enumerate() {
-        let mut fr = t.render_frame_at(i, plan.bin)?;
-        if t.field.frame_colors.is_some() {
-            // The view's own exposure was never trained: score it colour-corrected.
-            fr.color = render::appearance::color_corrected(&fr.color, &fr.target);
-        }
+        let fr = t.render_frame_at(i, plan.bin)?;
         let (w, h) = (fr.width as usize, fr.height as usize);
         let mse = fr.color.iter().zip(&fr.target).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>()
             / fr.color.len().max(1) as f64;
@@ -195,7 +187,6 @@ fn evaluate(scene: &Scene, t: &Trainer, opts: &RunOptions) -> Result<PriorMetric
         samples_per_s: samples as f64 / train_seconds.max(1e-9),
         heldout_views: plan.frames.len(),
         heldout_bin: plan.bin,
-        heldout_color_corrected: t.field.frame_colors.is_some(),
         final_train_psnr: last_psnr,
         resolution: t.field.config.resolution,
         learned_background: t.field.environment.is_some(),

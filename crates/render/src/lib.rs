@@ -11,8 +11,6 @@
 //!   backward pass (its derivation is in the module's documentation).
 //! * [`environment`]: a learned background colour by ray direction ([`Environment`]), for
 //!   images that show what lies behind the scene.
-//! * [`appearance`]: a per-frame affine colour transform ([`FrameColors`]) for cameras
-//!   that change exposure and white balance, and colour-corrected comparison.
 //! * [`losses`]: MSE and L1 with gradients, PSNR and SSIM.
 //!
 //! Data flow of one training step:
@@ -33,7 +31,6 @@
 //! assert_eq!(g.opacity.len(), s.len());
 //! ```
 
-pub mod appearance;
 pub mod environment;
 pub mod error;
 pub mod heldout;
@@ -42,7 +39,6 @@ pub mod rays;
 pub mod samplers;
 pub mod volume;
 
-pub use appearance::FrameColors;
 pub use engine::encodings::Rng;
 pub use environment::{BackgroundModel, Environment};
 pub use error::RenderError;

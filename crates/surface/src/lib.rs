@@ -114,9 +114,6 @@ pub struct SurfaceMetrics {
     /// ([`render::heldout::plan`]).
     pub heldout_views: usize,
     pub heldout_bin: u32,
-    /// Whether the held-out renders were colour-corrected before scoring (the prior has
-    /// per-frame colour transforms, `render::appearance`).
-    pub heldout_color_corrected: bool,
     pub iterations: usize,
     pub train_seconds: f64,
     pub rays_per_s: f64,
@@ -206,7 +203,6 @@ pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Re
         heldout_psnr,
         heldout_views: plan.frames.len(),
         heldout_bin: plan.bin,
-        heldout_color_corrected: trainer.frame_colors().is_some(),
         iterations: trainer.step,
         train_seconds,
         rays_per_s: trainer.ledger.rays as f64 / train_seconds.max(1e-9),
@@ -231,11 +227,7 @@ fn evaluate(scene: &Scene, t: &Trainer, plan: &render::heldout::Plan, opts: &Run
     let mut psnrs = Vec::new();
     let mut bar = opts.progress("held-out views", plan.frames.len(), 0, "views");
     for (done, &i) in plan.frames.iter().enumerate() {
-        let mut fr = t.render_frame_at(i, plan.bin)?;
-        if t.frame_colors().is_some() {
-            // As the prior's: a held-out camera's exposure is not trained.
-            fr.color = render::appearance::color_corrected(&fr.color, &fr.target);
-        }
+        let fr = t.render_frame_at(i, plan.bin)?;
         let mse = fr.color.iter().zip(&fr.target).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>()
             / fr.color.len().max(1) as f64;
         psnrs.push(-10.0 * mse.max(1e-12).log10());

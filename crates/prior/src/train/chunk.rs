@@ -62,7 +62,7 @@ impl Trainer<'_> {
         ra: usize,
         rb: usize,
         ws: &mut FieldWorkspace,
-        mut loss: impl FnMut(&[f32], &mut [f32]) -> f64,
+        loss: impl Fn(&[f32], &mut [f32]) -> f64,
         backward: Option<ChunkTerms<'_>>,
     ) -> ChunkGrads {
         let opts = self.render_options();
@@ -153,7 +153,6 @@ impl Trainer<'_> {
             basis: vec![0.0; self.field.basis.len()],
             mlp: vec![0.0; self.field.mlp.grad_len()],
             environment: vec![0.0; Environment::param_count(self.field.environment.as_ref())],
-            frame_colors: vec![],
         };
         if let Some(e) = &self.field.environment {
             e.backward(&rays.directions[ra * 3..rb * 3], &bg, &d_bg, &mut g.environment);

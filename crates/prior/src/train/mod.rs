@@ -100,8 +100,6 @@ pub struct Optimizers {
     pub mlp: Adam,
     /// The learned background's coefficients (empty when it is fixed).
     pub background: Adam,
-    /// The frames' colour transforms (empty when there are none).
-    pub frame_colors: Adam,
 }
 
 impl Optimizers {
@@ -124,28 +122,16 @@ impl Optimizers {
             basis: mk(field.basis.len(), cfg.lr_mlp, mlp),
             mlp: mk(field.mlp.params.len(), cfg.lr_mlp, mlp),
             background: mk(Environment::param_count(field.environment.as_ref()), environment::LEARNING_RATE, mlp),
-            frame_colors: mk(
-                field.frame_colors.as_ref().map_or(0, |f| f.params.len()),
-                render::appearance::LEARNING_RATE,
-                mlp,
-            ),
         }
     }
 
-    /// The groups in the checkpoint's order (`adam0` … `adam5`).
-    fn to_array(&self) -> [Adam; 6] {
-        [
-            self.density.clone(),
-            self.appearance.clone(),
-            self.basis.clone(),
-            self.mlp.clone(),
-            self.background.clone(),
-            self.frame_colors.clone(),
-        ]
+    /// The groups in the checkpoint's order (`adam0` … `adam4`).
+    fn to_array(&self) -> [Adam; 5] {
+        [self.density.clone(), self.appearance.clone(), self.basis.clone(), self.mlp.clone(), self.background.clone()]
     }
 
-    fn from_array([density, appearance, basis, mlp, background, frame_colors]: [Adam; 6]) -> Self {
-        Optimizers { density, appearance, basis, mlp, background, frame_colors }
+    fn from_array([density, appearance, basis, mlp, background]: [Adam; 5]) -> Self {
+        Optimizers { density, appearance, basis, mlp, background }
     }
 }
 
@@ -166,7 +152,6 @@ impl<'a> Trainer<'a> {
             density_shift: DENSITY_SHIFT,
             distance_scale: DISTANCE_SCALE,
             environment_degree: config.learns_background(scene).then_some(render::environment::DEFAULT_DEGREE),
-            frame_colors: config.frame_colors.then_some(scene.frames.len()),
             ..FieldConfig::default()
         };
         let mut field = RadianceField::new(fc, bbox, seed);
@@ -290,10 +275,6 @@ impl<'a> Trainer<'a> {
         if let Some(e) = f.environment.as_mut().filter(|_| self.step >= cfg.step_at(cfg.background_from)) {
             o.background.step(&mut e.coeffs, &grads.environment);
         }
-        if let Some(fc) = f.frame_colors.as_mut() {
-            o.frame_colors.step(&mut fc.params, &grads.frame_colors);
-            fc.recentre(self.sampler.train_frames());
-        }
         self.step += 1;
         self.rays_done += n_rays as u64;
         self.apply_schedule()?;
@@ -310,39 +291,6 @@ impl<'a> Trainer<'a> {
             depth,
             depth_rays: n_depth,
         })
-    }
-
-    /// The colour loss of rays `ra..` (their rendered colours `color`, n × 3): the summed
-    /// squared error against their pixels after each frame's colour transform (when the
-    /// field has them), `inv`·e back through the transform into `dcol`, and the
-    /// transforms' gradient added to `d_frame_colors`.
-    fn color_loss(
-        &self,
-        rays: &RayBatch,
-        ra: usize,
-        color: &[f32],
-        inv: f32,
-        dcol: &mut [f32],
-        d_frame_colors: &mut [f32],
-    ) -> f64 {
-        let n = color.len() / 3;
-        let target = &rays.colors[ra * 3..(ra + n) * 3];
-        let frames = &rays.frames[ra..ra + n];
-        let fc = self.field.frame_colors.as_ref();
-        let mut seen = color.to_vec();
-        if let Some(fc) = fc {
-            fc.apply_all(frames, &mut seen);
-        }
-        let mut sse = 0.0f64;
-        for k in 0..dcol.len() {
-            let e = seen[k] - target[k];
-            sse += (e as f64) * (e as f64);
-            dcol[k] = inv * e;
-        }
-        if let Some(fc) = fc {
-            fc.backward_all(frames, color, dcol, Some(d_frame_colors));
-        }
-        sse
     }
 
     /// Per ray of the batch, the depth (ray parameter) the plane sweep finds for its pixel,
@@ -384,9 +332,10 @@ impl<'a> Trainer<'a> {
         if m == 0 {
             // Rays that miss the box or the occupied cells still see the background.
             let bg = self.backgrounds(rays, r0, r1);
-            let mut d = vec![0.0f32; bg.len()];
-            let sse = self.color_loss(rays, r0, &bg, inv, &mut d, &mut grads.frame_colors);
+            let target = &rays.colors[r0 * 3..r1 * 3];
+            let sse = bg.iter().zip(target).map(|(b, c)| ((b - c) as f64).powi(2)).sum();
             if let Some(e) = &self.field.environment {
+                let d: Vec<f32> = bg.iter().zip(target).map(|(b, c)| inv * (b - c)).collect();
                 e.backward(&rays.directions[r0 * 3..r1 * 3], &bg, &d, &mut grads.environment);
             }
             return [sse, 0.0, 0.0];
@@ -404,19 +353,26 @@ impl<'a> Trainer<'a> {
             rest_d = b;
             ra = rb;
         }
-        let n_frame_colors = grads.frame_colors.len();
-        let parts: Vec<(ChunkGrads, Vec<f32>)> = tasks
+        let parts: Vec<ChunkGrads> = tasks
             .into_par_iter()
             .map_init(FieldWorkspace::default, |ws, (ra, rb, dd)| {
-                let mut d_fc = vec![0.0f32; n_frame_colors];
-                let part = self.chunk(
+                let target = &rays.colors[ra * 3..rb * 3];
+                self.chunk(
                     w,
                     rays,
                     s,
                     ra,
                     rb,
                     ws,
-                    |color, dcol| self.color_loss(rays, ra, color, inv, dcol, &mut d_fc),
+                    |color, dcol| {
+                        let mut sse = 0.0f64;
+                        for k in 0..dcol.len() {
+                            let e = color[k] - target[k];
+                            sse += (e as f64) * (e as f64);
+                            dcol[k] = inv * e;
+                        }
+                        sse
+                    },
                     Some(ChunkTerms {
                         d_dens: dd,
                         depth: depth_w / n_depth.max(1) as f32,
@@ -424,14 +380,12 @@ impl<'a> Trainer<'a> {
                         free_space: free_w / n_total as f32,
                         free_space_cuts: free_cuts.get(ra..rb).unwrap_or(&[]),
                     }),
-                );
-                (part, d_fc)
+                )
             })
             .collect();
         let mut sums = [0.0f64; 3];
         let (mut unit_app, mut d_app) = (Vec::new(), Vec::new());
-        for (p, d_fc) in parts {
-            engine::parallel::add_assign(&mut grads.frame_colors, &d_fc);
+        for p in parts {
             let g = p.grads.expect("training chunks return gradients");
             engine::parallel::add_assign(&mut grads.basis, &g.basis);
             engine::parallel::add_assign(&mut grads.mlp, &g.mlp);

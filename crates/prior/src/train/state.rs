@@ -156,12 +156,7 @@ impl Trainer<'_> {
         let mut opt = Optimizers::new(&self.field, &self.config, 0).to_array();
         t.read_adam_moments(&mut opt, path)?;
         for (i, o) in opt.iter_mut().enumerate() {
-            // A checkpoint from before a group existed lists one step count fewer.
-            o.step = match steps.get(i) {
-                Some(&n) => n,
-                None if o.m.is_empty() => 0,
-                None => return Err(bad("bad 'adam_steps'".into())),
-            };
+            o.step = *steps.get(i).ok_or_else(|| bad("bad 'adam_steps'".into()))?;
         }
         self.opt = Optimizers::from_array(opt);
         self.ledger = engine::checkpoint::RunLedger::read(&t, path)?;

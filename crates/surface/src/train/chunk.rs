@@ -74,9 +74,6 @@ pub(crate) struct ChunkInputs<'a> {
     pub depth_terms: [Option<&'a dyn RayTerm>; 2],
     /// `+mono` normals, from the batch's first `+mono` ray on.
     pub normals: Option<ChunkNormals<'a>>,
-    /// The prior's colour transforms of the training frames (frozen), applied to the
-    /// rendered colour before it is compared with the photograph.
-    pub frame_colors: Option<&'a render::FrameColors>,
 }
 
 /// Per-chunk results.
@@ -102,20 +99,6 @@ pub(crate) struct Chunk {
 }
 
 impl ChunkInputs<'_> {
-    /// L_rgb of rays `ra..` (`rendered`, n × 3) against their pixels, through each frame's
-    /// colour transform when the prior has them; returns ∂L/∂rendered.
-    fn photo_l1(&self, ra: usize, rendered: &[f32], inv: f32, sums: &mut color::ColorSums) -> Vec<f32> {
-        let n = rendered.len() / 3;
-        let target = &self.rays.colors[ra * 3..(ra + n) * 3];
-        let Some(fc) = self.frame_colors else { return color::l1(rendered, target, inv, sums) };
-        let frames = &self.rays.frames[ra..ra + n];
-        let mut seen = rendered.to_vec();
-        fc.apply_all(frames, &mut seen);
-        let mut d = color::l1(&seen, target, inv, sums);
-        fc.backward_all(frames, rendered, &mut d, None);
-        d
-    }
-
     /// Forward and backward over rays `ra..rb`.
     pub fn run(&self, ws: &mut FieldWs, ra: usize, rb: usize) -> Chunk {
         let (field, rays, sm) = (self.field, self.rays, self.samples);
@@ -136,7 +119,7 @@ impl ChunkInputs<'_> {
             // Rays that miss the box see only the background.
             if let Some(e) = &field.environment {
                 let bg = e.eval(ray_dirs);
-                let d = self.photo_l1(ra, &bg, inv, &mut ch.color);
+                let d = color::l1(&bg, &rays.colors[ra * 3..rb * 3], inv, &mut ch.color);
                 e.backward(ray_dirs, &bg, &d, &mut ch.g_env);
             }
             return ch;
@@ -170,7 +153,7 @@ impl ChunkInputs<'_> {
         if self.lam_curvature > 0.0 {
             self.surface_points(ra, rb, &sec_local, &t_mid, &r_out.weights, &mut ch.surface_points);
         }
-        let dcol = self.photo_l1(ra, &r_out.color, inv, &mut ch.color);
+        let dcol = color::l1(&r_out.color, &rays.colors[ra * 3..rb * 3], inv, &mut ch.color);
         let mut ddepth = vec![0.0f32; rb - ra];
         let rendered = RenderedRays { start: ra, depth: &r_out.depth };
         for (term, sum) in self.depth_terms.iter().zip(&mut ch.depth_terms) {

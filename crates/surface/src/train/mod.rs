@@ -235,12 +235,6 @@ fn initial_radius(scene: &Scene, config: &SurfaceConfig) -> f32 {
 }
 
 impl<'a> Trainer<'a> {
-    /// The prior's colour transforms of the training frames, when it learned them
-    /// (`frame_colors` of the prior): the surface's colour is the prior's average camera's.
-    pub fn frame_colors(&self) -> Option<&'a render::FrameColors> {
-        self.prior.and_then(|p| p.field.frame_colors.as_ref())
-    }
-
     pub fn new(
         scene: &'a Scene,
         config: SurfaceConfig,
@@ -460,7 +454,6 @@ impl<'a> Trainer<'a> {
                 rotation: &rotation,
                 weight: mc.normal_weight / mono.normal_rays.max(1) as f32,
             }),
-            frame_colors: self.frame_colors(),
         };
         let (n_plain, n_mono0, n_rays) = (batch.patches.start, batch.patches.end, rays.len());
         let per = (RAY_CHUNK / p2.max(1)).max(1) * p2.max(1);
