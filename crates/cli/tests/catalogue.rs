@@ -615,6 +615,11 @@ fn config_and_flag_cases(c: &mut Catalogue, room: &Path, work: &Path) {
             &[out.join("mesh.ply"), out.join("metrics.json")],
         );
     }
+    // Configuration overlays of the suite, refused before any scene is generated or run.
+    let (bench_prior, bench_surface) = (work.join("bench-prior.toml"), work.join("bench-surface.toml"));
+    std::fs::write(&bench_prior, "no_such_key = 1\n").unwrap();
+    std::fs::write(&bench_surface, "warmup = 2\n").unwrap();
+    let (bench_prior, bench_surface) = (s(&bench_prior), s(&bench_surface));
     let out = s(&work.join("flag-run"));
     let r = s(room);
     let gt = s(&room.join("mesh_gt.ply"));
@@ -648,6 +653,9 @@ fn config_and_flag_cases(c: &mut Catalogue, room: &Path, work: &Path) {
         (vec!["bench", "engine", "--threads", "0"], "--threads"),
         (vec!["bench", "engine", "--scale", "0"], "--scale"),
         (vec!["bench", "engine", "--scale", "nan"], "--scale"),
+        (vec!["bench", "suite", "--out", &out, "--prior-config", "/no/such/prior.toml"], "/no/such/prior.toml"),
+        (vec!["bench", "suite", "--out", &out, "--prior-config", &bench_prior], "no_such_key"),
+        (vec!["bench", "suite", "--out", &out, "--surface-config", &bench_surface], "warmup"),
         (vec!["eval", "--protocol", "dtu-like", "--mesh", "/no/a.ply", "--gt", "/no/b.ply"], "a.ply"),
         (vec!["eval", "--mesh", &gt, "--gt", &gt, "--protocol", "nope"], "nope"),
         (vec!["view", &gt, "--scene", "/no/such/scene", "--out", &out], "/no/such/scene"),
