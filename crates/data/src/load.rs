@@ -407,9 +407,8 @@ const FORWARD_ALIKE_PANNING: f64 = 0.7;
 /// wide arc.
 fn kind_from_cameras(scene: &Scene, bounds: &Aabb, forward_alike: f64) -> SceneKind {
     let n = scene.frames.len();
-    let inside = scene.frames.iter().filter(|f| bounds.contains(f.pose.center())).count();
     let mean_forward = scene.frames.iter().map(|f| f.pose.forward()).sum::<DVec3>() / n.max(1) as f64;
-    if inside * 2 > n || mean_forward.length() > forward_alike {
+    if scene.most_cameras_inside(bounds) || mean_forward.length() > forward_alike {
         SceneKind::Indoor
     } else {
         SceneKind::Object

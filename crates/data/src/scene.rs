@@ -319,4 +319,10 @@ impl Scene {
     pub fn camera_centers(&self) -> Vec<DVec3> {
         self.frames.iter().map(|f| f.pose.center()).collect()
     }
+
+    /// Whether more than half of the cameras lie inside `bounds` (a scene seen from inside).
+    pub fn most_cameras_inside(&self, bounds: &Aabb) -> bool {
+        let inside = self.frames.iter().filter(|f| bounds.contains(f.pose.center())).count();
+        inside * 2 > self.frames.len()
+    }
 }

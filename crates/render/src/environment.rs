@@ -41,10 +41,12 @@ impl BackgroundModel {
     /// and a prior that left it to a background the surface does not learn would leave the
     /// surface to paint it as sheets in front of the cameras.
     pub fn learned_for(self, scene: &data::Scene) -> bool {
-        let inside = scene.frames.iter().filter(|f| scene.bounds.contains(f.pose.center())).count();
-        let seen_from_outside = scene.kind != data::SceneKind::Indoor && inside * 2 <= scene.frames.len();
         match self {
-            BackgroundModel::Auto => !scene.images_have_alpha && seen_from_outside,
+            BackgroundModel::Auto => {
+                !scene.images_have_alpha
+                    && scene.kind != data::SceneKind::Indoor
+                    && !scene.most_cameras_inside(&scene.bounds)
+            }
             BackgroundModel::Fixed => false,
             BackgroundModel::Learned => true,
         }
