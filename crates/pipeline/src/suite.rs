@@ -84,9 +84,12 @@ impl SceneResult {
     }
 }
 
-/// The pipeline's options for one scene: the presets of its kind, scaled by the quality,
-/// then the suite's counts.
-fn scene_options(scene: &SuiteScene, kind: data::SceneKind, opts: &SuiteOptions) -> Result<crate::Options> {
+/// The two stages' configurations of a scene of `kind`: the presets of its kind, scaled by
+/// the quality, the overlays, then the suite's counts.
+fn stage_configs(
+    kind: data::SceneKind,
+    opts: &SuiteOptions,
+) -> Result<(stage::Layered<prior::config::PriorConfig>, stage::Layered<surface::SurfaceConfig>)> {
     let (prior_preset, surface_preset) = match kind {
         data::SceneKind::Indoor => (prior::config::Preset::Indoor, surface::Preset::Indoor),
         data::SceneKind::Object => (prior::config::Preset::Object, surface::Preset::Object),
@@ -110,6 +113,28 @@ fn scene_options(scene: &SuiteScene, kind: data::SceneKind, opts: &SuiteOptions)
     if let Some(n) = opts.mesh_res {
         surface.change("--mesh-res", |c| c.mesh_resolution = n);
     }
+    Ok((prior, surface))
+}
+
+/// Checks that every kind of scene gets valid configurations from `opts` (its overlays
+/// apply to both kinds' presets), before any scene is generated or run.
+pub fn check(opts: &SuiteOptions) -> Result<()> {
+    let named = |overlay: &Option<(String, String)>, stage: &str| match overlay {
+        Some((name, _)) => name.clone(),
+        None => format!("the suite's {stage} configuration"),
+    };
+    for kind in [data::SceneKind::Indoor, data::SceneKind::Object] {
+        let (prior, surface) = stage_configs(kind, opts)?;
+        prior.config.validate().map_err(|e| anyhow::anyhow!("{}: {e}", named(&opts.prior_overlay, "prior")))?;
+        surface.config.validate().map_err(|e| anyhow::anyhow!("{}: {e}", named(&opts.surface_overlay, "surface")))?;
+    }
+    Ok(())
+}
+
+/// The pipeline's options for one scene: [`stage_configs`] of its kind, its folder and
+/// ground truth.
+fn scene_options(scene: &SuiteScene, kind: data::SceneKind, opts: &SuiteOptions) -> Result<crate::Options> {
+    let (prior, surface) = stage_configs(kind, opts)?;
     Ok(crate::Options {
         out: opts.out.join(&scene.name),
         prior,

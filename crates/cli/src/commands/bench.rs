@@ -137,23 +137,22 @@ fn suite(args: SuiteArgs) -> Result<()> {
             })
             .transpose()
     };
-    let prior_overlay = overlay("--prior-config", &args.prior_config)?;
-    let surface_overlay = overlay("--surface-config", &args.surface_config)?;
-    // Each overlay must apply to both kinds' presets before any scene runs.
-    for kind in [::prior::config::Preset::Indoor, ::prior::config::Preset::Object] {
-        if let Some((name, text)) = &prior_overlay {
-            let mut c = ::prior::config::PriorConfig::layered(kind);
-            c.overlay(name, text).map_err(anyhow::Error::msg)?;
-            c.config.validate().map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
-        }
-    }
-    for kind in [::surface::Preset::Indoor, ::surface::Preset::Object] {
-        if let Some((name, text)) = &surface_overlay {
-            let mut c = ::surface::SurfaceConfig::layered(kind);
-            c.overlay(name, text).map_err(anyhow::Error::msg)?;
-            c.config.validate().map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
-        }
-    }
+    let (layout, data): (&str, fn(synth::suite::MemberPaths) -> PathBuf) = match args.layout {
+        SuiteLayout::Monosdf => ("monosdf", |p| p.monosdf),
+        SuiteLayout::Transforms => ("transforms", |p| p.transforms),
+    };
+    let opts = pipeline::suite::SuiteOptions {
+        out: args.out.join(format!("runs-{layout}")),
+        quality: args.quality.into(),
+        prior_iters: args.prior_iters,
+        surface_iters: args.surface_iters,
+        mesh_res: args.mesh_res,
+        prior_overlay: overlay("--prior-config", &args.prior_config)?,
+        surface_overlay: overlay("--surface-config", &args.surface_config)?,
+        seed: args.seed,
+        quiet: false,
+    };
+    pipeline::suite::check(&opts)?;
     let dirs = match &args.from {
         Some(dir) => {
             anyhow::ensure!(
@@ -169,10 +168,6 @@ fn suite(args: SuiteArgs) -> Result<()> {
             super::synth::write_suite(&members, &meshes, &args.out.join("scenes"))?
         }
     };
-    let (layout, data): (&str, fn(synth::suite::MemberPaths) -> PathBuf) = match args.layout {
-        SuiteLayout::Monosdf => ("monosdf", |p| p.monosdf),
-        SuiteLayout::Transforms => ("transforms", |p| p.transforms),
-    };
     let scenes: Vec<pipeline::suite::SuiteScene> = dirs
         .iter()
         .map(|d| {
@@ -184,17 +179,6 @@ fn suite(args: SuiteArgs) -> Result<()> {
             }
         })
         .collect();
-    let opts = pipeline::suite::SuiteOptions {
-        out: args.out.join(format!("runs-{layout}")),
-        quality: args.quality.into(),
-        prior_iters: args.prior_iters,
-        surface_iters: args.surface_iters,
-        mesh_res: args.mesh_res,
-        prior_overlay,
-        surface_overlay,
-        seed: args.seed,
-        quiet: false,
-    };
     let report = pipeline::suite::run(&scenes, &opts)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
