@@ -126,9 +126,7 @@ fn evaluate(scene: &Scene, t: &Trainer, opts: &RunOptions) -> Result<PriorMetric
     for (done, &i) in plan.frames.iter().enumerate() {
         let fr = t.render_frame_at(i, plan.bin)?;
         let (w, h) = (fr.width as usize, fr.height as usize);
-        let mse = fr.color.iter().zip(&fr.target).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>()
-            / fr.color.len().max(1) as f64;
-        psnrs.push(-10.0 * mse.max(1e-12).log10());
+        psnrs.push(render::losses::image_psnr(&fr.color, &fr.target));
         ssims.push(render::losses::ssim(&fr.color, &fr.target, w, h)? as f64);
         if let Some(Some(d)) = scene.depths.get(i) {
             if d.kind == data::DepthKind::Metric {

@@ -1,7 +1,8 @@
 //! Photometric losses with gradients, and the image metrics of held-out evaluation.
 //!
 //! * [`mse`] and [`l1`]: means over every value (the paper's L_rgb is L1, TensoRF's MSE);
-//! * [`psnr`]: 10·log10(1 / MSE) for colours in [0, 1];
+//! * [`psnr`]: 10·log10(1 / MSE) for colours in [0, 1]; [`image_psnr`] of a whole
+//!   rendered image against its photograph;
 //! * [`ssim`]: structural similarity with the standard 11×11 Gaussian window (σ = 1.5),
 //!   K1 = 0.01, K2 = 0.03, over the "valid" region (windows fully inside the image), the
 //!   mean over pixels and channels; the formulation of the reference code NeRF papers
@@ -62,6 +63,13 @@ pub fn l1(pred: &[f32], target: &[f32]) -> LossGrad {
 /// (infinite for a perfect match).
 pub fn psnr(mse: f32) -> f32 {
     -10.0 * mse.log10()
+}
+
+/// PSNR in dB of a rendered image against its target (same length, values in [0, 1]),
+/// its MSE summed in f64 and floored at 1e-12 so that a perfect render scores 120 dB.
+pub fn image_psnr(color: &[f32], target: &[f32]) -> f64 {
+    let mse = color.iter().zip(target).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>() / color.len().max(1) as f64;
+    -10.0 * mse.max(1e-12).log10()
 }
 
 /// Side of the SSIM window.
@@ -165,6 +173,8 @@ mod tests {
         let a = vec![0.5f32; 12];
         let b = vec![0.6f32; 12];
         assert!((psnr(mse(&a, &b).value) - 20.0).abs() < 1e-3);
+        assert!((image_psnr(&a, &b) - 20.0).abs() < 1e-4);
+        assert_eq!(image_psnr(&a, &a), 120.0, "a perfect render is floored, not infinite");
     }
 
     // MSE: ∂/∂p = 2(p − q)/N; L1: sign(p − q)/N (values kept away from the kink at p = q).

@@ -228,9 +228,7 @@ fn evaluate(scene: &Scene, t: &Trainer, plan: &render::heldout::Plan, opts: &Run
     let mut bar = opts.progress("held-out views", plan.frames.len(), 0, "views");
     for (done, &i) in plan.frames.iter().enumerate() {
         let fr = t.render_frame_at(i, plan.bin)?;
-        let mse = fr.color.iter().zip(&fr.target).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>()
-            / fr.color.len().max(1) as f64;
-        psnrs.push(-10.0 * mse.max(1e-12).log10());
+        psnrs.push(render::losses::image_psnr(&fr.color, &fr.target));
         if opts.renders {
             use data::image::Image8;
             let name = &scene.frames[i].name;
