@@ -21,8 +21,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if !scene.train_indices().contains(&f) {
         return Err(format!("frame {f} is not a training frame of {data}").into());
     }
-    let c = prior::config::PriorConfig::preset(prior::config::Preset::Indoor);
-    let st = Stereo::new(&scene, c.free_space_min_ncc, 2.0 * c.free_space_margin);
+    let preset = prior::config::PriorConfig::preset(prior::config::Preset::Indoor);
+    let st = Stereo::new(&scene, preset.free_space_min_ncc, 2.0 * preset.free_space_margin);
     let sampler = RaySampler::new(&scene)?;
     let rays = sampler.frame_rays(f)?;
     let truth = sampler.metric_depth_targets(&rays, rays.len());
@@ -31,6 +31,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (w, h) = (img.width as usize, img.height as usize);
     let mut px = vec![0u8; w * h * 3];
     let (mut answered, mut ok, mut behind, mut front) = (0usize, 0usize, 0usize, 0usize);
+    // Answers behind the truth by more than the free-space margin carve the surface away.
+    let mut carving = 0usize;
     // Signed errors of the answers within 0.03, over the whole frame and its bottom third
     // (in a room, mostly floor): a bias shows as a median away from zero.
     let (mut close, mut close_low) = (Vec::new(), Vec::new());
@@ -53,6 +55,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     [40, 200, 40]
                 } else if e > 0.0 {
                     behind += 1;
+                    carving += usize::from(e > preset.free_space_margin);
                     [230, 30, 30]
                 } else {
                     front += 1;
@@ -72,6 +75,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         pct(ok),
         pct(behind),
         pct(front)
+    );
+    println!(
+        "{:.1} % more than the free-space margin ({}) behind: the term carves through the surface along those rays",
+        pct(carving),
+        preset.free_space_margin
     );
     let median = |v: &mut Vec<f32>| {
         v.sort_by(f32::total_cmp);
