@@ -2,14 +2,25 @@
 //! alphas over the same sections, only where the prior is convincing (the authors' public
 //! code): weight 1 where the prior's alpha at its own march step is above
 //! `sigma_occupied_alpha` (confidently occupied), 0.5 where it is below `sigma_empty_alpha`
-//! (confidently empty) and the plane sweep has not found a surface there, 0 in between;
-//! normalised by the number of supervised sections. Thresholds are taken at the prior's
-//! own step so they do not depend on the sampling.
+//! (confidently empty), seen (the prior's transmittance from the camera to the section is
+//! at least [`SEEN_TRANSMITTANCE`]) and the plane sweep has not found a surface there, 0
+//! in between; normalised by the number of supervised sections. Thresholds are taken at
+//! the prior's own step so they do not depend on the sampling.
+//!
+//! Space behind a surface is never seen: the prior's photometric training leaves it to its
+//! L1 regulariser, which empties it, and the occupancy mask then culls it. Supervised as
+//! empty, it asked the SDF to leave the solid just behind every floor and wall (a NeuS
+//! section inside a solid is opaque), which made them thin shells with a second,
+//! unobserved surface below or behind them.
 //!
 //! The prior's density is queried once per step for every section, and its colour where it
 //! is occupied for L_c ([`super::prior_color`]): [`targets`] gives both.
 
 use prior::Prior;
+
+/// A section counts as seen by the prior, and its emptiness as known, while the prior's
+/// transmittance from the ray's origin to the section is at least this.
+pub const SEEN_TRANSMITTANCE: f32 = 0.5;
 
 /// The prior's targets of a step, one entry per section.
 pub struct PriorTargets {
@@ -58,27 +69,41 @@ pub fn targets(prior: Option<&Prior>, s: &Sections, th: &Thresholds, lam_s: f32,
         s.first.iter().flat_map(|&e| (0..3).map(move |a| 0.5 * (pos[e * 3 + a] + pos[(e + 1) * 3 + a]))).collect();
     let sigma = prior.density(&mids);
     let ds = prior.field.config.distance_scale;
-    let mut alpha = Vec::with_capacity(n);
-    let mut w = Vec::with_capacity(n);
-    let mut occupied = Vec::new();
-    for (j, &e) in s.first.iter().enumerate() {
-        let delta = ts[e + 1] - ts[e];
-        alpha.push(1.0 - (-sigma[j] * ds * delta).exp());
-        let a_ref = 1.0 - (-sigma[j] * ds * prior.step).exp();
-        w.push(if a_ref > th.occupied {
-            occupied.push(j);
-            1.0
-        } else if a_ref < th.empty && !th.released.contains(&mids[j * 3..j * 3 + 3]) {
-            0.5
-        } else {
-            0.0
-        });
-    }
+    let alpha: Vec<f32> =
+        s.first.iter().enumerate().map(|(j, &e)| 1.0 - (-sigma[j] * ds * (ts[e + 1] - ts[e])).exp()).collect();
+    let a_ref: Vec<f32> = sigma.iter().map(|sg| 1.0 - (-sg * ds * prior.step).exp()).collect();
+    let released: Vec<bool> = (0..n).map(|j| th.released.contains(&mids[j * 3..j * 3 + 3])).collect();
+    let rays: Vec<usize> = s.first.iter().map(|&e| s.ray_of_point[e]).collect();
+    let mut w = section_weights(&rays, &alpha, &a_ref, &released, th);
+    let occupied: Vec<usize> = (0..n).filter(|&j| a_ref[j] > th.occupied).collect();
     let color = super::prior_color::targets(prior, s, &mids, &occupied, lam_c);
     if lam_s <= 0.0 {
         w.iter_mut().for_each(|v| *v = 0.0);
     }
     PriorTargets { alpha, weight: w, color }
+}
+
+/// L_σ's weight of each section (in ray order, `rays[j]` the ray of section j) from the
+/// prior's alpha over it (`alpha`) and at the prior's own step (`a_ref`): 1 where occupied,
+/// 0.5 where empty, seen and not `released` by the sweep, else 0.
+pub fn section_weights(rays: &[usize], alpha: &[f32], a_ref: &[f32], released: &[bool], th: &Thresholds) -> Vec<f32> {
+    let mut transmittance = 1.0f32;
+    (0..rays.len())
+        .map(|j| {
+            if j == 0 || rays[j] != rays[j - 1] {
+                transmittance = 1.0;
+            }
+            let seen = transmittance >= SEEN_TRANSMITTANCE;
+            transmittance *= 1.0 - alpha[j];
+            if a_ref[j] > th.occupied {
+                1.0
+            } else if a_ref[j] < th.empty && seen && !released[j] {
+                0.5
+            } else {
+                0.0
+            }
+        })
+        .collect()
 }
 
 /// L_σ on one chunk's sections (`offset..` of the step's): adds to ∂L/∂alpha and returns
@@ -119,5 +144,23 @@ mod tests {
             assert!((fd - g[i]).abs() < 1e-4, "section {i}: {fd} vs {}", g[i]);
         }
         assert_eq!(g[2], 0.0);
+    }
+
+    /// Empty space counts only where the prior sees it: on a ray through an opaque section,
+    /// the empty sections behind it are not supervised; the next ray starts seen again;
+    /// released and in-between sections never count.
+    #[test]
+    fn empty_space_behind_the_prior_surface_is_not_supervised() {
+        let cells = crate::sweep::Cells::default();
+        let th = Thresholds { occupied: 0.98, empty: 0.01, released: &cells };
+        let rays = [0, 0, 0, 0, 1, 1, 1];
+        let alpha = [0.0, 0.3, 0.99, 0.0, 0.0, 0.0, 0.5];
+        let a_ref = [0.0, 0.3, 0.99, 0.0, 0.0, 0.0, 0.5];
+        let released = [false, false, false, false, false, true, false];
+        let w = section_weights(&rays, &alpha, &a_ref, &released, &th);
+        assert_eq!(w, vec![0.5, 0.0, 1.0, 0.0, 0.5, 0.0, 0.0]);
+        // Half the light gone before it: still seen at exactly the threshold.
+        let w = section_weights(&[0, 0], &[0.5, 0.0], &[0.5, 0.0], &[false; 2], &th);
+        assert_eq!(w, vec![0.0, 0.5]);
     }
 }
