@@ -603,6 +603,7 @@ fn config_and_flag_cases(c: &mut Catalogue, room: &Path, work: &Path) {
         ("[multiview]\nk = 0\nenabled = true", "k"),
         ("[depth]\nweight = -1", "weight"),
         ("warmup = 2", "warmup"),
+        ("background = \"random\"", "background"),
     ];
     for (i, (line, names)) in surface_keys.into_iter().enumerate() {
         let cfg = work.join(format!("surface{i:02}.toml"));

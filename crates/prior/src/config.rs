@@ -64,8 +64,10 @@ pub struct PriorConfig {
     /// scene seen from outside, most cameras outside its box, whose images have no alpha
     /// channel, else the colour they were composited on; never for indoor scenes, see
     /// `render::BackgroundModel`),
-    /// `"fixed"` (the colour RGBA images were composited on, white unless told black) or
-    /// `"learned"` (spherical harmonics of the ray direction, `render::environment`).
+    /// `"fixed"` (the colour RGBA images were composited on, white unless told black),
+    /// `"learned"` (spherical harmonics of the ray direction, `render::environment`) or
+    /// `"random"` (a random colour per training ray, so that every ray stops in the box: for
+    /// a room whose plain walls the prior leaves open, i.e. whose survey stops too few rays).
     /// Learned, a sky or a far wall behind an object needs no haze in the box to paint it,
     /// and the prior's depth comes out more accurate
     /// (docs/experiments/2026-12-17-learned-background.md).
@@ -323,9 +325,10 @@ impl PriorConfig {
     pub fn same_run_as(&self, other: &PriorConfig, scene: &data::Scene) -> bool {
         let resolved = |c: &PriorConfig| {
             let mut c = c.clone();
-            c.background = match c.learns_background(scene) {
-                true => render::BackgroundModel::Learned,
-                false => render::BackgroundModel::Fixed,
+            c.background = match (c.background, c.learns_background(scene)) {
+                (render::BackgroundModel::Random, _) => render::BackgroundModel::Random,
+                (_, true) => render::BackgroundModel::Learned,
+                (_, false) => render::BackgroundModel::Fixed,
             };
             c
         };

@@ -196,6 +196,7 @@ fn resume_continues_where_it_stopped() {
     assert!(with(BackgroundModel::Auto).same_run_as(&with(BackgroundModel::Learned), &object));
     assert!(!with(BackgroundModel::Auto).same_run_as(&with(BackgroundModel::Fixed), &object));
     assert!(with(BackgroundModel::Auto).same_run_as(&with(BackgroundModel::Fixed), &scene));
+    assert!(!with(BackgroundModel::Random).same_run_as(&with(BackgroundModel::Fixed), &scene));
     let fixed = Trainer::new(&object, with(BackgroundModel::Fixed), 0).unwrap();
     fixed.save_checkpoint(&ckpt).unwrap();
     let mut learning = Trainer::new(&object, with(BackgroundModel::Learned), 0).unwrap();
@@ -230,40 +231,49 @@ fn depth_supervision_pins_the_depth() {
     assert!(with < 0.5 * without, "depth supervision pins the depth: {with} vs {without}");
 }
 
+/// The object scene at 40 × 30 pixels, 8 views: its sky pixels have no depth.
+fn small_object_scene() -> data::Scene {
+    let mut sc = synth::SynthConfig::object();
+    sc.views = 8;
+    sc.width = 40;
+    sc.height = 30;
+    synth::generate(&sc).to_scene()
+}
+
+/// A 200-step prior on `scene` (40 pixels wide) against the background `bg`: whether it
+/// learned one, and over every frame's sky pixels (no depth) the mean colour error, the
+/// mean opacity and their count.
+fn sky_after_training(scene: &data::Scene, bg: render::BackgroundModel) -> (bool, f64, f64, usize) {
+    let mut c = tiny_config(200);
+    c.background = bg;
+    let mut t = Trainer::new(scene, c, 5).unwrap();
+    while t.step < 200 {
+        t.train_step().unwrap();
+    }
+    let (mut err, mut opacity, mut n) = (0.0f64, 0.0f64, 0usize);
+    for f in 0..scene.frames.len() {
+        let fr = t.render_frame(f).unwrap();
+        let d = scene.depths[f].as_ref().unwrap();
+        for j in 0..fr.opacity.len() {
+            if d.get((j % 40) as u32, (j / 40) as u32).is_none() {
+                err += (0..3).map(|k| (fr.color[3 * j + k] - fr.target[3 * j + k]).abs() as f64).sum::<f64>() / 3.0;
+                opacity += fr.opacity[j] as f64;
+                n += 1;
+            }
+        }
+    }
+    (t.field.environment.is_some(), err / n.max(1) as f64, opacity / n.max(1) as f64, n)
+}
+
 /// The object scene's images have no alpha channel and show a sky behind the ground: with
 /// the learned background (`auto` there) the sky's pixels are rendered closer to its colour
 /// and their rays leave the box emptier than against the fixed white background, which the
 /// field can only tint with a haze.
 #[test]
 fn learned_background_takes_the_sky() {
-    let mut sc = synth::SynthConfig::object();
-    sc.views = 8;
-    sc.width = 40;
-    sc.height = 30;
-    let scene = synth::generate(&sc).to_scene();
+    let scene = small_object_scene();
     assert!(!scene.images_have_alpha && scene.kind == data::SceneKind::Object);
-    let run = |bg: render::BackgroundModel| {
-        let mut c = tiny_config(200);
-        c.background = bg;
-        let mut t = Trainer::new(&scene, c, 5).unwrap();
-        while t.step < 200 {
-            t.train_step().unwrap();
-        }
-        // Sky pixels: no depth. Their colour error and opacity over every frame.
-        let (mut err, mut opacity, mut n) = (0.0f64, 0.0f64, 0usize);
-        for f in 0..scene.frames.len() {
-            let fr = t.render_frame(f).unwrap();
-            let d = scene.depths[f].as_ref().unwrap();
-            for j in 0..fr.opacity.len() {
-                if d.get((j % 40) as u32, (j / 40) as u32).is_none() {
-                    err += (0..3).map(|k| (fr.color[3 * j + k] - fr.target[3 * j + k]).abs() as f64).sum::<f64>() / 3.0;
-                    opacity += fr.opacity[j] as f64;
-                    n += 1;
-                }
-            }
-        }
-        (t.field.environment.is_some(), err / n.max(1) as f64, opacity / n.max(1) as f64, n)
-    };
+    let run = |bg| sky_after_training(&scene, bg);
     let (learned, err_l, op_l, n) = run(render::BackgroundModel::Auto);
     let (fixed, err_f, op_f, _) = run(render::BackgroundModel::Fixed);
     println!("{n} sky pixels: learned error {err_l:.4}, opacity {op_l:.3}; fixed error {err_f:.4}, opacity {op_f:.3}");
@@ -271,4 +281,19 @@ fn learned_background_takes_the_sky() {
     assert!(n >= 50, "the views see the sky ({n} pixels)");
     assert!(err_l < 0.5 * err_f, "the sky is rendered closer to its colour: error {err_l} vs {err_f}");
     assert!(op_l < 0.5 * op_f, "sky rays leave the box emptier: opacity {op_l} vs {op_f}");
+}
+
+/// A random background leaves a ray that escapes the box no colour to match, so the field
+/// stops every ray inside it: the object scene's sky rays, left nearly empty against a
+/// learned sky, come out far more opaque (the opacity is what a room with plain walls
+/// that a white background explains needs).
+#[test]
+fn random_background_stops_every_ray_in_the_box() {
+    let scene = small_object_scene();
+    let sky_opacity = |bg| sky_after_training(&scene, bg).2;
+    let (random, learned) =
+        (sky_opacity(render::BackgroundModel::Random), sky_opacity(render::BackgroundModel::Learned));
+    println!("sky opacity: random {random:.3}, learned {learned:.3}");
+    assert!(random > 0.8, "sky rays stop in the box against a random background: opacity {random}");
+    assert!(random > 2.0 * learned, "and far more than against a learned one: {random} vs {learned}");
 }

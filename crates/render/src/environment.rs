@@ -29,6 +29,14 @@ pub enum BackgroundModel {
     Fixed,
     /// An [`Environment`] trained with the field.
     Learned,
+    /// The prior only: a random colour per training ray, drawn afresh at every step, and the
+    /// fixed colour when rendering. A ray that leaves the box unstopped cannot match its
+    /// photograph, so the field stops every ray inside the box: for a room whose plain,
+    /// light walls the fixed white background explains by leaving them out (the survey
+    /// stops too few rays). Not `Auto`'s choice indoors: where the box is the room's, it
+    /// closes plain walls with sheets in front of them
+    /// (docs/experiments/2026-12-22-carving-furniture-and-closed-rooms.md).
+    Random,
 }
 
 impl BackgroundModel {
@@ -47,7 +55,7 @@ impl BackgroundModel {
                     && scene.kind != data::SceneKind::Indoor
                     && !scene.most_cameras_inside(&scene.bounds)
             }
-            BackgroundModel::Fixed => false,
+            BackgroundModel::Fixed | BackgroundModel::Random => false,
             BackgroundModel::Learned => true,
         }
     }

@@ -318,6 +318,12 @@ impl SurfaceConfig {
     }
 
     pub fn validate(&self) -> Result<(), String> {
+        if self.background == render::BackgroundModel::Random {
+            return Err(
+                "background = \"random\" is the prior's only (the surface keeps \"fixed\", \"auto\" or \"learned\")"
+                    .into(),
+            );
+        }
         if self.background_degree > render::environment::MAX_DEGREE {
             return Err(format!(
                 "background_degree is at most {}, got {}",

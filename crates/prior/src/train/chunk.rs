@@ -94,9 +94,10 @@ impl Trainer<'_> {
             colors[j * 3..j * 3 + 3].copy_from_slice(&ws.rgb()[k * 3..k * 3 + 3]);
         }
         let mut out = render_density(&local, t, deltas, &sigma, &colors, &opts);
-        // The learned background, in training and rendering alike.
+        // The learned background, in training and rendering alike; a random one in training.
         let bg: Vec<f32> = match self.field.environment.is_some() {
             true => self.backgrounds(rays, ra, rb),
+            false if self.random_background && backward.is_some() => self.random_backgrounds(ra, rb),
             false => Vec::new(),
         };
         if !bg.is_empty() {

@@ -78,6 +78,8 @@ pub struct Trainer<'a> {
     rng: Rng,
     pub march_step: f32,
     background: [f32; 3],
+    /// Training rays are composited on random colours (`background = "random"`).
+    random_background: bool,
     /// Rays processed since this trainer was created (for the rate).
     pub rays_done: u64,
     /// The run's figures so far, kept in the checkpoint (updated by the caller before
@@ -175,6 +177,7 @@ impl<'a> Trainer<'a> {
             rng: Rng::new(seed ^ 0xA11CE),
             march_step,
             background,
+            random_background: config.background == render::BackgroundModel::Random,
             rays_done: 0,
             ledger: Default::default(),
             stereo,
@@ -188,6 +191,17 @@ impl<'a> Trainer<'a> {
             Some(e) => e.eval(&rays.directions[ra * 3..rb * 3]),
             None => (ra..rb).flat_map(|_| self.background).collect(),
         }
+    }
+
+    /// Per ray `ra..rb` of this step's batch, a random colour (a random background),
+    /// a function of the step and the ray alone so that a resumed run draws the same.
+    fn random_backgrounds(&self, ra: usize, rb: usize) -> Vec<f32> {
+        (ra..rb)
+            .flat_map(|r| {
+                let mut g = Rng::new(((self.step as u64) << 32) ^ r as u64 ^ 0x5EED_BAC6);
+                [g.uniform(), g.uniform(), g.uniform()]
+            })
+            .collect()
     }
 
     fn render_options(&self) -> RenderOptions {
