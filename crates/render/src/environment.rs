@@ -35,7 +35,9 @@ pub enum BackgroundModel {
     /// light walls the fixed white background explains by leaving them out (the survey
     /// stops too few rays). Not `Auto`'s choice indoors: where the box is the room's, it
     /// closes plain walls with sheets in front of them
-    /// (docs/experiments/2026-12-22-carving-furniture-and-closed-rooms.md).
+    /// (docs/experiments/2026-12-22-carving-furniture-and-closed-rooms.md). On a tiny grid
+    /// at a low rate the colours' noise can hold a still-empty field empty; the prior's
+    /// check then stops the run (held-out PSNR below 10 dB).
     Random,
 }
 
