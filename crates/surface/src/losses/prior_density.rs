@@ -72,9 +72,9 @@ pub fn targets(prior: Option<&Prior>, s: &Sections, th: &Thresholds, lam_s: f32,
     let alpha: Vec<f32> =
         s.first.iter().enumerate().map(|(j, &e)| 1.0 - (-sigma[j] * ds * (ts[e + 1] - ts[e])).exp()).collect();
     let a_ref: Vec<f32> = sigma.iter().map(|sg| 1.0 - (-sg * ds * prior.step).exp()).collect();
-    let released: Vec<bool> = (0..n).map(|j| th.released.contains(&mids[j * 3..j * 3 + 3])).collect();
     let rays: Vec<usize> = s.first.iter().map(|&e| s.ray_of_point[e]).collect();
-    let mut w = section_weights(&rays, &alpha, &a_ref, &released, th);
+    let released = |j: usize| th.released.contains(&mids[j * 3..j * 3 + 3]);
+    let mut w = section_weights(&rays, &alpha, &a_ref, released, th);
     let occupied: Vec<usize> = (0..n).filter(|&j| a_ref[j] > th.occupied).collect();
     let color = super::prior_color::targets(prior, s, &mids, &occupied, lam_c);
     if lam_s <= 0.0 {
@@ -85,8 +85,14 @@ pub fn targets(prior: Option<&Prior>, s: &Sections, th: &Thresholds, lam_s: f32,
 
 /// L_σ's weight of each section (in ray order, `rays[j]` the ray of section j) from the
 /// prior's alpha over it (`alpha`) and at the prior's own step (`a_ref`): 1 where occupied,
-/// 0.5 where empty, seen and not `released` by the sweep, else 0.
-pub fn section_weights(rays: &[usize], alpha: &[f32], a_ref: &[f32], released: &[bool], th: &Thresholds) -> Vec<f32> {
+/// 0.5 where empty, seen and not `released(j)` by the sweep (asked only of those), else 0.
+pub fn section_weights(
+    rays: &[usize],
+    alpha: &[f32],
+    a_ref: &[f32],
+    released: impl Fn(usize) -> bool,
+    th: &Thresholds,
+) -> Vec<f32> {
     let mut transmittance = 1.0f32;
     (0..rays.len())
         .map(|j| {
@@ -97,7 +103,7 @@ pub fn section_weights(rays: &[usize], alpha: &[f32], a_ref: &[f32], released: &
             transmittance *= 1.0 - alpha[j];
             if a_ref[j] > th.occupied {
                 1.0
-            } else if a_ref[j] < th.empty && seen && !released[j] {
+            } else if a_ref[j] < th.empty && seen && !released(j) {
                 0.5
             } else {
                 0.0
@@ -157,10 +163,10 @@ mod tests {
         let alpha = [0.0, 0.3, 0.99, 0.0, 0.0, 0.0, 0.5];
         let a_ref = [0.0, 0.3, 0.99, 0.0, 0.0, 0.0, 0.5];
         let released = [false, false, false, false, false, true, false];
-        let w = section_weights(&rays, &alpha, &a_ref, &released, &th);
+        let w = section_weights(&rays, &alpha, &a_ref, |j| released[j], &th);
         assert_eq!(w, vec![0.5, 0.0, 1.0, 0.0, 0.5, 0.0, 0.0]);
         // Half the light gone before it: still seen at exactly the threshold.
-        let w = section_weights(&[0, 0], &[0.5, 0.0], &[0.5, 0.0], &[false; 2], &th);
+        let w = section_weights(&[0, 0], &[0.5, 0.0], &[0.5, 0.0], |_| false, &th);
         assert_eq!(w, vec![0.0, 0.5]);
     }
 }
