@@ -78,8 +78,6 @@ pub struct Trainer<'a> {
     rng: Rng,
     pub march_step: f32,
     background: [f32; 3],
-    /// Training rays are composited on random colours (`background = "random"`).
-    random_background: bool,
     /// Rays processed since this trainer was created (for the rate).
     pub rays_done: u64,
     /// The run's figures so far, kept in the checkpoint (updated by the caller before
@@ -177,7 +175,6 @@ impl<'a> Trainer<'a> {
             rng: Rng::new(seed ^ 0xA11CE),
             march_step,
             background,
-            random_background: config.background == render::BackgroundModel::Random,
             rays_done: 0,
             ledger: Default::default(),
             stereo,
