@@ -72,6 +72,10 @@ pub struct PrepareOptions {
     pub matcher: Option<Matcher>,
     /// No progress on stderr (tests).
     pub quiet: bool,
+    /// A COLMAP stage that prints nothing for this long is stopped and run once more; a
+    /// second silence is an error. COLMAP reports every image it reads, matches or
+    /// registers, and every bundle adjustment, so minutes of silence mean it hangs.
+    pub stall: std::time::Duration,
 }
 
 impl Default for PrepareOptions {
@@ -83,6 +87,7 @@ impl Default for PrepareOptions {
             max_frames: 300,
             matcher: None,
             quiet: false,
+            stall: std::time::Duration::from_secs(15 * 60),
         }
     }
 }
@@ -145,7 +150,16 @@ pub fn prepare(input: &Path, out: &Path, opts: &PrepareOptions) -> Result<Prepar
         if !opts.quiet {
             eprintln!("prepare: {stage}");
         }
-        f()?;
+        // Each stage starts from nothing it wrote itself, so a stalled one can simply run again.
+        if let Err(e) = f() {
+            match e.downcast_ref::<Stalled>() {
+                Some(stalled) => {
+                    eprintln!("prepare: {stalled}; running it once more");
+                    f()?;
+                }
+                None => return Err(e),
+            }
+        }
         let secs = t.elapsed().as_secs_f64();
         geom::write_atomic(&marker(stage), format!("{secs:.1}\n").as_bytes())
             .with_context(|| format!("writing {}", marker(stage).display()))?;
@@ -187,7 +201,7 @@ pub fn prepare(input: &Path, out: &Path, opts: &PrepareOptions) -> Result<Prepar
     } else {
         Matcher::Exhaustive
     });
-    let colmap = Colmap { exe: &opts.colmap, work: &work, quiet: opts.quiet, images: names.len() };
+    let colmap = Colmap { exe: &opts.colmap, work: &work, quiet: opts.quiet, images: names.len(), stall: opts.stall };
     let database = work.join("database.db");
 
     run_stage("features", &mut || {
@@ -477,7 +491,31 @@ struct Colmap<'a> {
     quiet: bool,
     /// Images in the capture: the total the progress is counted against.
     images: usize,
+    /// Silence after which a command is stopped (see [`PrepareOptions::stall`]).
+    stall: std::time::Duration,
 }
+
+/// A COLMAP command that printed nothing for too long and was stopped.
+#[derive(Debug)]
+struct Stalled {
+    command: String,
+    seconds: u64,
+    log: PathBuf,
+}
+
+impl std::fmt::Display for Stalled {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "COLMAP's {} printed nothing for {} s and was stopped; its output so far is in {}",
+            self.command,
+            self.seconds,
+            self.log.display()
+        )
+    }
+}
+
+impl std::error::Error for Stalled {}
 
 impl Colmap<'_> {
     /// SIFT features of every listed image, on the CPU, into a fresh database; one OPENCV
@@ -596,7 +634,18 @@ impl Colmap<'_> {
             progress = progress.quiet();
         }
         let mut tail = std::collections::VecDeque::new();
-        for line in rx {
+        let mut stalled = false;
+        loop {
+            let line = match rx.recv_timeout(self.stall) {
+                Ok(line) => line,
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                    // Killing the command closes its pipes, which ends the readers.
+                    let _ = child.kill();
+                    stalled = true;
+                    break;
+                }
+            };
             let _ = writeln!(log, "{line}");
             if let Some(done) = progress_of(&line, self.images) {
                 progress.update(done, done as f64, &[]);
@@ -610,6 +659,9 @@ impl Colmap<'_> {
             let _ = r.join();
         }
         let status = child.wait()?;
+        if stalled {
+            return Err(Stalled { command: command.into(), seconds: self.stall.as_secs(), log: log_path }.into());
+        }
         if !status.success() {
             let tail: Vec<String> = tail.into_iter().collect();
             bail!(

@@ -35,8 +35,10 @@ fn fox_photos(dir: &Path) -> Option<data::Scene> {
     Some(data::formats::transforms_json::read(&fox.join("transforms.json")).unwrap())
 }
 
+/// Quiet, and a COLMAP that hangs on these few small images is stopped after two
+/// minutes (and run once more) instead of holding the test run.
 fn quiet() -> PrepareOptions {
-    PrepareOptions { quiet: true, ..PrepareOptions::default() }
+    PrepareOptions { quiet: true, stall: std::time::Duration::from_secs(120), ..PrepareOptions::default() }
 }
 
 #[test]
@@ -171,6 +173,39 @@ fn photographs_without_overlap_fail_with_what_helps() {
     }
     let msg = format!("{:#}", prepare(&photos, &tmp.path().join("out"), &quiet()).unwrap_err());
     assert!(msg.contains("what helps"), "{msg}");
+    assert!(!tmp.path().join("out/prepare.json").exists());
+}
+
+#[cfg(unix)]
+#[test]
+fn a_silent_colmap_is_stopped_run_again_and_reported() {
+    use std::os::unix::fs::PermissionsExt;
+    let tmp = tempfile::tempdir().unwrap();
+    let photos = tmp.path().join("photos");
+    std::fs::create_dir_all(&photos).unwrap();
+    for i in 0..3 {
+        image::RgbImage::from_pixel(16, 16, image::Rgb([i * 80, 40, 200]))
+            .save(photos.join(format!("{i}.png")))
+            .unwrap();
+    }
+    // A COLMAP that answers `help` and then hangs silently in every command, counting its runs.
+    let runs = tmp.path().join("runs");
+    let fake = tmp.path().join("colmap");
+    std::fs::write(
+        &fake,
+        format!(
+            "#!/bin/sh\n[ \"$1\" = help ] && exit 0\necho \"$1\" >> {}\necho started\nexec sleep 30\n",
+            runs.display()
+        ),
+    )
+    .unwrap();
+    std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let opts = PrepareOptions { colmap: fake, stall: std::time::Duration::from_secs(1), ..quiet() };
+    let t = std::time::Instant::now();
+    let msg = format!("{:#}", prepare(&photos, &tmp.path().join("out"), &opts).unwrap_err());
+    assert!(msg.contains("COLMAP's feature_extractor printed nothing for 1 s and was stopped"), "{msg}");
+    assert_eq!(std::fs::read_to_string(&runs).unwrap(), "feature_extractor\nfeature_extractor\n");
+    assert!(t.elapsed().as_secs() < 20, "the hung command was not stopped: {:?}", t.elapsed());
     assert!(!tmp.path().join("out/prepare.json").exists());
 }
 

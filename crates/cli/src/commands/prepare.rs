@@ -45,7 +45,7 @@ pub fn run(args: PrepareArgs) -> Result<()> {
         fps: args.fps,
         max_frames: args.max_frames,
         matcher,
-        quiet: false,
+        ..Default::default()
     };
     let t = std::time::Instant::now();
     let p = pipeline::prepare::prepare(&args.input, &args.out, &opts)?;
