@@ -77,8 +77,8 @@ pub fn check_prior(kind: data::SceneKind, metrics: &serde_json::Value, coverage:
                  stops nearly all (at least {:.0} % expected): the box most likely misses the scene. Check the \
                  bounds `nerfprior inspect` prints; give the dataset a box (aabb_scale, a scale_mat, sparse \
                  points or depth) or --preset object if the cameras look at an object from outside. If the box \
-                 does hold the room and its walls are plain and light, train the prior with `background = \
-                 \"random\"` (--prior-config)",
+                 does hold the room, leave the prior's `background` at \"auto\" or \"random\": against a fixed \
+                 colour, plain walls of that colour are left open",
                 100.0 * c,
                 100.0 * ROOM_MIN_COVERAGE
             ));

@@ -60,14 +60,16 @@ pub struct PriorConfig {
     pub free_space_from: f64,
     /// The sweep's least score (mean NCC of the best two source views).
     pub free_space_min_ncc: f32,
-    /// What rays that leave the box unstopped see: `"auto"` (the default: learned for a
-    /// scene seen from outside, most cameras outside its box, whose images have no alpha
-    /// channel, else the colour they were composited on; never for indoor scenes, see
-    /// `render::BackgroundModel`),
+    /// What rays that leave the box unstopped see: `"auto"` (the default: random on an
+    /// indoor scene, learned on a scene seen from outside, most cameras outside its box,
+    /// and else the colour the images were composited on; alpha images always keep that
+    /// colour; see `render::BackgroundModel`),
     /// `"fixed"` (the colour RGBA images were composited on, white unless told black),
     /// `"learned"` (spherical harmonics of the ray direction, `render::environment`) or
-    /// `"random"` (a random colour per training ray, so that every ray stops in the box: for
-    /// a room whose plain walls the prior leaves open, i.e. whose survey stops too few rays).
+    /// `"random"` (a random colour per training ray, so that every ray stops in the box:
+    /// from inside a room every ray ends on a surface, and against the fixed white the
+    /// plain, light walls of a room are explained by leaving them open;
+    /// docs/experiments/2026-12-25-random-background-after-warm-up.md).
     /// Learned, a sky or a far wall behind an object needs no haze in the box to paint it,
     /// and the prior's depth comes out more accurate
     /// (docs/experiments/2026-12-17-learned-background.md).
@@ -77,6 +79,14 @@ pub struct PriorConfig {
     /// the field is still empty, and a field in front of a background that already matches
     /// the average gets next to no gradient.
     pub background_from: f64,
+    /// Fraction of the run from which a random background is drawn; before it, rays see
+    /// the fixed colour, against which the textured surfaces form. From the first step, the
+    /// noise holds a still-empty field empty on small batches, and what the rays through a
+    /// plain wall close first is a sheet in front of it: on the built-in room from 0 the
+    /// prior's depth error doubles (1.6 % of the diagonal against 0.73 % with the fixed
+    /// colour), from 0.1 it is 0.81 %, from 0.5 0.76 % with the best held-out PSNR of the
+    /// four (docs/experiments/2026-12-25-random-background-after-warm-up.md).
+    pub random_background_from: f64,
     /// Distance from the camera (normalised units) within which the gradients of each
     /// sample are scaled by (t / d)² (the gradient scaling of "Floaters No More", EGSR
     /// 2023): the volume just in front of a camera is crossed by all of its rays and
@@ -121,6 +131,7 @@ impl Default for PriorConfig {
             free_space_min_ncc: 0.8,
             background: default_background(),
             background_from: default_background_from(),
+            random_background_from: default_random_background_from(),
             near_gradient_distance: 0.0,
             depth_weight: 0.0,
             step_ratio: 0.5,
@@ -146,6 +157,10 @@ fn default_background() -> render::BackgroundModel {
 
 fn default_background_from() -> f64 {
     0.1
+}
+
+fn default_random_background_from() -> f64 {
+    0.5
 }
 
 /// A named preset.
@@ -308,8 +323,12 @@ impl PriorConfig {
         if !(0.0..=1.0).contains(&self.free_space_from) {
             return Err(format!("free_space_from is a fraction of the run (0–1), got {}", self.free_space_from));
         }
-        if !(0.0..=1.0).contains(&self.background_from) {
-            return Err(format!("background_from is a fraction of the run (0–1), got {}", self.background_from));
+        for (name, v) in
+            [("background_from", self.background_from), ("random_background_from", self.random_background_from)]
+        {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(format!("{name} is a fraction of the run (0–1), got {v}"));
+            }
         }
         Ok(())
     }
@@ -325,8 +344,8 @@ impl PriorConfig {
     pub fn same_run_as(&self, other: &PriorConfig, scene: &data::Scene) -> bool {
         let resolved = |c: &PriorConfig| {
             let mut c = c.clone();
-            c.background = match (c.background, c.learns_background(scene)) {
-                (render::BackgroundModel::Random, _) => render::BackgroundModel::Random,
+            c.background = match (c.background.random_for(scene), c.learns_background(scene)) {
+                (true, _) => render::BackgroundModel::Random,
                 (_, true) => render::BackgroundModel::Learned,
                 (_, false) => render::BackgroundModel::Fixed,
             };

@@ -115,6 +115,9 @@ fn free_space_up_to_the_stereo_depth_clears_the_haze() {
     bad.free_space_weight = 1.0;
     bad.free_space_from = 1.5;
     assert!(bad.validate().unwrap_err().contains("free_space_from"));
+    bad.free_space_from = 0.1;
+    bad.random_background_from = -0.5;
+    assert!(bad.validate().unwrap_err().contains("random_background_from"));
 }
 
 #[test]
@@ -177,9 +180,9 @@ fn resume_continues_where_it_stopped() {
     let mut e2 = Trainer::new(&scene, cfg.clone(), 0).unwrap();
     e2.load_checkpoint(&ckpt).unwrap();
     assert_eq!(e2.ledger, a.ledger);
-    // `auto` is `fixed` in a room: a checkpoint made under one continues under the other.
+    // `auto` is `random` in a room: a checkpoint made under one continues under the other.
     for (made, now) in
-        [(BackgroundModel::Auto, BackgroundModel::Fixed), (BackgroundModel::Fixed, BackgroundModel::Auto)]
+        [(BackgroundModel::Auto, BackgroundModel::Random), (BackgroundModel::Random, BackgroundModel::Auto)]
     {
         let mut c = cfg.clone();
         c.background = made;
@@ -195,7 +198,8 @@ fn resume_continues_where_it_stopped() {
     let with = |b: BackgroundModel| PriorConfig { background: b, ..cfg.clone() };
     assert!(with(BackgroundModel::Auto).same_run_as(&with(BackgroundModel::Learned), &object));
     assert!(!with(BackgroundModel::Auto).same_run_as(&with(BackgroundModel::Fixed), &object));
-    assert!(with(BackgroundModel::Auto).same_run_as(&with(BackgroundModel::Fixed), &scene));
+    assert!(with(BackgroundModel::Auto).same_run_as(&with(BackgroundModel::Random), &scene));
+    assert!(!with(BackgroundModel::Auto).same_run_as(&with(BackgroundModel::Fixed), &scene));
     assert!(!with(BackgroundModel::Random).same_run_as(&with(BackgroundModel::Fixed), &scene));
     let fixed = Trainer::new(&object, with(BackgroundModel::Fixed), 0).unwrap();
     fixed.save_checkpoint(&ckpt).unwrap();
@@ -285,18 +289,14 @@ fn learned_background_takes_the_sky() {
 
 /// A random background leaves a ray that escapes the box no colour to match, so in a room
 /// the field stops every ray inside the box: the tiny room's pixels come out opaque, at
-/// least as much as against the fixed white background.
+/// least as much as against the fixed white background. At the tiny configuration's rates
+/// random colours from the first step hold the empty field empty (under 10 dB after 200
+/// steps); drawn from `random_background_from` on, after the fixed colour, they do not.
 #[test]
 fn random_background_stops_every_ray_in_the_box() {
     let scene = tiny_room();
     let mean_opacity = |bg: render::BackgroundModel| {
         let mut c = tiny_config(200);
-        // The tiny config's 512 rays at the preset's grid rate leave the field empty against
-        // random colours (under 10 dB after 200 steps, the whole run at 2048 rays too): the
-        // colours' noise outweighs the pull towards opacity while the field is still empty.
-        // 2048 rays at 0.05 start it.
-        c.batch_rays = 2048;
-        c.lr_grid = 0.05;
         c.background = bg;
         let mut t = Trainer::new(&scene, c, 5).unwrap();
         while t.step < 200 {

@@ -17,8 +17,9 @@
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum BackgroundModel {
-    /// Learned for a scene seen from outside (not indoor, most cameras outside its box)
-    /// whose images have no alpha channel, else the colour they were composited on.
+    /// For images without an alpha channel: random in the prior's training on an indoor
+    /// scene, learned for a scene seen from outside (not indoor, most cameras outside its
+    /// box); else the colour the images were composited on.
     Auto,
     /// The colour RGBA images were composited on (white unless the loader was told black).
     /// The surface stage's default: on an object scene a learned background makes the prior
@@ -29,15 +30,12 @@ pub enum BackgroundModel {
     Fixed,
     /// An [`Environment`] trained with the field.
     Learned,
-    /// The prior only: a random colour per training ray, drawn afresh at every step, and the
-    /// fixed colour when rendering. A ray that leaves the box unstopped cannot match its
-    /// photograph, so the field stops every ray inside the box: for a room whose plain,
-    /// light walls the fixed white background explains by leaving them out (the survey
-    /// stops too few rays). Not `Auto`'s choice indoors: where the box is the room's, it
-    /// closes plain walls with sheets in front of them
-    /// (docs/experiments/2026-12-22-carving-furniture-and-closed-rooms.md). On a tiny grid
-    /// at a low rate the colours' noise can hold a still-empty field empty; the prior's
-    /// check then stops the run (held-out PSNR below 10 dB).
+    /// The prior only: a random colour per training ray, drawn afresh at every step from
+    /// the prior's `random_background_from` on (the fixed colour before it, and when rendering).
+    /// A ray that leaves the box unstopped cannot match its photograph, so the field stops
+    /// every ray inside the box: for a room whose plain, light walls the fixed white
+    /// background explains by leaving them out. `Auto`'s choice indoors
+    /// ([`BackgroundModel::random_for`]).
     Random,
 }
 
@@ -59,6 +57,18 @@ impl BackgroundModel {
             }
             BackgroundModel::Fixed | BackgroundModel::Random => false,
             BackgroundModel::Learned => true,
+        }
+    }
+
+    /// Whether the prior's training rays on `scene` see a random colour. `Auto` does on an
+    /// indoor scene whose images have no alpha channel: from inside a room every ray ends
+    /// on a surface in the box, and against the fixed white a room's plain, light walls are
+    /// explained by leaving them open (docs/experiments/2026-12-25-random-background-after-warm-up.md).
+    pub fn random_for(self, scene: &data::Scene) -> bool {
+        match self {
+            BackgroundModel::Random => true,
+            BackgroundModel::Auto => scene.kind == data::SceneKind::Indoor && !scene.images_have_alpha,
+            BackgroundModel::Fixed | BackgroundModel::Learned => false,
         }
     }
 }

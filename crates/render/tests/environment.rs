@@ -130,3 +130,22 @@ fn auto_learns_the_background_only_seen_from_outside() {
     scene.images_have_alpha = true;
     assert!(!render::BackgroundModel::Auto.learned_for(&scene));
 }
+
+/// `auto` gives the prior's rays a random background in a room (every ray ends on a
+/// surface in its box), not around an object nor behind alpha; `random` does everywhere.
+#[test]
+fn auto_draws_random_backgrounds_in_rooms_only() {
+    let mut sc = synth::SynthConfig::room();
+    (sc.views, sc.width, sc.height) = (6, 16, 12);
+    let mut room = synth::generate(&sc).to_scene();
+    assert_eq!(room.kind, data::SceneKind::Indoor);
+    assert!(render::BackgroundModel::Auto.random_for(&room));
+    assert!(!render::BackgroundModel::Fixed.random_for(&room));
+    let mut sc = synth::SynthConfig::object();
+    (sc.views, sc.width, sc.height) = (6, 16, 12);
+    let object = synth::generate(&sc).to_scene();
+    assert!(!render::BackgroundModel::Auto.random_for(&object));
+    assert!(render::BackgroundModel::Random.random_for(&object));
+    room.images_have_alpha = true;
+    assert!(!render::BackgroundModel::Auto.random_for(&room));
+}

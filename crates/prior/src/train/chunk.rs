@@ -97,9 +97,7 @@ impl Trainer<'_> {
         // The learned background, in training and rendering alike; a random one in training.
         let bg: Vec<f32> = match self.field.environment.is_some() {
             true => self.backgrounds(rays, ra, rb),
-            false if self.config.background == render::BackgroundModel::Random && backward.is_some() => {
-                self.random_backgrounds(ra, rb)
-            }
+            false if self.random_background_now() && backward.is_some() => self.random_backgrounds(ra, rb),
             false => Vec::new(),
         };
         if !bg.is_empty() {

@@ -190,6 +190,13 @@ impl<'a> Trainer<'a> {
         }
     }
 
+    /// Whether this step's training rays see a random background
+    /// ([`render::BackgroundModel::random_for`]), from `random_background_from` on.
+    fn random_background_now(&self) -> bool {
+        self.config.background.random_for(self.sampler.scene())
+            && self.step >= self.config.step_at(self.config.random_background_from)
+    }
+
     /// Per ray `ra..rb` of this step's batch, a random colour (a random background),
     /// a function of the step and the ray alone so that a resumed run draws the same.
     fn random_backgrounds(&self, ra: usize, rb: usize) -> Vec<f32> {
@@ -342,7 +349,10 @@ impl<'a> Trainer<'a> {
         let inv = 2.0 / (3 * n_total) as f32;
         if m == 0 {
             // Rays that miss the box or the occupied cells still see the background.
-            let bg = self.backgrounds(rays, r0, r1);
+            let bg = match self.random_background_now() {
+                true => self.random_backgrounds(r0, r1),
+                false => self.backgrounds(rays, r0, r1),
+            };
             let target = &rays.colors[r0 * 3..r1 * 3];
             let sse = bg.iter().zip(target).map(|(b, c)| ((b - c) as f64).powi(2)).sum();
             if let Some(e) = &self.field.environment {
