@@ -514,12 +514,17 @@ fn reconstruct_resumes_after_a_kill_and_writes_metrics_and_report() {
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     assert!(html.contains("id=\"mesh-data\"") && html.contains("data-key=\"evaluation.fscore\""));
     assert!(String::from_utf8_lossy(&o.stdout).contains("report.html"));
-    // Normal maps of the mesh from the held-out cameras, for the report.
-    let normals = std::fs::read_dir(out.join("surface/renders"))
-        .unwrap()
-        .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with("_normals.png"))
-        .count();
-    assert!(normals > 0);
+    // Normal maps of the mesh from the held-out cameras, and with the ground truth its
+    // error, one of each per view, for the report.
+    let views = |suffix: &str| {
+        std::fs::read_dir(out.join("surface/renders"))
+            .unwrap()
+            .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with(suffix))
+            .count()
+    };
+    assert!(views("_normals.png") > 0);
+    assert_eq!(views("_error.png"), views("_normals.png"));
+    assert!(html.contains("mesh error"));
     // `report` rebuilds the page; a bad quality is a usage error naming the value, the flag
     // and the qualities there are.
     let o = nerfprior(&["report", out.to_str().unwrap(), "--scene", data.to_str().unwrap()]);

@@ -69,6 +69,12 @@ pub fn error_colors(mesh: &TriMesh, gt: &TriMesh, scale: f64, density: f64) -> V
         .collect()
 }
 
+/// The reference density [`error_colors`] needs at saturation `scale`: samples about
+/// `scale / 20` apart, so that the colours resolve a twentieth of the scale.
+pub fn error_density(scale: f64) -> f64 {
+    400.0 / (scale * scale)
+}
+
 /// The diverging colour of a signed error `e` at saturation `scale`: white at 0, pure red
 /// at `+scale` and beyond, pure blue at `−scale` and beyond.
 pub fn signed_error_color(e: f64, scale: f64) -> [u8; 3] {

@@ -215,7 +215,10 @@ fn write_run_report(scene: &data::Scene, data: &Path, opts: &Options, report: &R
     geom::write_atomic(&p, serde_json::to_string_pretty(report)?.as_bytes())
         .with_context(|| format!("writing {}", p.display()))?;
     if report.mesh.is_file() {
-        mesh_normal_views(scene, &report.mesh, &opts.out.join("surface").join("renders"))?;
+        // Error pictures only once the mesh was scored: the threshold saturates them.
+        let threshold = report.evaluation.as_ref().and_then(|e| e.get("threshold")).and_then(|t| t.as_f64());
+        let gt = opts.gt.as_deref().zip(threshold);
+        mesh_views(scene, &report.mesh, gt, &opts.out.join("surface").join("renders"))?;
     }
     let title = format!("nerfprior: {}", data.file_name().map(|n| n.to_string_lossy()).unwrap_or_default());
     report::write(&opts.out, &report::Options { up: Some(camera_up(scene)), title, ..Default::default() })?;
@@ -328,23 +331,31 @@ pub fn camera_up(scene: &data::Scene) -> [f64; 3] {
 }
 
 /// `RENDERS/NAME_normals.png`: the mesh's normals seen from each held-out camera the
-/// stages rendered ([`render::heldout::plan`]), for the report (views already there are
-/// kept).
-fn mesh_normal_views(scene: &data::Scene, mesh: &Path, renders: &Path) -> Result<()> {
-    let todo: Vec<usize> = render::heldout::frames(scene)
-        .iter()
-        .copied()
-        .filter(|&i| !renders.join(format!("{}_normals.png", scene.frames[i].name)).exists())
-        .collect();
-    if todo.is_empty() || !renders.is_dir() {
+/// stages rendered ([`render::heldout::plan`]), for the report; with a ground truth `(gt,
+/// threshold)`, `RENDERS/NAME_error.png` too: the mesh coloured by its signed distance to
+/// the truth (white on it, red in front, blue behind, saturated at the threshold), which
+/// shows where a figure is lost. Views already there are kept.
+fn mesh_views(scene: &data::Scene, mesh: &Path, gt: Option<(&Path, f64)>, renders: &Path) -> Result<()> {
+    let missing = |i: usize, suffix: &str| !renders.join(format!("{}_{suffix}.png", scene.frames[i].name)).exists();
+    let frames = render::heldout::frames(scene);
+    let normals: Vec<usize> = frames.iter().copied().filter(|&i| missing(i, "normals")).collect();
+    let errors: Vec<usize> = frames.iter().copied().filter(|&i| gt.is_some() && missing(i, "error")).collect();
+    if (normals.is_empty() && errors.is_empty()) || !renders.is_dir() {
         return Ok(());
     }
-    let m = geom::read_mesh(mesh)?;
+    let mut m = geom::read_mesh(mesh)?;
     let bvh = geom::Bvh::build(&m);
-    for i in todo {
+    for i in normals {
         let f = &scene.frames[i];
-        let p = renders.join(format!("{}_normals.png", f.name));
-        write_mesh_view(&m, &bvh, f, eval::view::Shading::Normals, &p)?;
+        write_mesh_view(&m, &bvh, f, eval::view::Shading::Normals, &renders.join(format!("{}_normals.png", f.name)))?;
+    }
+    if let (Some((gt_path, threshold)), false) = (gt, errors.is_empty()) {
+        let truth = geom::read_mesh(gt_path)?;
+        m.colors = Some(eval::view::error_colors(&m, &truth, threshold, eval::view::error_density(threshold)));
+        for i in errors {
+            let f = &scene.frames[i];
+            write_mesh_view(&m, &bvh, f, eval::view::Shading::Colors, &renders.join(format!("{}_error.png", f.name)))?;
+        }
     }
     Ok(())
 }

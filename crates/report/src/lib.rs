@@ -208,6 +208,10 @@ pub fn write(run: &Path, opts: &Options) -> Result<PathBuf> {
                 ("surface", surf_renders.join(format!("{f}_rgb.png"))),
                 ("surface depth", surf_renders.join(format!("{f}_depth.png"))),
                 ("mesh normals", surf_renders.join(format!("{f}_normals.png"))),
+                (
+                    "mesh error (white on the truth, red in front, blue behind)",
+                    surf_renders.join(format!("{f}_error.png")),
+                ),
             ];
             (f, cells.into_iter().map(|(name, p)| (name.to_string(), png_uri(&p))).collect())
         })

@@ -37,9 +37,7 @@ pub fn run(args: ViewArgs) -> Result<()> {
     );
     if let Some(gt_path) = &error_to {
         let gt = read_drawable(gt_path, "to measure against")?;
-        // Reference samples about scale/20 apart.
-        let density = 400.0 / (error_scale * error_scale);
-        m.colors = Some(eval::view::error_colors(&m, &gt, error_scale, density));
+        m.colors = Some(eval::view::error_colors(&m, &gt, error_scale, eval::view::error_density(error_scale)));
         println!(
             "coloured by the distance to {}: white on it, red in front, blue behind, saturated at {error_scale}",
             gt_path.display()
