@@ -263,6 +263,12 @@ impl SuiteReport {
     pub fn failures(&self) -> impl Iterator<Item = &SceneResult> {
         self.scenes.iter().filter(|r| !r.ok())
     }
+
+    /// The scene with the lowest F @ 5 cm, a failed one (no F-score) first: the one whose
+    /// report to look at.
+    pub fn worst_scene(&self) -> Option<&SceneResult> {
+        self.scenes.iter().min_by(|a, b| a.figures.fscore.unwrap_or(-1.0).total_cmp(&b.figures.fscore.unwrap_or(-1.0)))
+    }
 }
 
 fn cell(v: Option<f64>, scale: f64, digits: usize) -> String {
@@ -330,6 +336,7 @@ mod tests {
         ]);
         let close = |a: Option<f64>, b: f64| (a.unwrap() - b).abs() < 1e-12;
         assert!(close(r.mean.fscore, 1.4 / 3.0) && close(r.worst.fscore, 0.0));
+        assert_eq!(r.worst_scene().map(|s| s.name.as_str()), Some("c"), "the failed scene is the worst");
         assert!(close(r.mean.structure_rms, 0.03) && close(r.worst.structure_rms, 0.04));
         assert!(close(r.mean.structure_holes, (0.04 + 0.08 + 1.0) / 3.0) && close(r.worst.structure_holes, 1.0));
         assert!(close(r.mean.heldout_psnr, 25.0) && close(r.worst.seconds, 10.0));

@@ -21,8 +21,10 @@ fn tiny_prior(scene: &data::Scene) -> prior::Prior {
     c.appearance_components = 8;
     c.max_samples_per_ray = 128;
     // The faint, hazy prior these tests are sized for (its walls reach alpha ~0.05), whatever
-    // the preset says of the free-space term, which carves it into a sharp one in 200 steps.
+    // the preset says of the free-space term, which carves it into a sharp one in 200 steps,
+    // and of the background, whose random colours close it into an opaque one.
     c.free_space_weight = 0.0;
+    c.background = render::BackgroundModel::Fixed;
     let mut t = prior::train::Trainer::new(scene, c, 3).unwrap();
     while t.step < 200 {
         t.train_step().unwrap();

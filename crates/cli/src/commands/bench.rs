@@ -184,6 +184,10 @@ fn suite(args: SuiteArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print!("{report}");
+        if let Some(w) = report.worst_scene() {
+            let page = opts.out.join(&w.name).join("report.html");
+            println!("worst F @ 5 cm: {} ({}: its mesh's error from the held-out cameras)", w.name, page.display());
+        }
     }
     Ok(())
 }
