@@ -37,6 +37,18 @@ fn fox_photos(dir: &Path) -> Option<data::Scene> {
 
 /// Quiet, and a COLMAP that hangs on these few small images is stopped after two
 /// minutes (and run once more) instead of holding the test run.
+/// Three small plain images in `dir/photos`.
+fn plain_photos(dir: &Path) -> PathBuf {
+    let photos = dir.join("photos");
+    std::fs::create_dir_all(&photos).unwrap();
+    for i in 0..3 {
+        image::RgbImage::from_pixel(16, 16, image::Rgb([i * 80, 40, 200]))
+            .save(photos.join(format!("{i}.png")))
+            .unwrap();
+    }
+    photos
+}
+
 fn quiet() -> PrepareOptions {
     PrepareOptions { quiet: true, stall: std::time::Duration::from_secs(120), ..PrepareOptions::default() }
 }
@@ -120,13 +132,7 @@ fn inputs_are_checked_before_any_work() {
     let msg = err(&empty, &tmp.path().join("o1"), &quiet());
     assert!(msg.contains("0 image(s) found"), "{msg}");
 
-    let photos = tmp.path().join("photos");
-    std::fs::create_dir_all(&photos).unwrap();
-    for i in 0..3 {
-        image::RgbImage::from_pixel(16, 16, image::Rgb([i * 80, 40, 200]))
-            .save(photos.join(format!("{i}.png")))
-            .unwrap();
-    }
+    let photos = plain_photos(tmp.path());
     std::fs::write(photos.join("3.jpg"), b"not a jpeg").unwrap();
     let msg = err(&photos, &tmp.path().join("o2"), &quiet());
     assert!(msg.contains("3.jpg: not a readable image"), "{msg}");
@@ -181,13 +187,7 @@ fn photographs_without_overlap_fail_with_what_helps() {
 fn a_silent_colmap_is_stopped_run_again_and_reported() {
     use std::os::unix::fs::PermissionsExt;
     let tmp = tempfile::tempdir().unwrap();
-    let photos = tmp.path().join("photos");
-    std::fs::create_dir_all(&photos).unwrap();
-    for i in 0..3 {
-        image::RgbImage::from_pixel(16, 16, image::Rgb([i * 80, 40, 200]))
-            .save(photos.join(format!("{i}.png")))
-            .unwrap();
-    }
+    let photos = plain_photos(tmp.path());
     // A COLMAP that answers `help` and then hangs silently in every command, counting its runs.
     let runs = tmp.path().join("runs");
     let fake = tmp.path().join("colmap");
