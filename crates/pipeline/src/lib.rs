@@ -339,7 +339,10 @@ fn mesh_views(scene: &data::Scene, mesh: &Path, gt: Option<(&Path, f64)>, render
     let missing = |i: usize, suffix: &str| !renders.join(format!("{}_{suffix}.png", scene.frames[i].name)).exists();
     let frames = render::heldout::frames(scene);
     let normals: Vec<usize> = frames.iter().copied().filter(|&i| missing(i, "normals")).collect();
-    let errors: Vec<usize> = frames.iter().copied().filter(|&i| gt.is_some() && missing(i, "error")).collect();
+    let errors: Vec<usize> = match gt {
+        Some(_) => frames.iter().copied().filter(|&i| missing(i, "error")).collect(),
+        None => Vec::new(),
+    };
     if (normals.is_empty() && errors.is_empty()) || !renders.is_dir() {
         return Ok(());
     }
@@ -349,7 +352,7 @@ fn mesh_views(scene: &data::Scene, mesh: &Path, gt: Option<(&Path, f64)>, render
         let f = &scene.frames[i];
         write_mesh_view(&m, &bvh, f, eval::view::Shading::Normals, &renders.join(format!("{}_normals.png", f.name)))?;
     }
-    if let (Some((gt_path, threshold)), false) = (gt, errors.is_empty()) {
+    if let Some((gt_path, threshold)) = gt.filter(|_| !errors.is_empty()) {
         let truth = geom::read_mesh(gt_path)?;
         m.colors = Some(eval::view::error_colors(&m, &truth, threshold, eval::view::error_density(threshold)));
         for i in errors {
