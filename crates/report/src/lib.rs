@@ -65,12 +65,13 @@ fn series(log: &[serde_json::Value], key: &str, name: &str) -> plot::Series {
 }
 
 /// The surface's optional terms (log key, legend), charted only where the run used them.
-const OPTIONAL_SURFACE_TERMS: [(&str, &str); 7] = [
+const OPTIONAL_SURFACE_TERMS: [(&str, &str); 8] = [
     ("depth", "depth consistency"),
     ("sweep_points", "sweep points"),
     ("sensor_depth", "sensor depth"),
     ("camera_free_space", "camera free space"),
     ("curvature", "curvature"),
+    ("manhattan", "Manhattan"),
     ("mono_depth", "mono depth"),
     ("mono_normal", "mono normals"),
 ];

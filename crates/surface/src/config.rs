@@ -55,6 +55,12 @@ pub struct SurfaceConfig {
     /// The curvature weight falls linearly to 0 at this fraction of the run (0: constant),
     /// as the finer grid levels that carry edges come in.
     pub curvature_until: f64,
+    /// Weight of the Manhattan term (0: off): at one point on the surface per opaque ray
+    /// whose pixel is plain, the SDF's normal is pulled onto the axis of the room's frame
+    /// (read from the prior) it lies within 25° of ([`crate::losses::manhattan`]). It
+    /// flattens plain walls the prior leaves mottled
+    /// (docs/experiments/2026-12-25-manhattan-plain-surfaces.md).
+    pub lambda_manhattan: f32,
     /// L_σ supervises a sample where the prior's alpha at its own march step is above
     /// `sigma_occupied_alpha` (weight 1) or below `sigma_empty_alpha` (weight 0.5).
     pub sigma_occupied_alpha: f32,
@@ -119,6 +125,7 @@ impl Default for SurfaceConfig {
             lambda_eikonal: 0.2,
             lambda_curvature: 1e-3,
             curvature_until: 0.5,
+            lambda_manhattan: 0.1,
             sigma_occupied_alpha: 0.5,
             sigma_empty_alpha: 0.01,
             init_radius: 0.9,
@@ -345,6 +352,7 @@ impl SurfaceConfig {
             ("lambda_color", self.lambda_color),
             ("lambda_eikonal", self.lambda_eikonal),
             ("lambda_curvature", self.lambda_curvature),
+            ("lambda_manhattan", self.lambda_manhattan),
             ("lr_min_factor", self.lr_min_factor),
             ("prior_final_factor", self.prior_final_factor),
             ("sigma_occupied_alpha", self.sigma_occupied_alpha),

@@ -190,6 +190,15 @@ pub fn run(scene: &Scene, prior: Option<&prior::Prior>, opts: &RunOptions) -> Re
             setup.elapsed().as_secs_f64()
         );
     }
+    if opts.config.config.lambda_manhattan > 0.0 && !opts.quiet {
+        match trainer.manhattan_frame() {
+            Some(f) => eprintln!(
+                "surface: plain surfaces aligned with the room's frame read from the prior (axes {})",
+                f.map(|a| format!("({:.3}, {:.3}, {:.3})", a.x, a.y, a.z)).join(", ")
+            ),
+            None => eprintln!("surface: the prior shows no room frame (no dominant planes): the Manhattan term is off"),
+        }
+    }
     stage::runner::train(&mut trainer, "surface", opts.config.config.iterations, opts)?;
     let train_seconds = trainer.ledger.train_seconds;
     let model = opts.out.join("model.safetensors");

@@ -9,7 +9,8 @@
 //!   forms of depth consistency ([`depth_consistency`]) and `+mono` ([`mono`]). Those that
 //!   only ask for a rendered depth implement [`RayTerm`].
 //! * **terms on SDF values at points** of their own (not the rays' samples): the eikonal
-//!   and curvature terms ([`eikonal`]), free space at the cameras ([`camera_free_space`]),
+//!   and curvature terms ([`eikonal`]), Manhattan alignment on plain surfaces
+//!   ([`manhattan`]), free space at the cameras ([`camera_free_space`]),
 //!   the plane sweep's points ([`sweep_points`]) and depth consistency on the SDF's crossings
 //!   ([`depth_consistency::CrossingDepth`]). They implement [`PointTerm`]: each evaluates
 //!   the SDF through [`SdfAt`] and returns its loss with a [`PointGrads`], which
@@ -19,6 +20,7 @@ pub mod camera_free_space;
 pub mod color;
 pub mod depth_consistency;
 pub mod eikonal;
+pub mod manhattan;
 pub mod mono;
 pub mod prior_color;
 pub mod prior_density;

@@ -63,6 +63,9 @@ pub(crate) struct ChunkInputs<'a> {
     /// each ray's draw.
     pub lam_curvature: f32,
     pub pick: &'a [f32],
+    /// Per ray of the batch, whether its pixel is plain, when the Manhattan term is on
+    /// (empty when it is off): its points are drawn as the curvature term's, on those rays.
+    pub plain: &'a [bool],
     /// The prior's targets with λ1, λ2 and their divisors.
     pub prior: &'a PriorTargets,
     pub lam_sigma: f32,
@@ -90,6 +93,8 @@ pub(crate) struct Chunk {
     /// One point per opaque ray drawn from its rendering weights (the curvature term's
     /// points, when it is on).
     pub surface_points: Vec<f32>,
+    /// The same on the plain rays (the Manhattan term's points, when it is on).
+    pub plain_points: Vec<f32>,
     pub d_feat: Vec<f32>,
     pub g_sdf: Vec<f32>,
     pub g_col: Vec<f32>,
@@ -151,7 +156,12 @@ impl ChunkInputs<'_> {
             environment::composite(&mut r_out.color, &r_out.opacity, bg, opts.background);
         }
         if self.lam_curvature > 0.0 {
-            self.surface_points(ra, rb, &sec_local, &t_mid, &r_out.weights, &mut ch.surface_points);
+            let all = |_: usize| true;
+            self.surface_points(ra, rb, &sec_local, &t_mid, &r_out.weights, all, &mut ch.surface_points);
+        }
+        if !self.plain.is_empty() {
+            let plain = |k: usize| self.plain[k];
+            self.surface_points(ra, rb, &sec_local, &t_mid, &r_out.weights, plain, &mut ch.plain_points);
         }
         let dcol = color::l1(&r_out.color, &rays.colors[ra * 3..rb * 3], inv, &mut ch.color);
         let mut ddepth = vec![0.0f32; rb - ra];
@@ -205,8 +215,9 @@ impl ChunkInputs<'_> {
         ch
     }
 
-    /// The curvature term's points: per ray that renders opaque (opacity ≥ ½), one section
-    /// midpoint drawn from its rendering weights with the ray's `pick`.
+    /// Points on the surface: per ray `k` that `keep`s and renders opaque (opacity ≥ ½),
+    /// one section midpoint drawn from its rendering weights with the ray's `pick`.
+    #[allow(clippy::too_many_arguments)]
     fn surface_points(
         &self,
         ra: usize,
@@ -214,10 +225,11 @@ impl ChunkInputs<'_> {
         sec_local: &[u32],
         t_mid: &[f32],
         weights: &[f32],
+        keep: impl Fn(usize) -> bool,
         out: &mut Vec<f32>,
     ) {
         let (ro, rd) = (&self.rays.origins, &self.rays.directions);
-        for k in ra..rb {
+        for k in (ra..rb).filter(|&k| keep(k)) {
             let wk = &weights[sec_local[k - ra] as usize..sec_local[k - ra + 1] as usize];
             let op: f32 = wk.iter().sum();
             if op < 0.5 {

@@ -31,6 +31,7 @@ use crate::field::{FieldConfig, FieldWs, SdfField};
 use crate::losses::camera_free_space::CameraFreeSpace;
 use crate::losses::depth_consistency::CrossingDepth;
 use crate::losses::eikonal::{Curvature, Eikonal};
+use crate::losses::manhattan::Manhattan;
 use crate::losses::mono::{ChunkNormals, MonoDepth};
 use crate::losses::prior_density::{self, PriorTargets, Sections, Thresholds};
 use crate::losses::sensor_depth::SensorDepth;
@@ -76,6 +77,8 @@ pub struct StepLog {
     pub eikonal: f32,
     /// Mean |Δf| at the curvature term's points on the surface (0 while its weight is 0).
     pub curvature: f32,
+    /// Mean 1 − |n·aₖ| at the Manhattan term's points on plain surfaces (0 while it is off).
+    pub manhattan: f32,
     pub lambda_sigma: f32,
     pub lambda_color: f32,
     pub s: f32,
@@ -185,6 +188,9 @@ pub struct Trainer<'a> {
     /// Their cells (`sweep_points.override_cell`), where L_σ does not hold the prior's
     /// empty space.
     sweep_cells: crate::sweep::Cells,
+    /// The room's frame the Manhattan term aligns plain surfaces with, read from the prior
+    /// (`None` when the term is off, there is no prior, or it shows no such frame).
+    pub(crate) manhattan_frame: Option<crate::losses::manhattan::Frame>,
 }
 
 /// The weights of a step's scheduled terms.
@@ -213,6 +219,7 @@ impl StepWeights {
 struct PointLosses {
     eikonal: f32,
     curvature: f32,
+    manhattan: f32,
     camera_free_space: f32,
     sweep_points: f32,
     crossing_depth: f32,
@@ -290,7 +297,11 @@ impl<'a> Trainer<'a> {
             Vec::new()
         };
         let sweep_cells = crate::sweep::Cells::new(&sweep_points, config.sweep_points.override_cell);
+        let manhattan_frame = prior
+            .filter(|_| config.lambda_manhattan > 0.0)
+            .and_then(|p| crate::losses::manhattan::frame_from_prior(p, &sampler, &bbox));
         Ok(Trainer {
+            manhattan_frame,
             sweep_cells,
             sweep_points,
             mono_frames,
@@ -315,6 +326,12 @@ impl<'a> Trainer<'a> {
 
     pub fn scene(&self) -> &'a Scene {
         self.sampler.scene()
+    }
+
+    /// The frame the Manhattan term aligns plain surfaces with, when it is on and the
+    /// prior shows one.
+    pub fn manhattan_frame(&self) -> Option<&crate::losses::manhattan::Frame> {
+        self.manhattan_frame.as_ref()
     }
 
     /// How many points the plane sweep found (`sweep_points`; 0 when the term is off).
@@ -424,6 +441,16 @@ impl<'a> Trainer<'a> {
             Vec::new()
         };
         let scene = self.scene();
+        let plain: Vec<bool> = if self.manhattan_frame.is_some() {
+            (0..rays.len())
+                .map(|k| {
+                    let [col, row] = rays.pixels[k];
+                    scene.images[rays.frames[k] as usize].texture_std(col, row) < prior::config::FREE_SPACE_MIN_TEXTURE
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         let rotation = |k: usize| scene.frames[rays.frames[k] as usize].pose.rotation.as_mat3();
         let (n_sup, n_occ) = targets.counts();
         let inputs = ChunkInputs {
@@ -436,6 +463,7 @@ impl<'a> Trainer<'a> {
             opts: RenderOptions::default().with_background(self.background),
             lam_curvature: lam.curvature,
             pick: &batch.eikonal_pick,
+            plain: &plain,
             prior: targets,
             lam_sigma: lam.sigma,
             lam_color: lam.color,
@@ -497,6 +525,11 @@ impl<'a> Trainer<'a> {
         let surface: Vec<f32> = parts.iter().flat_map(|p| p.surface_points.iter().copied()).collect();
         if lam.curvature > 0.0 && !surface.is_empty() {
             out.curvature = points.evaluate(sdf, &Curvature { points: &surface, weight: lam.curvature }).0;
+        }
+        let plain: Vec<f32> = parts.iter().flat_map(|p| p.plain_points.iter().copied()).collect();
+        if let Some(frame) = &self.manhattan_frame {
+            let term = Manhattan { points: &plain, frame, weight: cfg.lambda_manhattan };
+            out.manhattan = points.evaluate(sdf, &term).0;
         }
         let cameras = CameraFreeSpace {
             cameras: &self.camera_points,
@@ -591,6 +624,7 @@ impl<'a> Trainer<'a> {
             + lam.color * color
             + cfg.lambda_eikonal * pl.eikonal
             + lam.curvature * pl.curvature
+            + cfg.lambda_manhattan * pl.manhattan
             + cfg.depth.weight * depth
             + cfg.sensor_depth.weight * sensor_depth
             + cfg.camera_free_space * pl.camera_free_space
@@ -609,6 +643,7 @@ impl<'a> Trainer<'a> {
             color,
             eikonal: pl.eikonal,
             curvature: pl.curvature,
+            manhattan: pl.manhattan,
             lambda_sigma: lam.sigma,
             lambda_color: lam.color,
             s: self.field.s(),
