@@ -4,7 +4,8 @@
 //! A tiny built-in room trains a prior for a few steps with its preset's terms (free space
 //! by the plane sweep, depth supervision), then a surface for a few steps with every
 //! optional term switched on from the first step (multi-view rays, depth consistency, sensor depth, `+mono`, the sweep points, curvature, camera
-//! free space, prior-guided fine points). Each checkpoint tensor is reduced to its sum,
+//! free space, prior-guided fine points; the Manhattan term is on by default but idle, as
+//! the few-step prior shows no room frame). Each checkpoint tensor is reduced to its sum,
 //! sum of squares and a few samples, compared with the recorded values at a relative
 //! tolerance of 1e-4 (the same machine reproduces them bit for bit; another CPU's vector
 //! width may change the rounding of the reductions). `GOLDEN_PRINT=1` prints the current
