@@ -17,6 +17,18 @@ pub const APP_FEATURES: usize = 27;
 /// standard deviation over its 5 × 5 neighbourhood is at least this.
 pub const FREE_SPACE_MIN_TEXTURE: f32 = 0.01;
 
+/// Per ray of `rays`, whether its pixel is textured ([`FREE_SPACE_MIN_TEXTURE`]) in the
+/// decoded `images` of its scene: the rays the prior carves, and the complement of the
+/// plain rays the surface's Manhattan term acts on.
+pub fn textured_rays(images: &[data::image::Image8], rays: &render::RayBatch) -> Vec<bool> {
+    (0..rays.len())
+        .map(|r| {
+            let [col, row] = rays.pixels[r];
+            images[rays.frames[r] as usize].texture_std(col, row) >= FREE_SPACE_MIN_TEXTURE
+        })
+        .collect()
+}
+
 /// Every key has a default (the indoor preset's value, [`PriorConfig::default`]), so a
 /// configuration file need only hold the keys it changes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

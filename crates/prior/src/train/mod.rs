@@ -18,7 +18,7 @@ mod state;
 
 pub use state::FrameRender;
 
-use crate::config::{resolution_for, PriorConfig, APP_FEATURES, DENSITY_SHIFT, DISTANCE_SCALE, FREE_SPACE_MIN_TEXTURE};
+use crate::config::{resolution_for, PriorConfig, APP_FEATURES, DENSITY_SHIFT, DISTANCE_SCALE};
 use crate::field::{FieldConfig, FieldGrads, FieldWorkspace, RadianceField};
 use crate::regularizers;
 use chunk::{ChunkGrads, ChunkTerms};
@@ -246,13 +246,7 @@ impl<'a> Trainer<'a> {
         // depth for their pixel (NaN: no convincing depth, not carved).
         let free_cuts: Vec<f32> = match (&self.stereo, free_space_weight > 0.0) {
             (Some(st), true) => {
-                let images = &self.sampler.scene().images;
-                let textured: Vec<bool> = (0..n_rays)
-                    .map(|r| {
-                        let [c, row] = rays.pixels[r];
-                        images[rays.frames[r] as usize].texture_std(c, row) >= FREE_SPACE_MIN_TEXTURE
-                    })
-                    .collect();
+                let textured = crate::config::textured_rays(&self.sampler.scene().images, &rays);
                 self.stereo_depths(st, &rays, &textured).iter().map(|t| t - cfg.free_space_margin).collect()
             }
             _ => Vec::new(),

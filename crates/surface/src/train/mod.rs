@@ -442,12 +442,7 @@ impl<'a> Trainer<'a> {
         };
         let scene = self.scene();
         let plain: Vec<bool> = if self.manhattan_frame.is_some() {
-            (0..rays.len())
-                .map(|k| {
-                    let [col, row] = rays.pixels[k];
-                    scene.images[rays.frames[k] as usize].texture_std(col, row) < prior::config::FREE_SPACE_MIN_TEXTURE
-                })
-                .collect()
+            prior::config::textured_rays(&scene.images, rays).into_iter().map(|t| !t).collect()
         } else {
             Vec::new()
         };
