@@ -72,6 +72,15 @@ pub struct PriorConfig {
     pub free_space_from: f64,
     /// The sweep's least score (mean NCC of the best two source views).
     pub free_space_min_ncc: f32,
+    /// Side (normalised units) of the cubes around the points the plane sweep finds on
+    /// the training rays, which the free-space term then spares, with their 26 neighbours
+    /// ([`crate::terms::Protected`]); 0 carves everywhere. The grid blurs a thin surface
+    /// (a table top, a shelf) over a cell or two, and the rays passing close to it on
+    /// their way to the floor or a wall behind would carve that blur until the surface is
+    /// gone; the sweep finds points on textured surfaces only, so the haze in front of
+    /// plain walls is still carved
+    /// (docs/experiments/2026-12-25-the-priors-depth-by-part.md).
+    pub free_space_protect: f32,
     /// What rays that leave the box unstopped see: `"auto"` (the default: random on an
     /// indoor scene, learned on a scene seen from outside, most cameras outside its box,
     /// and else the colour the images were composited on; alpha images always keep that
@@ -141,6 +150,7 @@ impl Default for PriorConfig {
             free_space_margin: 0.075,
             free_space_from: default_free_space_from(),
             free_space_min_ncc: 0.8,
+            free_space_protect: 0.03,
             background: default_background(),
             background_from: default_background_from(),
             random_background_from: default_random_background_from(),
@@ -324,6 +334,7 @@ impl PriorConfig {
             ("near_gradient_distance", self.near_gradient_distance),
             ("free_space_weight", self.free_space_weight),
             ("free_space_margin", self.free_space_margin),
+            ("free_space_protect", self.free_space_protect),
         ] {
             if !(v >= 0.0 && v.is_finite()) {
                 return Err(format!("{name} must be finite and ≥ 0, got {v}"));

@@ -3,7 +3,7 @@
 //! differences.
 
 use engine::gradcheck::{check, Tolerance};
-use prior::terms::{depth_l1, free_space_before};
+use prior::terms::{depth_l1, free_space_before, Protected};
 use render::environment::{composite, composite_backward};
 use render::volume::{render_density, render_density_backward, RenderGrads, RenderOptions};
 use render::Rng;
@@ -91,7 +91,7 @@ fn free_space_before_the_cut_matches_finite_differences() {
             .map(|r| {
                 let mut one = [f32::NAN; 3];
                 one[r] = cuts[r];
-                free_space_before(&offsets, &t, &out.weights, &one, weight, &mut vec![0.0; m]) as f32
+                free_space_before(&offsets, &t, &out.weights, &one, &[], weight, &mut vec![0.0; m]) as f32
             })
             .collect::<Vec<f32>>()
     };
@@ -104,7 +104,7 @@ fn free_space_before_the_cut_matches_finite_differences() {
             let out = render_density(&offsets, &t, &deltas, s, c, &opts);
             let mut d_w = vec![0.0f32; m];
             let mut scaled = vec![0.0f32; m];
-            free_space_before(&offsets, &t, &out.weights, &cuts, weight, &mut d_w);
+            free_space_before(&offsets, &t, &out.weights, &cuts, &[], weight, &mut d_w);
             for ray in 0..3 {
                 for i in offsets[ray] as usize..offsets[ray + 1] as usize {
                     scaled[i] = d_w[i] * r[ray];
@@ -122,7 +122,7 @@ fn free_space_before_the_cut_matches_finite_differences() {
     // samples at or behind the cut, and the ray without one, get no gradient.
     let out = render_density(&offsets, &t, &deltas, &sigma, &colors, &opts);
     let mut d_w = vec![0.0f32; m];
-    let loss = free_space_before(&offsets, &t, &out.weights, &cuts, 1.0, &mut d_w);
+    let loss = free_space_before(&offsets, &t, &out.weights, &cuts, &[], 1.0, &mut d_w);
     let ahead: f64 = (0..2)
         .map(|r| {
             let (a, p) = (offsets[r] as usize, offsets[r] as usize + peaks[r]);
@@ -135,5 +135,32 @@ fn free_space_before_the_cut_matches_finite_differences() {
     assert_eq!(d_w[offsets[0] as usize], 1.0);
     assert!(d_w[offsets[2] as usize..].iter().all(|g| *g == 0.0), "no cut, no carving");
     let empty = vec![0.0f32; m];
-    assert_eq!(free_space_before(&offsets, &t, &empty, &cuts, 1.0, &mut vec![0.0; m]), 0.0);
+    assert_eq!(free_space_before(&offsets, &t, &empty, &cuts, &[], 1.0, &mut vec![0.0; m]), 0.0);
+    // A protected sample ahead of the cut is spared: no loss and no gradient.
+    let mut protected = vec![false; m];
+    protected[offsets[0] as usize] = true;
+    let mut d_p = vec![0.0f32; m];
+    let spared = free_space_before(&offsets, &t, &out.weights, &cuts, &protected, 1.0, &mut d_p);
+    assert_eq!(d_p[offsets[0] as usize], 0.0);
+    assert!((loss - spared - out.weights[offsets[0] as usize] as f64).abs() < 1e-6);
+}
+
+#[test]
+fn protected_cells_cover_a_point_and_its_neighbours_and_survive_a_checkpoint() {
+    let mut p = Protected::new([-1.0; 3], [1.0; 3], 0.1);
+    assert_eq!(p.share(), 0.0);
+    p.insert([0.05, 0.05, 0.05]);
+    // The point's cell (0..0.1) and its neighbours (−0.1..0.2) are spared, nothing beyond.
+    let probe = [0.05f32, 0.05, 0.05, -0.09, 0.19, 0.0, 0.25, 0.05, 0.05, -0.15, 0.05, 0.05];
+    assert_eq!(p.contains(&probe), vec![true, true, false, false]);
+    assert!((p.share() - 27.0 / 8000.0).abs() < 1e-12);
+    // Points outside the box protect nothing and are never protected.
+    p.insert([3.0, 0.0, 0.0]);
+    assert_eq!(p.contains(&[3.0, 0.0, 0.0, f32::NAN, 0.0, 0.0]), vec![false, false]);
+    assert!((p.share() - 27.0 / 8000.0).abs() < 1e-12);
+    // At a corner of the box only the neighbours inside it are set.
+    p.insert([-0.99, -0.99, -0.99]);
+    assert!((p.share() - 35.0 / 8000.0).abs() < 1e-12);
+    let text = serde_json::to_string(&p).unwrap();
+    assert_eq!(serde_json::from_str::<Protected>(&text).unwrap(), p);
 }

@@ -47,6 +47,7 @@ fn sweep_config(iterations: usize) -> PriorConfig {
         free_space_weight: preset.free_space_weight,
         free_space_margin: preset.free_space_margin,
         free_space_min_ncc: preset.free_space_min_ncc,
+        free_space_protect: preset.free_space_protect,
         batch_rays: 1024,
         ..tiny_config(iterations)
     }
@@ -118,6 +119,39 @@ fn free_space_up_to_the_stereo_depth_clears_the_haze() {
     bad.free_space_from = 0.1;
     bad.random_background_from = -0.5;
     assert!(bad.validate().unwrap_err().contains("random_background_from"));
+}
+
+/// The cells the carving spares: none before `free_space_from`, then more as the sweep
+/// answers, none when the key is 0, and the same after a checkpoint round trip.
+#[test]
+fn the_carving_spares_the_sweeps_points_and_a_resumed_run_keeps_them() {
+    let scene = sweepable_room();
+    let c = sweep_config(40);
+    assert!(c.free_space_protect > 0.0, "on in the indoor preset");
+    let mut t = Trainer::new(&scene, c.clone(), 4).unwrap();
+    let from = c.step_at(c.free_space_from);
+    let mut shares = Vec::new();
+    while t.step < c.iterations {
+        t.train_step().unwrap();
+        shares.push(t.protected_share().unwrap());
+    }
+    assert!(shares[..from].iter().all(|s| *s == 0.0), "nothing spared before the carving starts");
+    let last = shares[shares.len() - 1];
+    assert!(last > shares[from] && last < 0.5, "the spared cells grow and stay a part of the box: {shares:?}");
+    let dir = std::env::temp_dir().join(format!("np-protected-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("checkpoint.safetensors");
+    t.save_checkpoint(&path).unwrap();
+    let mut resumed = Trainer::new(&scene, c.clone(), 4).unwrap();
+    assert_eq!(resumed.protected_share(), Some(0.0));
+    resumed.load_checkpoint(&path).unwrap();
+    assert_eq!(resumed.protected_share(), Some(last));
+    std::fs::remove_dir_all(&dir).ok();
+    let off = Trainer::new(&scene, PriorConfig { free_space_protect: 0.0, ..c }, 4).unwrap();
+    assert_eq!(off.protected_share(), None);
+    let mut bad = sweep_config(40);
+    bad.free_space_protect = -0.1;
+    assert!(bad.validate().unwrap_err().contains("free_space_protect"));
 }
 
 #[test]

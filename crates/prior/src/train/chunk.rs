@@ -35,6 +35,8 @@ pub(super) struct ChunkTerms<'s> {
     /// Per ray of `ra..rb`, where its carving stops (the plane sweep's depth less the
     /// margin; NaN: not carved; empty: no carving).
     pub(super) free_space_cuts: &'s [f32],
+    /// Per sample of the chunk, whether the carving spares it (empty: none is spared).
+    pub(super) protected: Vec<bool>,
 }
 
 /// What the terms on a chunk's rendering give: the free-space loss and the summed depth
@@ -173,6 +175,7 @@ impl Trainer<'_> {
                 t,
                 &out.weights,
                 terms.free_space_cuts,
+                &terms.protected,
                 terms.free_space,
                 &mut d_w,
             ),

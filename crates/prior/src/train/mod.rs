@@ -85,6 +85,8 @@ pub struct Trainer<'a> {
     pub ledger: engine::checkpoint::RunLedger,
     /// The plane sweep giving the free-space cuts.
     stereo: Option<crate::stereo::Stereo>,
+    /// Where the sweep has found textured surfaces so far, which the carving spares.
+    protected: Option<crate::terms::Protected>,
 }
 
 fn bbox32(b: &geom::Aabb) -> Aabb32 {
@@ -164,7 +166,12 @@ impl<'a> Trainer<'a> {
         let march_step = grid_step(&bbox32(&bbox), res.map(|r| r as u32), config.step_ratio);
         let stereo = (config.free_space_weight > 0.0)
             .then(|| crate::stereo::Stereo::new(scene, config.free_space_min_ncc, 2.0 * config.free_space_margin));
+        let protected = (config.free_space_weight > 0.0 && config.free_space_protect > 0.0).then(|| {
+            let b = bbox32(&field.bbox);
+            crate::terms::Protected::new(b.min, b.max, config.free_space_protect)
+        });
         Ok(Trainer {
+            protected,
             field,
             opt,
             sampler,
@@ -180,6 +187,12 @@ impl<'a> Trainer<'a> {
             stereo,
             config,
         })
+    }
+
+    /// Share of the box the free-space term spares so far (`free_space_protect`; `None`
+    /// when it carves everywhere or not at all).
+    pub fn protected_share(&self) -> Option<f64> {
+        self.protected.as_ref().map(|p| p.share())
     }
 
     /// The background colours (n × 3) of rays `ra..rb`: the learned ones, or the fixed.
@@ -247,7 +260,14 @@ impl<'a> Trainer<'a> {
         let free_cuts: Vec<f32> = match (&self.stereo, free_space_weight > 0.0) {
             (Some(st), true) => {
                 let textured = crate::config::textured_rays(&self.sampler.scene().images, &rays);
-                self.stereo_depths(st, &rays, &textured).iter().map(|t| t - cfg.free_space_margin).collect()
+                let depths = self.stereo_depths(st, &rays, &textured);
+                if let Some(p) = &mut self.protected {
+                    for (r, t) in depths.iter().enumerate().filter(|(_, t)| t.is_finite()) {
+                        let (o, d) = (rays.origin(r), rays.direction(r));
+                        p.insert([0, 1, 2].map(|k| o[k] + t * d[k]));
+                    }
+                }
+                depths.iter().map(|t| t - cfg.free_space_margin).collect()
             }
             _ => Vec::new(),
         };
@@ -394,6 +414,13 @@ impl<'a> Trainer<'a> {
                         depth_targets: depth_t.get(ra..rb).unwrap_or(&[]),
                         free_space: free_w / n_total as f32,
                         free_space_cuts: free_cuts.get(ra..rb).unwrap_or(&[]),
+                        protected: match (&self.protected, free_cuts.is_empty()) {
+                            (Some(p), false) => {
+                                let (a, b) = (s.offsets[ra] as usize, s.offsets[rb] as usize);
+                                p.contains(&s.positions[a * 3..b * 3])
+                            }
+                            _ => Vec::new(),
+                        },
                     }),
                 )
             })

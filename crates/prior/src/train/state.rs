@@ -106,6 +106,11 @@ impl Trainer<'_> {
         if let Some(g) = &self.occupancy {
             t.metadata.insert("occupancy".into(), serde_json::to_string(g).unwrap_or_default());
         }
+        // What the carving spares grows with the rays seen so far; a resumed run goes on
+        // from it.
+        if let Some(p) = &self.protected {
+            t.metadata.insert("protected".into(), serde_json::to_string(p).unwrap_or_default());
+        }
         t.save(path)?;
         Ok(())
     }
@@ -164,6 +169,9 @@ impl Trainer<'_> {
             Some(text) => Some(serde_json::from_str(text).map_err(|e| bad(format!("bad occupancy grid: {e}")))?),
             None => None,
         };
+        if let (Some(p), Some(text)) = (&mut self.protected, t.metadata.get("protected")) {
+            *p = serde_json::from_str(text).map_err(|e| bad(format!("bad protected cells: {e}")))?;
+        }
         Ok(())
     }
 }
