@@ -111,6 +111,11 @@ impl Protected {
         Protected { min, cell, dims, bits: vec![false; dims[0] * dims[1] * dims[2]] }
     }
 
+    /// Position in `bits` of the cell with integer coordinates `c`.
+    fn flat(&self, c: [usize; 3]) -> usize {
+        (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
+    }
+
     fn index(&self, p: &[f32]) -> Option<[usize; 3]> {
         let mut i = [0usize; 3];
         for k in 0..3 {
@@ -131,7 +136,7 @@ impl Protected {
                 for dx in -1i64..=1 {
                     let q = [c[0] as i64 + dx, c[1] as i64 + dy, c[2] as i64 + dz];
                     if (0..3).all(|k| q[k] >= 0 && (q[k] as usize) < self.dims[k]) {
-                        let j = (q[2] as usize * self.dims[1] + q[1] as usize) * self.dims[0] + q[0] as usize;
+                        let j = self.flat(q.map(|v| v as usize));
                         self.bits[j] = true;
                     }
                 }
@@ -141,10 +146,7 @@ impl Protected {
 
     /// Whether each of `positions` (m × 3) lies in a protected cell.
     pub fn contains(&self, positions: &[f32]) -> Vec<bool> {
-        positions
-            .chunks_exact(3)
-            .map(|p| self.index(p).is_some_and(|c| self.bits[(c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]]))
-            .collect()
+        positions.chunks_exact(3).map(|p| self.index(p).is_some_and(|c| self.bits[self.flat(c)])).collect()
     }
 
     /// Share of the cells protected.
