@@ -66,13 +66,14 @@ fn carve(t: &[f32], weights: &[f32], cut: f32, protected: &[bool], weight: f32, 
 /// free-space term leaves alone: a thin surface (a table top, a shelf) is blurred over a
 /// voxel or two of the grid, and every ray that passes close to it on its way to a surface
 /// behind would otherwise carve that blur away, until nothing is left of it.
+///
+/// An occupancy grid of cubes of side `cell` from the box's lower corner, its box grown to a
+/// whole number of cubes.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(from = "ProtectedCells", into = "ProtectedCells")]
+#[serde(try_from = "ProtectedCells", into = "ProtectedCells")]
 pub struct Protected {
-    min: [f32; 3],
     cell: f32,
-    dims: [usize; 3],
-    bits: Vec<bool>,
+    grid: render::OccupancyGrid,
 }
 
 /// [`Protected`] as a checkpoint stores it: the indices of its protected cells.
@@ -86,58 +87,49 @@ struct ProtectedCells {
 
 impl From<Protected> for ProtectedCells {
     fn from(p: Protected) -> Self {
-        let cells = p.bits.iter().enumerate().filter(|(_, b)| **b).map(|(i, _)| i as u32).collect();
-        ProtectedCells { min: p.min, cell: p.cell, dims: p.dims, cells }
+        let g = &p.grid;
+        let cells = (0..g.num_cells()).filter(|&i| g.get(g.cell_coords(i))).map(|i| i as u32).collect();
+        ProtectedCells { min: g.bounds().min, cell: p.cell, dims: g.resolution().map(|r| r as usize), cells }
     }
 }
 
-impl From<ProtectedCells> for Protected {
-    fn from(c: ProtectedCells) -> Self {
-        let dims = c.dims.map(|d| d.clamp(1, 1024));
-        let mut bits = vec![false; dims[0] * dims[1] * dims[2]];
+impl TryFrom<ProtectedCells> for Protected {
+    type Error = render::RenderError;
+    fn try_from(c: ProtectedCells) -> Result<Self, Self::Error> {
+        let mut p = Protected::with_dims(c.min, c.cell, c.dims.map(|d| d.clamp(1, 1024)))?;
         for i in c.cells {
-            if let Some(b) = bits.get_mut(i as usize) {
-                *b = true;
+            if (i as usize) < p.grid.num_cells() {
+                p.grid.set(p.grid.cell_coords(i as usize), true);
             }
         }
-        Protected { min: c.min, cell: c.cell, dims, bits }
+        Ok(p)
     }
 }
 
 impl Protected {
     /// An empty set over the box `min..max` (normalised frame) in cubes of side `cell`.
-    pub fn new(min: [f32; 3], max: [f32; 3], cell: f32) -> Self {
+    pub fn new(min: [f32; 3], max: [f32; 3], cell: f32) -> Result<Self, render::RenderError> {
         let dims = [0, 1, 2].map(|k| (((max[k] - min[k]) / cell).ceil() as usize).clamp(1, 1024));
-        Protected { min, cell, dims, bits: vec![false; dims[0] * dims[1] * dims[2]] }
+        Self::with_dims(min, cell, dims)
     }
 
-    /// Position in `bits` of the cell with integer coordinates `c`.
-    fn flat(&self, c: [usize; 3]) -> usize {
-        (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
-    }
-
-    fn index(&self, p: &[f32]) -> Option<[usize; 3]> {
-        let mut i = [0usize; 3];
-        for k in 0..3 {
-            let c = ((p[k] - self.min[k]) / self.cell).floor();
-            if !(c >= 0.0 && (c as usize) < self.dims[k]) {
-                return None;
-            }
-            i[k] = c as usize;
-        }
-        Some(i)
+    fn with_dims(min: [f32; 3], cell: f32, dims: [usize; 3]) -> Result<Self, render::RenderError> {
+        let max = [0, 1, 2].map(|k| min[k] + dims[k] as f32 * cell);
+        let grid = render::OccupancyGrid::empty(render::Aabb32 { min, max }, dims.map(|d| d as u32))?;
+        Ok(Protected { cell, grid })
     }
 
     /// Protects the cell of `p` and its 26 neighbours.
     pub fn insert(&mut self, p: [f32; 3]) {
-        let Some(c) = self.index(&p) else { return };
-        for dz in -1i64..=1 {
-            for dy in -1i64..=1 {
-                for dx in -1i64..=1 {
-                    let q = [c[0] as i64 + dx, c[1] as i64 + dy, c[2] as i64 + dz];
-                    if (0..3).all(|k| q[k] >= 0 && (q[k] as usize) < self.dims[k]) {
-                        let j = self.flat(q.map(|v| v as usize));
-                        self.bits[j] = true;
+        let Some(c) = self.grid.cell_of(p) else { return };
+        let res = self.grid.resolution();
+        for dz in 0..3 {
+            for dy in 0..3 {
+                for dx in 0..3 {
+                    // One past the neighbour's coordinates, so that the cell below 0 is 0.
+                    let q = [c[0] + dx, c[1] + dy, c[2] + dz];
+                    if (0..3).all(|k| (1..=res[k]).contains(&q[k])) {
+                        self.grid.set(q.map(|v| v - 1), true);
                     }
                 }
             }
@@ -146,11 +138,11 @@ impl Protected {
 
     /// Whether each of `positions` (m × 3) lies in a protected cell.
     pub fn contains(&self, positions: &[f32]) -> Vec<bool> {
-        positions.chunks_exact(3).map(|p| self.index(p).is_some_and(|c| self.bits[self.flat(c)])).collect()
+        positions.chunks_exact(3).map(|p| self.grid.is_occupied([p[0], p[1], p[2]])).collect()
     }
 
     /// Share of the cells protected.
     pub fn share(&self) -> f64 {
-        self.bits.iter().filter(|b| **b).count() as f64 / self.bits.len().max(1) as f64
+        self.grid.count_occupied() as f64 / self.grid.num_cells() as f64
     }
 }

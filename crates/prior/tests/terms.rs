@@ -147,7 +147,7 @@ fn free_space_before_the_cut_matches_finite_differences() {
 
 #[test]
 fn protected_cells_cover_a_point_and_its_neighbours_and_survive_a_checkpoint() {
-    let mut p = Protected::new([-1.0; 3], [1.0; 3], 0.1);
+    let mut p = Protected::new([-1.0; 3], [1.0; 3], 0.1).unwrap();
     assert_eq!(p.share(), 0.0);
     p.insert([0.05, 0.05, 0.05]);
     // The point's cell (0..0.1) and its neighbours (−0.1..0.2) are spared, nothing beyond.

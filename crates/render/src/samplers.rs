@@ -485,7 +485,8 @@ impl OccupancyGrid {
         c[0] as usize + self.res[0] as usize * (c[1] as usize + self.res[1] as usize * c[2] as usize)
     }
 
-    fn cell_coords(&self, i: usize) -> [u32; 3] {
+    /// The coordinates of the cell at flat index `i` (x fastest).
+    pub fn cell_coords(&self, i: usize) -> [u32; 3] {
         let (rx, ry) = (self.res[0] as usize, self.res[1] as usize);
         [(i % rx) as u32, ((i / rx) % ry) as u32, (i / (rx * ry)) as u32]
     }

@@ -166,10 +166,13 @@ impl<'a> Trainer<'a> {
         let march_step = grid_step(&bbox32(&bbox), res.map(|r| r as u32), config.step_ratio);
         let stereo = (config.free_space_weight > 0.0)
             .then(|| crate::stereo::Stereo::new(scene, config.free_space_min_ncc, 2.0 * config.free_space_margin));
-        let protected = (config.free_space_weight > 0.0 && config.free_space_protect > 0.0).then(|| {
-            let b = bbox32(&field.bbox);
-            crate::terms::Protected::new(b.min, b.max, config.free_space_protect)
-        });
+        let protected = match config.free_space_weight > 0.0 && config.free_space_protect > 0.0 {
+            true => {
+                let b = bbox32(&field.bbox);
+                Some(crate::terms::Protected::new(b.min, b.max, config.free_space_protect)?)
+            }
+            false => None,
+        };
         Ok(Trainer {
             protected,
             field,
