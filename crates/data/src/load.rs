@@ -7,9 +7,11 @@
 //! 2. sparse points (COLMAP): the 1–99 % range per axis, grown to hold every camera: the
 //!    points' range cuts the background the cameras see, and a face of the box between a
 //!    camera and its subject would receive that background as a sheet;
-//! 3. the photographs: surface points a plane sweep finds in up to 32 frames
-//!    ([`crate::stereo::points_from_photographs`]), their 1–99 % range grown by 5 %, when
-//!    that box holds most cameras or the cameras' axes do not converge;
+//! 3. the photographs: surface points a plane sweep finds in up to 64 frames
+//!    ([`crate::stereo::points_from_photographs`]) and finds again from two other frames,
+//!    their 1–99 % range grown by 10 %, when that box holds most cameras or the cameras'
+//!    axes do not converge; for a room, grown to hold what each swept camera sees out to
+//!    the points' typical distance (plain walls and ceilings give the sweep nothing);
 //! 4. cameras alone: if the optical axes converge in front of the cameras (an object
 //!    capture) a cube around the least-squares convergence point whose half-size is the
 //!    median camera distance times the sine of half the narrower field of view (what the
@@ -482,31 +484,57 @@ fn estimate_bounds(scene: &mut Scene, factor: u32, warn_empty: bool) -> Result<(
     Ok((bounds, kind, how))
 }
 
-/// Points the bounds sweep must find before its box is taken.
+/// Points the bounds sweep must confirm before its box is taken.
 const MIN_PHOTO_POINTS: usize = 200;
+/// The width (pixels) about which the bounds sweep looks at the pictures.
+const PHOTO_SWEEP_WIDTH: u32 = 320;
+/// Other swept frames that must find a point again for it to count
+/// ([`crate::stereo::PhotoPoints::agreed`]).
+const PHOTO_AGREEING_FRAMES: usize = 2;
+/// The share of the confirmed points within whose distance from their camera a room's
+/// box holds every swept camera's view ([`photo_bounds`]).
+const PHOTO_VIEW_DEPTH: f64 = 0.75;
+/// The most that view grows the points' box on each side, as a share of the points'
+/// range: the corners of a view reach past the floor and the walls they meet sooner.
+const PHOTO_VIEW_GROWTH: f64 = 0.3;
 
 /// The bounds from the photographs ([`crate::stereo::points_from_photographs`]): the
-/// 1–99 % range per axis of the points the plane sweep finds near the cameras
-/// ([`FAR_POINT`]), grown by 5 % of its size.
+/// points the plane sweep finds near the cameras ([`FAR_POINT`]) and finds again from two
+/// other frames ([`PHOTO_AGREEING_FRAMES`]), their 1–99 % range per axis grown by 10 % of
+/// its size.
 /// Taken when the box holds most cameras (a room seen from inside, whichever way they
 /// look) or when their axes do not converge on something in front of them; an object
 /// capture keeps the box of the convergence, which the sweep's points on the background
 /// would only widen. A box that holds most cameras, or cameras that look roughly one way
-/// ([`FORWARD_ALIKE_PANNING`]), make the scene indoor. `None` when the sweep finds too few
-/// points. `centers`: the camera centres.
+/// ([`FORWARD_ALIKE_PANNING`]), make the scene indoor. `None` when the sweep confirms too
+/// few points. `centers`: the camera centres.
+///
+/// In a room the box then grows to hold what each swept camera sees out to the distance
+/// within which three in four of the confirmed points lie ([`PHOTO_VIEW_DEPTH`]), by at
+/// most 30 % of the points' range on each side ([`PHOTO_VIEW_GROWTH`]): a plain
+/// wall or ceiling gives the sweep nothing to match, yet it is there in the pictures, and
+/// a box face in front of it would stand in for it. A loose box costs little (the prior
+/// shrinks its grid to what it fills); a tight one cuts surfaces away.
 fn photo_bounds(scene: &Scene, centers: &[DVec3], factor: u32) -> Result<Option<(Aabb, String, SceneKind)>> {
     let chosen = crate::stereo::bounds_frames(scene.frames.len());
+    // The sweep matches 7 × 7 patches, which a pose error of half a degree shifts by a few
+    // pixels at 640 wide and less than two at 320: it looks at the pictures about
+    // PHOTO_SWEEP_WIDTH wide.
+    let narrowest = chosen.iter().map(|&i| scene.frames[i].intrinsics.width).min().unwrap_or(0);
+    let extra = (narrowest / PHOTO_SWEEP_WIDTH).max(1);
     let images: Vec<Result<(usize, crate::image::Image8)>> = chosen
         .par_iter()
         .map(|&i| match scene.images.get(i) {
-            Some(img) => Ok((i, img.clone())),
-            None => load_rgb(&scene.frames[i].image_path, factor, scene.background).map(|(img, _)| (i, img)),
+            Some(img) if extra == 1 => Ok((i, img.clone())),
+            _ => load_rgb(&scene.frames[i].image_path, factor * extra, scene.background).map(|(img, _)| (i, img)),
         })
         .collect();
     let images = images.into_iter().collect::<Result<Vec<_>>>()?;
-    let cameras: Vec<(geom::Intrinsics, geom::Pose)> = scene.frames.iter().map(|f| (f.intrinsics, f.pose)).collect();
-    let found = crate::stereo::points_from_photographs(&cameras, &images);
-    if found.points.len() < MIN_PHOTO_POINTS {
+    let cameras: Vec<(geom::Intrinsics, geom::Pose)> =
+        scene.frames.iter().map(|f| (f.intrinsics.downscaled(extra), f.pose)).collect();
+    let mut found = crate::stereo::points_from_photographs(&cameras, &images);
+    let swept = found.points.len();
+    if swept < MIN_PHOTO_POINTS {
         return Ok(None);
     }
     // False matches that survive the sweep's checks lie far beyond the rest: drop points
@@ -519,18 +547,42 @@ fn photo_bounds(scene: &Scene, centers: &[DVec3], factor: u32) -> Result<Option<
     let mut sorted = nearest.clone();
     sorted.sort_by(f64::total_cmp);
     let limit = FAR_POINT * sorted[sorted.len() / 2];
-    let kept: Vec<DVec3> = found.points.iter().zip(&nearest).filter(|(_, &d)| d <= limit).map(|(p, _)| *p).collect();
-    let q = quantile_box(&kept, 0.01, 0.99);
-    let b = Aabb::new(q.min - q.extent() * 0.05, q.max + q.extent() * 0.05);
+    let (points, found_by) =
+        found.points.iter().zip(&found.found_by).zip(&nearest).filter(|(_, &d)| d <= limit).map(|(pf, _)| pf).unzip();
+    found.points = points;
+    found.found_by = found_by;
+    let swept_centres: Vec<DVec3> = images.iter().map(|(i, _)| scene.frames[*i].pose.center()).collect();
+    let agreed = found.agreed(&swept_centres, PHOTO_AGREEING_FRAMES);
+    if agreed.len() < MIN_PHOTO_POINTS {
+        return Ok(None);
+    }
+    let points: Vec<DVec3> = agreed.iter().map(|(p, _)| *p).collect();
+    let q = quantile_box(&points, 0.01, 0.99);
+    let mut b = Aabb::new(q.min - q.extent() * 0.1, q.max + q.extent() * 0.1);
     let kind = kind_from_cameras(scene, &b, FORWARD_ALIKE_PANNING);
     if kind == SceneKind::Object && matches!(axes_convergence(&scene.frames), Some((_, true))) {
         return Ok(None);
     }
+    let mut view = String::new();
+    if kind == SceneKind::Indoor {
+        let mut depths: Vec<f64> = agreed.iter().map(|(_, d)| *d).collect();
+        depths.sort_by(f64::total_cmp);
+        let reach = depths[((PHOTO_VIEW_DEPTH * (depths.len() - 1) as f64).round() as usize).min(depths.len() - 1)];
+        let mut seen = Aabb::EMPTY;
+        for (i, _) in &images {
+            let (k, pose) = (&cameras[*i].0, &cameras[*i].1);
+            for (col, row) in [(0, 0), (k.width - 1, 0), (0, k.height - 1), (k.width - 1, k.height - 1)] {
+                seen = seen.grow(geom::pixel_center_ray(k, pose, col, row).at(reach));
+            }
+        }
+        let most = q.extent() * PHOTO_VIEW_GROWTH;
+        b = Aabb::new(b.min.min(seen.min.max(b.min - most)), b.max.max(seen.max.min(b.max + most)));
+        view = format!(", grown towards what each swept camera sees within {reach:.3}, where 3 in 4 of the points lie");
+    }
     let how = format!(
-        "the photographs: a plane sweep of {} frames found {} surface points (1–99 % of the {} near the cameras)",
+        "the photographs: a plane sweep of {} frames found {swept} surface points, {} of them found again from two other frames (1–99 %{view})",
         found.frames,
-        found.points.len(),
-        kept.len()
+        agreed.len()
     );
     Ok(Some((b, how, kind)))
 }

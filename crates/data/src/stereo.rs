@@ -238,10 +238,10 @@ pub fn source_views(poses: &[Pose], train: &[usize]) -> Vec<Vec<usize>> {
 }
 
 /// Frames the bounds sweep looks through (evenly spread over the capture).
-const BOUNDS_FRAMES: usize = 32;
+const BOUNDS_FRAMES: usize = 64;
 /// Pixels per frame the bounds sweep tries: a grid of this many columns (rows in
 /// proportion); flat patches are skipped.
-const BOUNDS_GRID: u32 = 32;
+const BOUNDS_GRID: u32 = 48;
 /// Disparity samples of the bounds sweep.
 const BOUNDS_SAMPLES: usize = 192;
 /// The bounds sweep's least convincing score.
@@ -258,6 +258,8 @@ const BOUNDS_FAR: f64 = 8.0;
 #[derive(Debug, Clone)]
 pub struct PhotoPoints {
     pub points: Vec<glam::DVec3>,
+    /// The swept frame (an index into the chosen images) that found each point.
+    pub found_by: Vec<usize>,
     /// Frames swept.
     pub frames: usize,
 }
@@ -277,7 +279,7 @@ pub fn points_from_photographs(
     use rayon::prelude::*;
     let centres: Vec<glam::DVec3> = images.iter().map(|(i, _)| cameras[*i].1.center()).collect();
     let spread = geom::Aabb::from_points(&centres).diagonal();
-    let none = PhotoPoints { points: Vec::new(), frames: images.len() };
+    let none = PhotoPoints { points: Vec::new(), found_by: Vec::new(), frames: images.len() };
     if images.len() < 3 || !(spread > 0.0 && spread.is_finite()) {
         return none;
     }
@@ -295,7 +297,7 @@ pub fn points_from_photographs(
         uniqueness: UNIQUENESS,
     };
     let (near, far) = (BOUNDS_NEAR * spread, BOUNDS_FAR * spread);
-    let points = local
+    let found: Vec<(glam::DVec3, usize)> = local
         .par_iter()
         .flat_map_iter(|&f| {
             let (k, pose) = st.cameras[f];
@@ -308,14 +310,76 @@ pub fn points_from_photographs(
                     let Some(t) = st.world_depth(f, &reference, &ray, near, far) else { continue };
                     let p = ray.at(t);
                     if st.supported(f, &reference, p) {
-                        pts.push(p);
+                        pts.push((p, f));
                     }
                 }
             }
             pts
         })
         .collect();
-    PhotoPoints { points, frames: images.len() }
+    let (points, found_by) = found.into_iter().unzip();
+    PhotoPoints { points, found_by, frames: images.len() }
+}
+
+/// Two points found by different frames agree when they lie within this fraction of the
+/// distance from the finding camera: the sweep samples in disparity, so its error grows
+/// with depth.
+pub const AGREE_REL: f64 = 0.03;
+
+impl PhotoPoints {
+    /// The points that points found by at least `frames` other swept frames lie near
+    /// (within [`AGREE_REL`] of the point's distance from the camera that found it), each
+    /// with that distance. A false match that survives the sweep's own checks is rarely
+    /// repeated from another viewpoint; a true surface is found again by every frame
+    /// that sees it. `centres`: the camera centres of the swept frames (as `found_by`).
+    pub fn agreed(&self, centres: &[glam::DVec3], frames: usize) -> Vec<(glam::DVec3, f64)> {
+        use std::collections::HashMap;
+        let depth: Vec<f64> =
+            self.points.iter().zip(&self.found_by).map(|(p, &f)| (*p - centres[f]).length()).collect();
+        if depth.is_empty() {
+            return Vec::new();
+        }
+        let mut sorted = depth.clone();
+        sorted.sort_by(f64::total_cmp);
+        // Cells of the agreement radius at the median depth; a farther point searches
+        // more cells, up to MAX_REACH (beyond, it is taken as unconfirmed).
+        const MAX_REACH: i64 = 4;
+        let cell = (AGREE_REL * sorted[sorted.len() / 2]).max(f64::MIN_POSITIVE);
+        let key = |p: glam::DVec3| (p / cell).floor().as_i64vec3().to_array();
+        let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
+        for (i, p) in self.points.iter().enumerate() {
+            grid.entry(key(*p)).or_default().push(i);
+        }
+        let mut seen = Vec::new();
+        self.points
+            .iter()
+            .enumerate()
+            .filter(|&(i, p)| {
+                let r = AGREE_REL * depth[i];
+                let reach = (r / cell).ceil() as i64;
+                if reach > MAX_REACH {
+                    return false;
+                }
+                let c = key(*p);
+                seen.clear();
+                for dx in -reach..=reach {
+                    for dy in -reach..=reach {
+                        for dz in -reach..=reach {
+                            let Some(near) = grid.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) else { continue };
+                            for &j in near {
+                                let f = self.found_by[j];
+                                if f != self.found_by[i] && !seen.contains(&f) && (self.points[j] - *p).length() < r {
+                                    seen.push(f);
+                                }
+                            }
+                        }
+                    }
+                }
+                seen.len() >= frames
+            })
+            .map(|(i, p)| (*p, depth[i]))
+            .collect()
+    }
 }
 
 /// Least NCC with which a frame other than the matched ones confirms a sweep's point.
@@ -360,5 +424,49 @@ impl Stereo {
             return None;
         }
         Some(at(best as f64 + peak_offset(&scores, best) as f64))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::DVec3;
+
+    /// A surface found from three frames is confirmed; a false match found once, and a
+    /// patch of points that one frame alone found, are not.
+    #[test]
+    fn agreed_keeps_what_other_frames_find_again() {
+        let centres = [DVec3::ZERO, DVec3::X, DVec3::Y, DVec3::new(1.0, 1.0, 0.0), DVec3::NEG_X];
+        let surface = DVec3::new(0.5, 0.5, 5.0);
+        let mut points = Vec::new();
+        let mut found_by = Vec::new();
+        // Frames 0, 1 and 2 find the same spot within 1 cm of one another (5 m away: the
+        // agreement radius is 15 cm).
+        for f in 0..3 {
+            points.push(surface + DVec3::splat(0.01 * f as f64));
+            found_by.push(f);
+        }
+        // Frame 3 alone finds a patch of its own, its points 2 cm apart.
+        for k in 0..4 {
+            points.push(DVec3::new(3.0 + 0.02 * k as f64, 3.0, 9.0));
+            found_by.push(3);
+        }
+        // Frame 4 finds a point 10 cm from the surface, within the radius: confirmed by
+        // frames 0, 1 and 2.
+        points.push(surface + DVec3::new(0.1, 0.0, 0.0));
+        found_by.push(4);
+        let found = PhotoPoints { points, found_by, frames: centres.len() };
+        let kept = found.agreed(&centres, 2);
+        assert_eq!(kept.len(), 4, "{kept:?}");
+        assert!(kept.iter().all(|(p, _)| (*p - surface).length() < 0.2), "{kept:?}");
+        let (p, d) = kept[0];
+        assert!((d - (p - centres[0]).length()).abs() < 1e-12, "the distance from the camera that found it");
+        // Each of the four has three other frames' points within its radius; none has
+        // four.
+        let strict = found.agreed(&centres, 3);
+        assert_eq!(strict.len(), 4, "{strict:?}");
+        assert!(found.agreed(&centres, 4).is_empty());
+        let none = PhotoPoints { points: Vec::new(), found_by: Vec::new(), frames: 0 };
+        assert!(none.agreed(&centres, 1).is_empty());
     }
 }

@@ -243,7 +243,7 @@ fn walk(dir: &std::path::Path) -> Vec<String> {
 
 /// Loaded from its poses-only layout (no box, depth or points), a room seen by a ring of
 /// cameras looking inward is a room, and its box comes from the photographs: it holds
-/// most of the room and is not much larger. The object scene without depth stays an
+/// the room, plain ceiling included, and is no looser than a declared cube. The object scene without depth stays an
 /// object.
 #[test]
 fn poses_only_layouts_get_their_bounds_and_kind_from_the_photographs() {
@@ -259,8 +259,12 @@ fn poses_only_layouts_get_their_bounds_and_kind_from_the_photographs() {
     let room = scene.bounds;
     let volume = |b: &geom::Aabb| b.extent().max(DVec3::ZERO).element_product();
     let shared = geom::Aabb::new(s.bounds.min.max(room.min), s.bounds.max.min(room.max));
-    assert!(volume(&shared) > 0.7 * volume(&room), "box {:?} holds too little of the room {room:?}", s.bounds);
-    assert!(volume(&s.bounds) < 2.0 * volume(&room), "box {:?} is far larger than the room {room:?}", s.bounds);
+    // Nearly all of the room, its plain ceiling included; and no looser than the cube a
+    // MonoSDF scale_mat declares (3.6 to 5.8 times the seen room on the suite), which the
+    // prior shrinks to what it fills.
+    assert!(volume(&shared) > 0.95 * volume(&room), "box {:?} holds too little of the room {room:?}", s.bounds);
+    assert!(s.bounds.max.z >= room.max.z, "box {:?} cuts the ceiling of the room {room:?}", s.bounds);
+    assert!(volume(&s.bounds) < 5.0 * volume(&room), "box {:?} is far larger than the room {room:?}", s.bounds);
 
     let object =
         crate::generate(&crate::SynthConfig { views: 24, width: 96, height: 72, ..crate::SynthConfig::object() });
