@@ -154,7 +154,7 @@ pub fn ablate(data: &Path, opts: &AblateOptions) -> Result<Vec<Row>> {
             });
             continue;
         }
-        let e = crate::score_mesh(&mesh, &opts.gt, &scene, &opts.protocol, opts.seed)?;
+        let e = crate::score_mesh(&mesh, &opts.gt, &scene, None, &opts.protocol, opts.seed)?;
         let v = serde_json::to_value(&e)?;
         let f = |k: &str| v.get(k).and_then(|x| x.as_f64());
         out.push(Row {

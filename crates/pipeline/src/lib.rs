@@ -27,6 +27,10 @@ pub struct Options {
     pub surface: stage::Layered<surface::SurfaceConfig>,
     /// Ground-truth mesh to evaluate against (world frame of the dataset).
     pub gt: Option<PathBuf>,
+    /// The region the evaluation keeps (world frame); the scene's bounds when `None`. A
+    /// benchmark scores every layout of a scene in the same region, so that a box the
+    /// photographs give, tighter than the declared one, cannot drop ground truth it cuts.
+    pub eval_bounds: Option<geom::Aabb>,
     pub protocol: eval::Protocol,
     pub downscale: u32,
     pub seed: u64,
@@ -165,7 +169,7 @@ pub fn reconstruct(data: &Path, opts: &Options) -> Result<Report> {
         return Err(failed(&scene, data, opts, &report, "surface", &why));
     }
     if let Some(gt) = &opts.gt {
-        let m = score_mesh(&report.mesh, gt, &scene, &opts.protocol, opts.seed)?;
+        let m = score_mesh(&report.mesh, gt, &scene, opts.eval_bounds, &opts.protocol, opts.seed)?;
         let text = serde_json::to_string_pretty(&m)?;
         let p = surf_dir.join("mesh.eval.json");
         geom::write_atomic(&p, text.as_bytes()).with_context(|| format!("writing {}", p.display()))?;
@@ -307,16 +311,18 @@ pub(crate) fn finished_surface(
     Ok(())
 }
 
-/// Scores `mesh` against `gt` with the scene's cameras and bounds.
+/// Scores `mesh` against `gt` with the scene's cameras, in `bounds` (the scene's when
+/// `None`).
 pub(crate) fn score_mesh(
     mesh: &Path,
     gt: &Path,
     scene: &data::Scene,
+    bounds: Option<geom::Aabb>,
     protocol: &eval::Protocol,
     seed: u64,
 ) -> Result<eval::Metrics> {
     let views: Vec<eval::View> = scene.frames.iter().map(|f| eval::View::new(f.intrinsics, f.pose)).collect();
-    Ok(eval::evaluate_files(mesh, gt, &views, Some(scene.bounds), protocol, seed)?)
+    Ok(eval::evaluate_files(mesh, gt, &views, Some(bounds.unwrap_or(scene.bounds)), protocol, seed)?)
 }
 
 /// The world "up" the cameras agree on: the mean of their up axes (camera −y).

@@ -18,6 +18,9 @@ pub struct SuiteScene {
     pub data: PathBuf,
     /// Its ground-truth mesh (world frame).
     pub gt: PathBuf,
+    /// The region it is scored in (world frame), the same for each of its layouts; the
+    /// loaded scene's bounds when `None`.
+    pub eval_bounds: Option<geom::Aabb>,
 }
 
 /// How every scene is run.
@@ -140,6 +143,7 @@ fn scene_options(scene: &SuiteScene, kind: data::SceneKind, opts: &SuiteOptions)
         prior,
         surface,
         gt: Some(scene.gt.clone()),
+        eval_bounds: scene.eval_bounds,
         protocol: "neural-rgbd".parse()?,
         downscale: 1,
         seed: opts.seed,

@@ -168,17 +168,22 @@ fn suite(args: SuiteArgs) -> Result<()> {
             super::synth::write_suite(&members, &meshes, &args.out.join("scenes"))?
         }
     };
-    let scenes: Vec<pipeline::suite::SuiteScene> = dirs
+    // Every layout of a member is scored in the declared layout's box, so that the
+    // poses-only twin's box from the photographs cannot cut ground truth out of its score.
+    let scenes = dirs
         .iter()
         .map(|d| {
             let p = synth::suite::MemberPaths::of(d);
-            pipeline::suite::SuiteScene {
+            let declared = data::load(&p.monosdf, &data::LoadOptions { decode: false, ..Default::default() })
+                .with_context(|| format!("reading the declared box of {}", p.monosdf.display()))?;
+            Ok(pipeline::suite::SuiteScene {
                 name: d.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
                 gt: p.mesh_gt.clone(),
+                eval_bounds: Some(declared.bounds),
                 data: data(p),
-            }
+            })
         })
-        .collect();
+        .collect::<Result<Vec<_>>>()?;
     let report = pipeline::suite::run(&scenes, &opts)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);

@@ -29,6 +29,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
         prior: prior::config::PriorConfig::layered(prior::config::Preset::Indoor),
         surface: surface::SurfaceConfig::layered(surface::Preset::Indoor),
         gt: Some(scene_dir.join("mesh_gt.ply")),
+        eval_bounds: None,
         protocol: "neural-rgbd".parse()?,
         downscale: 1,
         seed: 0,

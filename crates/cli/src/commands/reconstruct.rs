@@ -80,6 +80,7 @@ fn options(args: &ReconstructArgs, scene: &data::Scene) -> Result<pipeline::Opti
         prior,
         surface,
         gt: args.gt.clone(),
+        eval_bounds: None,
         protocol: args.protocol.parse()?,
         downscale: *downscale,
         seed: *seed,
