@@ -10,8 +10,9 @@
 //! 3. the photographs: surface points a plane sweep finds in up to 64 frames
 //!    ([`crate::stereo::points_from_photographs`]) and finds again from two other frames,
 //!    their 1–99 % range grown by 10 %, when that box holds most cameras or the cameras'
-//!    axes do not converge; for a room, grown to hold what each swept camera sees out to
-//!    the points' typical distance (plain walls and ceilings give the sweep nothing);
+//!    axes do not converge; for a room, grown towards what each swept camera sees out to
+//!    the points' typical distance, by at most 30 % per side (plain walls and ceilings
+//!    give the sweep nothing);
 //! 4. cameras alone: if the optical axes converge in front of the cameras (an object
 //!    capture) a cube around the least-squares convergence point whose half-size is the
 //!    median camera distance times the sine of half the narrower field of view (what the
