@@ -321,13 +321,17 @@ pub fn quantile_box(points: &[DVec3], lo: f64, hi: f64) -> Aabb {
     let axis = |get: fn(&DVec3) -> f64| {
         let mut v: Vec<f64> = points.iter().map(get).collect();
         v.sort_by(|a, b| a.total_cmp(b));
-        let at = |q: f64| v[((q * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
-        (at(lo), at(hi))
+        (sorted_quantile(&v, lo), sorted_quantile(&v, hi))
     };
     let (x0, x1) = axis(|p| p.x);
     let (y0, y1) = axis(|p| p.y);
     let (z0, z1) = axis(|p| p.z);
     Aabb::new(DVec3::new(x0, y0, z0), DVec3::new(x1, y1, z1))
+}
+
+/// The `q` quantile of `sorted` (ascending, not empty): the value at the nearest rank.
+fn sorted_quantile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((q * (sorted.len() - 1) as f64).round() as usize).min(sorted.len() - 1)]
 }
 
 /// World points from the metric depth of up to 24 frames, every 4th pixel, and the frames
@@ -568,7 +572,7 @@ fn photo_bounds(scene: &Scene, centers: &[DVec3], factor: u32) -> Result<Option<
     if kind == SceneKind::Indoor {
         let mut depths: Vec<f64> = agreed.iter().map(|(_, d)| *d).collect();
         depths.sort_by(f64::total_cmp);
-        let reach = depths[((PHOTO_VIEW_DEPTH * (depths.len() - 1) as f64).round() as usize).min(depths.len() - 1)];
+        let reach = sorted_quantile(&depths, PHOTO_VIEW_DEPTH);
         let mut seen = Aabb::EMPTY;
         for (i, _) in &images {
             let (k, pose) = (&cameras[*i].0, &cameras[*i].1);
